@@ -1,0 +1,172 @@
+"""Cell–cell hard-core/soft-shell Hertz contact, MODEL.md eqs. (1)–(2).
+
+Arrays are capacity-sized; ``count[0]`` is the live cell count on the device, threads with
+``tid >= count[0]`` exit at once. Forces [pN] and moments [pN·µm] are accumulated per pair
+with atomics (each unordered pair is visited once, by the lower slot index).
+"""
+
+import functools
+
+import warp as wp
+
+from .geometry import geometry
+
+
+@functools.cache
+def contact_kernels(real):
+    g = geometry(real)
+    vec, mat = g.vec, g.mat
+
+    @wp.func
+    def cell_pair(
+        xi: vec, ni: vec, hi: real, idi: int,
+        xj: vec, nj: vec, hj: real, idj: int,
+        radius: real, sqrt_r: real, e0: real, ec: real, delta_c: real, par_tol: real,
+    ):
+        """One pair: returns ``(U, F_i, M_i, M_j, delta, k, e, r_i, r_j)``; F_j = −F_i (eqs. 1–2);
+        k = dF/dδ [pN/µm], e the unit normal i→j, r_i, r_j the moment arms [µm]."""
+        tie = real(1.0)
+        if idi > idj:
+            tie = real(-1.0)
+        dist, e, s_arm, t_arm = g.segment_contact(xi, ni, hi, xj, nj, hj, par_tol, tie)
+        delta = real(2.0) * radius - dist
+        u, fm, k = g.hertz(delta, sqrt_r, e0, ec, delta_c)
+        fi = e * (-fm)  # pushes i away from j
+        ri = ni * s_arm
+        rj = nj * t_arm
+        mi = wp.cross(ri, fi)
+        mj = wp.cross(rj, -fi)
+        return u, fi, mi, mj, delta, k, e, ri, rj
+
+    @wp.kernel
+    def cell_contact(
+        # Model:
+        grid: wp.uint64,
+        search_radius: real,
+        radius: real,
+        e0: real,
+        ec: real,
+        delta_c: real,
+        par_tol: real,
+        stiff_dt: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        cell_id: wp.array(dtype=wp.int32),
+        # Out:
+        f: wp.array(dtype=vec),
+        m: wp.array(dtype=vec),
+        jac_uu: wp.array(dtype=mat),
+        jac_uw: wp.array(dtype=mat),
+        jac_ww: wp.array(dtype=mat),
+        energy: wp.array(dtype=real),
+        max_overlap: wp.array(dtype=real),
+    ):
+        """Hash-grid pair loop. ``energy`` (capacity,) may be empty (shape 0) to skip it;
+        each cell gets half of each pair energy [pN·µm]. ``max_overlap[0]`` ← max δ [µm].
+        With ``stiff_dt`` = Δt > 0 each cell's own contact stiffness Δt·k g gᵀ is added to
+        its implicit blocks ``jac_*`` (linearly implicit step, docs/numerics.md)."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        xi = x[i]
+        ni = n[i]
+        hi = real(0.5) * length[i]
+        sqrt_r = wp.sqrt(radius)
+        two_r = real(2.0) * radius
+        query = wp.hash_grid_query(grid, xi, search_radius)
+        j = int(0)
+        fi_sum = vec(real(0.0), real(0.0), real(0.0))
+        mi_sum = vec(real(0.0), real(0.0), real(0.0))
+        ui_sum = real(0.0)
+        dmax = real(0.0)
+        ju = mat()
+        juw = mat()
+        jw = mat()
+        nlive = count[0]
+        while wp.hash_grid_query_next(query, j):
+            if j <= i or j >= nlive:
+                continue
+            hj = real(0.5) * length[j]
+            xj = x[j]
+            if wp.length(xj - xi) >= hi + hj + two_r:
+                continue
+            u, fij, mi, mj, delta, kc, e, ri, rj = cell_pair(
+                xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
+                radius, sqrt_r, e0, ec, delta_c, par_tol,
+            )
+            if delta > real(0.0):
+                fi_sum += fij
+                mi_sum += mi
+                ui_sum += u
+                dmax = wp.max(dmax, delta)
+                wp.atomic_add(f, j, -fij)
+                wp.atomic_add(m, j, mj)
+                if energy.shape[0] > 0:
+                    wp.atomic_add(energy, j, real(0.5) * u)
+                if stiff_dt > real(0.0):
+                    kdt = kc * stiff_dt
+                    ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ri)
+                    z = mat()
+                    bu, buw, bw = g.add_rank1(z, z, z, kdt, e, rj)
+                    wp.atomic_add(jac_uu, j, bu)
+                    wp.atomic_add(jac_uw, j, buw)
+                    wp.atomic_add(jac_ww, j, bw)
+        wp.atomic_add(f, i, fi_sum)
+        wp.atomic_add(m, i, mi_sum)
+        if stiff_dt > real(0.0):
+            wp.atomic_add(jac_uu, i, ju)
+            wp.atomic_add(jac_uw, i, juw)
+            wp.atomic_add(jac_ww, i, jw)
+        if energy.shape[0] > 0:
+            wp.atomic_add(energy, i, real(0.5) * ui_sum)
+        if dmax > real(0.0):
+            wp.atomic_max(max_overlap, 0, dmax)
+
+    @wp.kernel
+    def cell_contact_batch(
+        # Model:
+        radius: real,
+        e0: real,
+        ec: real,
+        delta_c: real,
+        par_tol: real,
+        # State in: (batch, cells) configurations
+        x: wp.array2d(dtype=vec),
+        n: wp.array2d(dtype=vec),
+        length: wp.array2d(dtype=real),
+        # Out:
+        energy: wp.array2d(dtype=real),
+        f: wp.array2d(dtype=vec),
+        m: wp.array2d(dtype=vec),
+    ):
+        """Evaluation API: all pairs of each configuration by brute force, same pair law
+        as ``cell_contact`` (each pair once, atomics). Slot index stands in for the
+        persistent id. Outputs must be zeroed by the caller."""
+        b, i = wp.tid()
+        ncell = x.shape[1]
+        sqrt_r = wp.sqrt(radius)
+        for j in range(i + 1, ncell):
+            u, fij, mi, mj, delta, kc, e, ri, rj = cell_pair(
+                x[b, i], n[b, i], real(0.5) * length[b, i], i,
+                x[b, j], n[b, j], real(0.5) * length[b, j], j,
+                radius, sqrt_r, e0, ec, delta_c, par_tol,
+            )
+            if delta > real(0.0):
+                wp.atomic_add(f, b, i, fij)
+                wp.atomic_add(m, b, i, mi)
+                wp.atomic_add(energy, b, i, real(0.5) * u)
+                wp.atomic_add(f, b, j, -fij)
+                wp.atomic_add(m, b, j, mj)
+                wp.atomic_add(energy, b, j, real(0.5) * u)
+
+    class K:
+        pass
+
+    k = K()
+    k.cell_pair = cell_pair
+    k.cell_contact = cell_contact
+    k.cell_contact_batch = cell_contact_batch
+    return k

@@ -1,0 +1,325 @@
+"""Newton–Euler integration with implicit linear drag, noise, growth and division.
+
+MODEL.md eqs. (13)–(14) (ambient drag), (15)–(16) (substrate friction, as drag blocks from
+``substrate``), (17) (Newton–Euler), §2 (growth and division), §8 (noise).
+"""
+
+import functools
+import math
+
+import warp as wp
+
+from .geometry import geometry
+
+# error codes written to ``error[1]`` by ``integrate`` (docs/numerics.md §Guards)
+ERR_NONFINITE_FORCE = 1
+ERR_NONFINITE_STATE = 2
+ERR_DISPLACEMENT = 3
+
+
+@wp.func
+def mix32(a: wp.uint32, b: wp.uint32) -> wp.uint32:
+    """A 32-bit hash combining two words (murmur3 finaliser style)."""
+    h = a ^ (b + wp.uint32(0x9E3779B9) + (a << wp.uint32(6)) + (a >> wp.uint32(2)))
+    h = h ^ (h >> wp.uint32(16))
+    h = h * wp.uint32(0x85EBCA6B)
+    h = h ^ (h >> wp.uint32(13))
+    h = h * wp.uint32(0xC2B2AE35)
+    h = h ^ (h >> wp.uint32(16))
+    return h
+
+
+@wp.func
+def rng_for(seed: int, stream: int, cell_id: int) -> wp.uint32:
+    """RNG state keyed on (seed, stream, persistent cell id): independent of array order."""
+    h = mix32(mix32(wp.uint32(seed), wp.uint32(stream)), wp.uint32(cell_id))
+    return wp.rand_init(wp.int32(h))
+
+
+@functools.cache
+def dynamics_kernels(real):
+    g = geometry(real)
+    vec, mat = g.vec, g.mat
+    pi = math.pi
+    sphere_k = 4.0 / 3.0 * math.pi
+    four_thirds = 4.0 / 3.0
+
+    @wp.func
+    def draw_growth_rate(seed: int, cell_id: int, gamma0: real, cv: real) -> real:
+        """γ ~ N(γ₀, cv·γ₀) truncated below at 0.05 γ₀ by rejection (MODEL.md §2)."""
+        st = rng_for(seed, -1, cell_id)
+        gam = gamma0
+        if cv > real(0.0):
+            gam = real(-1.0)
+            tries = int(0)
+            while gam < real(0.05) * gamma0 and tries < 64:
+                gam = gamma0 * (real(1.0) + cv * real(wp.randn(st)))
+                tries += 1
+            gam = wp.max(gam, real(0.05) * gamma0)
+        return gam
+
+    @wp.kernel
+    def noise_forces(
+        # Model:
+        seed: int,
+        amp_f: real,
+        amp_m: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        step: wp.array(dtype=wp.int64),
+        n: wp.array(dtype=vec),
+        cell_id: wp.array(dtype=wp.int32),
+        # Out:
+        f: wp.array(dtype=vec),
+        m: wp.array(dtype=vec),
+    ):
+        """Random force of magnitude ``amp_f`` [pN] and moment ⟂ n̂ of ``amp_m`` [pN·µm] per
+        step (MODEL.md §8), keyed on (seed, step, id)."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        st = rng_for(seed, wp.int32(step[0] % wp.int64(2147483647)), cell_id[i])
+        df = vec(real(wp.randn(st)), real(wp.randn(st)), real(wp.randn(st)))
+        dm = vec(real(wp.randn(st)), real(wp.randn(st)), real(wp.randn(st)))
+        ni = n[i]
+        dm = dm - ni * wp.dot(dm, ni)
+        lf = wp.length(df)
+        lm = wp.length(dm)
+        if lf > real(0.0):
+            f[i] = f[i] + df * (amp_f / lf)
+        if lm > real(0.0):
+            m[i] = m[i] + dm * (amp_m / lm)
+
+    @wp.kernel
+    def integrate(
+        # Model:
+        radius: real,
+        density: real,
+        eta0: real,
+        dt: real,
+        max_disp: real,
+        disp_cap: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        u: wp.array(dtype=vec),
+        omega: wp.array(dtype=vec),
+        # In, and cleared for the next step:
+        f: wp.array(dtype=vec),
+        m: wp.array(dtype=vec),
+        jac_uu: wp.array(dtype=mat),
+        jac_uw: wp.array(dtype=mat),
+        jac_ww: wp.array(dtype=mat),
+        # Out:
+        x_out: wp.array(dtype=vec),
+        n_out: wp.array(dtype=vec),
+        length_out: wp.array(dtype=real),
+        u_out: wp.array(dtype=vec),
+        omega_out: wp.array(dtype=vec),
+        clock: wp.array(dtype=wp.float64),
+        step: wp.array(dtype=wp.int64),
+        error: wp.array(dtype=wp.int32),
+        capped: wp.array(dtype=wp.int32),
+    ):
+        """One step of (17), linearly implicit per cell:
+
+            (M/Δt + C + Δt K) q⁺ = M/Δt q + F(x),  q = (u, ω),  x⁺ = x + Δt u⁺,  n̂⁺ = exp(Δt ω⁺) n̂
+
+        M = diag(m, I⊥), m = ρV, I⊥ = m(ℓ²/12 + R²/4), ℓ = L + 2R. C = ambient drag (13)–(14)
+        (η₀ for u, η₀ℓ²/12 for ω ⊥ n̂; see docs for the length scale) plus substrate
+        friction (15)–(16); Δt K = the cell's own contact stiffness; both arrive in the
+        blocks ``jac_*`` (6×6 as three 3×3). Spin about n̂ is dropped (irrelevant for an
+        axisymmetric body), so ω×Iω ≡ 0. ρ = 0 is the overdamped limit. Trust region:
+        with ``disp_cap`` > 0, a step that would move any point of the cell's centre line
+        further than ``disp_cap`` [µm] is scaled down to it (``capped[0]`` counts these
+        cell-steps). Guards set ``error = [count, code, slot]``. ``f, m, jac_*`` are zeroed
+        for the next step.
+        """
+        i = wp.tid()
+        if i == 0:
+            clock[0] = clock[0] + wp.float64(dt)
+            step[0] = step[0] + wp.int64(1)
+        if i >= count[0]:
+            return
+        li = length[i]
+        ni = n[i]
+        vol = real(sphere_k) * radius * radius * radius + real(pi) * radius * radius * li
+        ell = li + real(2.0) * radius
+        mass = density * vol
+        inertia = mass * (ell * ell / real(12.0) + radius * radius / real(4.0))
+        crot = eta0 * ell * ell / real(12.0)
+        fi = f[i]
+        mi = m[i]
+        f[i] = vec(real(0.0), real(0.0), real(0.0))
+        m[i] = vec(real(0.0), real(0.0), real(0.0))
+        bu = u[i] * (mass / dt) + fi
+        bw = omega[i] * (inertia / dt) + mi
+        au = mass / dt + eta0
+        aw = inertia / dt + crot
+        auu = jac_uu[i] + wp.identity(n=3, dtype=real) * au
+        auw = jac_uw[i]
+        aww = jac_ww[i] + wp.identity(n=3, dtype=real) * aw
+        jac_uu[i] = mat()
+        jac_uw[i] = mat()
+        jac_ww[i] = mat()
+        auu_inv = wp.inverse(auu)
+        awu = wp.transpose(auw)
+        schur = aww - awu * auu_inv * auw
+        wp_ = wp.inverse(schur) * (bw - awu * (auu_inv * bu))
+        up = auu_inv * (bu - auw * wp_)
+        wp_ = wp_ - ni * wp.dot(wp_, ni)
+        if disp_cap > real(0.0):
+            reach = (wp.length(up) + wp.length(wp_) * real(0.5) * li) * dt
+            if reach > disp_cap:
+                sc = disp_cap / reach
+                up = up * sc
+                wp_ = wp_ * sc
+                wp.atomic_add(capped, 0, 1)
+        dx = up * dt
+        code = int(0)
+        if not (wp.isfinite(fi) and wp.isfinite(mi)):
+            code = ERR_NONFINITE_FORCE
+        elif not (wp.isfinite(up) and wp.isfinite(wp_)):
+            code = ERR_NONFINITE_STATE
+        elif wp.length(dx) > max_disp or wp.length(wp_) * dt * ell > real(2.0) * max_disp:
+            code = ERR_DISPLACEMENT
+        if code != 0:
+            if wp.atomic_add(error, 0, 1) == 0:
+                error[1] = code
+                error[2] = i
+        x_out[i] = x[i] + dx
+        n_out[i] = g.rotate(ni, wp_ * dt)
+        length_out[i] = li
+        u_out[i] = up
+        omega_out[i] = wp_
+
+    @wp.kernel
+    def grow(
+        # Model:
+        radius: real,
+        l_max: real,
+        dt: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        gamma: wp.array(dtype=real),
+        # Out:
+        length: wp.array(dtype=real),
+        div_flag: wp.array(dtype=wp.int32),
+    ):
+        """ΔL = γ(4/3 R + L)Δt (MODEL.md §2), capped at L_max; flags L ≥ L_max."""
+        i = wp.tid()
+        flag = int(0)
+        if i < count[0]:
+            li = length[i]
+            li = wp.min(li + gamma[i] * (real(four_thirds) * radius + li) * dt, l_max)
+            length[i] = li
+            if li >= l_max:
+                flag = 1
+        div_flag[i] = flag
+
+    @wp.kernel
+    def divide(
+        # Model:
+        radius: real,
+        l_max: real,
+        seed: int,
+        gamma0: real,
+        cv: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        next_id: wp.array(dtype=wp.int32),
+        div_flag: wp.array(dtype=wp.int32),
+        div_offset: wp.array(dtype=wp.int32),
+        # Out (in place):
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        u: wp.array(dtype=vec),
+        omega: wp.array(dtype=vec),
+        gamma: wp.array(dtype=real),
+        cell_id: wp.array(dtype=wp.int32),
+        parent_id: wp.array(dtype=wp.int32),
+    ):
+        """Division by prefix-scan compaction: mother i (flagged) keeps slot i as daughter 1,
+        daughter 2 goes to slot count + scan[i]. Daughters have L₀ = L_max/2 − R, centres
+        x ± (L₀/2 + R) n̂ (head-to-tail length kept), rigid-body velocities, new ids
+        next_id + 2·scan[i] + {0, 1}, parent = mother's id, new γ each. A mother whose
+        daughter slot would pass the capacity waits (the host grows the arrays)."""
+        i = wp.tid()
+        cnt = count[0]
+        if i >= cnt or div_flag[i] == 0:
+            return
+        j = cnt + div_offset[i]
+        if j >= x.shape[0]:
+            return
+        l0 = real(0.5) * l_max - radius
+        ni = n[i]
+        off = ni * (real(0.5) * l0 + radius)
+        xi = x[i]
+        ui = u[i]
+        wi = omega[i]
+        nid = next_id[0] + 2 * div_offset[i]
+        mother = cell_id[i]
+        x[i] = xi - off
+        x[j] = xi + off
+        n[j] = ni
+        length[i] = l0
+        length[j] = l0
+        u[i] = ui - wp.cross(wi, off)
+        u[j] = ui + wp.cross(wi, off)
+        omega[j] = wi
+        cell_id[i] = nid
+        cell_id[j] = nid + 1
+        parent_id[i] = mother
+        parent_id[j] = mother
+        gamma[i] = draw_growth_rate(seed, nid, gamma0, cv)
+        gamma[j] = draw_growth_rate(seed, nid + 1, gamma0, cv)
+
+    @wp.kernel
+    def finish_division(
+        capacity: int,
+        div_flag: wp.array(dtype=wp.int32),
+        div_offset: wp.array(dtype=wp.int32),
+        count: wp.array(dtype=wp.int32),
+        next_id: wp.array(dtype=wp.int32),
+        overflow: wp.array(dtype=wp.int32),
+    ):
+        """Single thread: count += daughters appended, next_id += 2·divisions."""
+        cnt = count[0]
+        if cnt == 0:
+            return
+        ndiv = div_offset[cnt - 1] + div_flag[cnt - 1]
+        room = capacity - cnt
+        app = wp.min(ndiv, room)
+        count[0] = cnt + app
+        next_id[0] = next_id[0] + 2 * app
+        if ndiv > room:
+            overflow[0] = 1
+
+    @wp.kernel
+    def init_growth_rates(
+        seed: int,
+        gamma0: real,
+        cv: real,
+        count: wp.array(dtype=wp.int32),
+        cell_id: wp.array(dtype=wp.int32),
+        gamma: wp.array(dtype=real),
+    ):
+        i = wp.tid()
+        if i < count[0]:
+            gamma[i] = draw_growth_rate(seed, cell_id[i], gamma0, cv)
+
+    class K:
+        pass
+
+    k = K()
+    k.draw_growth_rate = draw_growth_rate
+    k.noise_forces = noise_forces
+    k.integrate = integrate
+    k.grow = grow
+    k.divide = divide
+    k.finish_division = finish_division
+    k.init_growth_rates = init_growth_rates
+    return k

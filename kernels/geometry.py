@@ -1,0 +1,192 @@
+"""Geometry and contact-law helpers shared by all kernels (``@wp.func`` only).
+
+Units: lengths µm, forces pN, energies pN·µm, moduli Pa (= pN/µm²).
+"""
+
+import functools
+
+import warp as wp
+
+
+def vec_type(real):
+    """The 3-vector type of a scalar type (``wp.vec3`` or ``wp.vec3d``)."""
+    return wp.vec3d if real == wp.float64 else wp.vec3
+
+
+def mat_type(real):
+    """The 3×3 matrix type of a scalar type (``wp.mat33`` or ``wp.mat33d``)."""
+    return wp.mat33d if real == wp.float64 else wp.mat33
+
+
+@functools.cache
+def geometry(real):
+    """Build the geometry ``@wp.func`` set for scalar type ``real``; returns a namespace."""
+    vec = vec_type(real)
+    mat = mat_type(real)
+    zero = real(0.0)
+    one = real(1.0)
+
+    @wp.func
+    def smoothstep(edge0: real, edge1: real, x: real) -> real:
+        t = wp.clamp((x - edge0) / (edge1 - edge0), real(0.0), real(1.0))
+        return t * t * (real(3.0) - real(2.0) * t)
+
+    @wp.func
+    def canonical_perp(d: vec) -> vec:
+        """A unit vector ⟂ ``d``, identical for ``d`` and ``−d`` (head–tail symmetric)."""
+        ax = wp.abs(d[0])
+        ay = wp.abs(d[1])
+        az = wp.abs(d[2])
+        e = vec(real(1.0), real(0.0), real(0.0))
+        if ay <= ax and ay <= az:
+            e = vec(real(0.0), real(1.0), real(0.0))
+        elif az <= ax and az <= ay:
+            e = vec(real(0.0), real(0.0), real(1.0))
+        p = wp.normalize(wp.cross(d, e))
+        # fix the sign by the largest component so that p(d) == p(-d)
+        big = p[0]
+        if wp.abs(p[1]) > wp.abs(big):
+            big = p[1]
+        if wp.abs(p[2]) > wp.abs(big):
+            big = p[2]
+        if big < real(0.0):
+            p = -p
+        return p
+
+    @wp.func
+    def segment_contact(
+        p1: vec, d1: vec, h1: real, p2: vec, d2: vec, h2: real, par_tol: real, tie: real
+    ):
+        """Shortest vector between centre lines ``p1 + s d1`` (|s| ≤ h1) and ``p2 + t d2`` (|t| ≤ h2).
+
+        ``d1, d2`` are unit directors, ``h = L/2`` [µm]. Returns ``(dist, e, s_arm, t_arm)``:
+        ``dist`` the exact minimum distance [µm] (continuous in the configuration), ``e`` the
+        unit vector from cell 1 to cell 2 along it, and the arc-length coordinates
+        ``s_arm, t_arm`` [µm] of the contact point used as moment arms (MODEL.md eq. 2).
+
+        Robustness (docs/model.md §Contact geometry):
+        - closest points by Ericson's clamped solve in centred coordinates (no large
+          absolute coordinates enter the difference);
+        - near-parallel rods (|d1×d2| < ``par_tol``): the moment arms blend smoothly to the
+          midpoint of the axial overlap, so the contact point is continuous under tilt
+          instead of jumping a rod length; the distance and normal stay exact;
+        - zero distance (crossing, collinear-overlapping or identical segments): the normal
+          is ``d1×d2`` for crossing rods and a canonical perpendicular of ``d1`` otherwise,
+          oriented by ``tie`` (+1 or −1, from the two cells' persistent ids), so it is
+          deterministic and independent of array order.
+        """
+        r = p1 - p2
+        b = wp.dot(d1, d2)
+        c = wp.dot(d1, r)
+        f = wp.dot(d2, r)
+        cr = wp.cross(d1, d2)
+        sin2 = wp.dot(cr, cr)
+        # -- midpoint of the axial overlap (exact minimiser for parallel rods)
+        bh = wp.abs(b) * h2
+        lo = wp.max(-h1, -c - bh)
+        hi = wp.min(h1, -c + bh)
+        s_mid = wp.clamp(real(0.5) * (lo + hi), -h1, h1)
+        t_mid = wp.clamp(b * s_mid + f, -h2, h2)
+        s_mid = wp.clamp(b * t_mid - c, -h1, h1)
+        # -- Ericson's clamped closest points
+        s = s_mid
+        t = t_mid
+        tiny = real(1.0e-12)
+        if sin2 > tiny:
+            s = wp.clamp((b * f - c) / sin2, -h1, h1)
+            t = b * s + f
+            if t < -h2:
+                t = -h2
+                s = wp.clamp(b * t - c, -h1, h1)
+            elif t > h2:
+                t = h2
+                s = wp.clamp(b * t - c, -h1, h1)
+        dvec = (r + d1 * s) - d2 * t  # from Q(t) to P(s)
+        dvec = -dvec  # from P(s) (cell 1) to Q(t) (cell 2)
+        dist = wp.length(dvec)
+        # -- moment arms: blend to the overlap midpoint for near-parallel rods
+        sin_t = wp.sqrt(sin2)
+        w = smoothstep(real(0.5) * par_tol, par_tol, sin_t)
+        s_arm = w * s + (real(1.0) - w) * s_mid
+        t_arm = w * t + (real(1.0) - w) * t_mid
+        # -- normal
+        e = vec(real(0.0), real(0.0), real(0.0))
+        eps_len = real(1.0e-9) * (real(1.0) + h1 + h2)
+        if dist > eps_len:
+            e = dvec / dist
+        elif sin2 > tiny:
+            e = cr / sin_t
+            if wp.dot(e, -r) < real(0.0):
+                e = -e
+        else:
+            e = canonical_perp(d1) * tie
+        return dist, e, s_arm, t_arm
+
+    @wp.func
+    def hertz(delta: real, sqrt_r: real, e0: real, ec: real, delta_c: real):
+        """Hard-core/soft-shell Hertz law, MODEL.md eq. (1).
+
+        ``delta`` overlap [µm], ``sqrt_r`` = R^½ [µm^½], ``e0``/``ec`` shell/core moduli [Pa],
+        ``delta_c`` = R − R_c [µm]. Returns ``(U, F, k)``: energy [pN·µm], repulsive force
+        magnitude F = dU/dδ [pN] and stiffness k = dF/dδ [pN/µm]. U = E₀R^½δ^{5/2} for
+        δ < δ_c, continued with matching value and slope plus E_c R^½ (δ−δ_c)^{5/2}.
+        """
+        u = real(0.0)
+        fm = real(0.0)
+        k = real(0.0)
+        if delta > real(0.0):
+            ds = wp.min(delta, delta_c)
+            sq = wp.sqrt(ds)
+            u = e0 * sqrt_r * ds * ds * sq
+            fm = real(2.5) * e0 * sqrt_r * ds * sq
+            k = real(3.75) * e0 * sqrt_r * sq
+            if delta > delta_c:
+                dh = delta - delta_c
+                sqh = wp.sqrt(dh)
+                u = u + fm * dh + ec * sqrt_r * dh * dh * sqh
+                fm = fm + real(2.5) * ec * sqrt_r * dh * sqh
+                k = real(3.75) * ec * sqrt_r * sqh
+        return u, fm, k
+
+    @wp.func
+    def cross_matrix(a: vec) -> mat:
+        """[a]×, the matrix with [a]× v = a × v."""
+        return mat(
+            real(0.0), -a[2], a[1],
+            a[2], real(0.0), -a[0],
+            -a[1], a[0], real(0.0),
+        )
+
+    @wp.func
+    def rotate(n: vec, phi: vec) -> vec:
+        """Rotate unit vector ``n`` by rotation vector ``phi`` (Rodrigues), renormalised."""
+        ang = wp.length(phi)
+        out = n
+        if ang > real(0.0):
+            k = phi / ang
+            ca = wp.cos(ang)
+            sa = wp.sin(ang)
+            out = n * ca + wp.cross(k, n) * sa + k * (wp.dot(k, n) * (real(1.0) - ca))
+        return wp.normalize(out)
+
+    @wp.func
+    def add_rank1(ju: mat, juw: mat, jw: mat, kdt: real, e: vec, r: vec):
+        """Blocks of kdt·g gᵀ, g = (e, r × e): the own-stiffness of a spring of stiffness k
+        along ``e`` acting at arm ``r`` (scaled by Δt for the linearly implicit step)."""
+        q = wp.cross(r, e)
+        return ju + wp.outer(e, e) * kdt, juw + wp.outer(e, q) * kdt, jw + wp.outer(q, q) * kdt
+
+    class G:
+        pass
+
+    g = G()
+    g.real, g.vec, g.mat = real, vec, mat
+    g.smoothstep = smoothstep
+    g.canonical_perp = canonical_perp
+    g.segment_contact = segment_contact
+    g.hertz = hertz
+    g.cross_matrix = cross_matrix
+    g.rotate = rotate
+    g.add_rank1 = add_rank1
+    del zero, one
+    return g

@@ -1,0 +1,1 @@
+"""Built-in scenes (TOML files found by name by ``warpfilm.scene``)."""

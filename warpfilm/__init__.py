@@ -1,0 +1,31 @@
+"""warpfilm: bacterial biofilms growing in a hydrogel, on NVIDIA Warp kernels.
+
+Public API: ``Parameters`` (and its sections), ``Model``, ``Box``, ``State``, ``Simulation``,
+``evaluate`` (per-term energies, forces and moments for given configurations),
+``open_run`` (read a run file), ``units``.
+"""
+__version__ = "0.1.0"
+
+import warp as _wp
+
+_wp.config.quiet = True
+
+from . import units  # noqa: E402
+from .evaluate import evaluate_cell_contact, evaluate_substrate  # noqa: E402
+from .io import open_run  # noqa: E402
+from .model import Box, Model, State, stability_estimate  # noqa: E402
+from .params import (  # noqa: E402
+    CellParams,
+    DynamicsParams,
+    NumericsParams,
+    ParameterError,
+    Parameters,
+    SubstrateParams,
+)
+from .simulation import Simulation, SimulationError  # noqa: E402
+
+__all__ = [
+    "Box", "CellParams", "DynamicsParams", "Model", "NumericsParams", "ParameterError", "Parameters",
+    "Simulation", "SimulationError", "State", "SubstrateParams", "evaluate_cell_contact",
+    "evaluate_substrate", "open_run", "stability_estimate", "units",
+]

@@ -1,0 +1,117 @@
+"""Evaluation API: energies, forces and moments of each interaction term for given
+configurations, computed by the same ``@wp.func`` code as the simulation, on any device,
+in float32 or float64. Units: µm in, pN·µm (energy), pN (force), pN·µm (moment) out.
+
+    >>> import numpy as np, warpfilm as wf
+    >>> x = np.array([[0, 0, 0], [0, 1.5, 0]]); n = np.array([[1, 0, 0], [1, 0, 0]])
+    >>> ev = wf.evaluate_cell_contact(x, n, [2.0, 2.0])
+    >>> ev.force[0]   # pN, on cell 0 (pushed to -y)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from kernels.contact import contact_kernels
+from kernels.geometry import vec_type
+from kernels.substrate import substrate_kernels
+
+from .params import ParameterError, Parameters
+from .terms import gauss_legendre_unit
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """``energy`` (..., n) [pN·µm], ``force`` (..., n, 3) [pN], ``moment`` (..., n, 3) [pN·µm]
+    on each cell (for pair terms each cell carries half of each pair energy)."""
+
+    energy: np.ndarray
+    force: np.ndarray
+    moment: np.ndarray
+
+
+def _setup(precision: str, device):
+    if precision not in ("float32", "float64"):
+        raise ParameterError(f"precision = {precision!r} is not allowed: expected 'float32' or 'float64'")
+    real = wp.float64 if precision == "float64" else wp.float32
+    return real, vec_type(real), np.float64 if precision == "float64" else np.float32, wp.get_device(device)
+
+
+def _as3(name, a, shape):
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != shape:
+        raise ParameterError(f"{name}: shape {a.shape} is not allowed: expected {shape}")
+    return a
+
+
+def evaluate_cell_contact(centres, directors, lengths, params: Parameters | None = None, *,
+                          device="cpu", precision: str = "float64") -> Evaluation:
+    """Cell–cell Hertz contact (eqs. 1–2) among the cells of each configuration.
+
+    ``centres``, ``directors``: (n, 3) or (B, n, 3) [µm]; ``lengths``: (n,) or (B, n) [µm].
+    """
+    p = params or Parameters()
+    real, vec, npr, dev = _setup(precision, device)
+    x = np.asarray(centres, dtype=np.float64)
+    single = x.ndim == 2
+    x = np.atleast_3d(x) if not single else x[None]
+    b, n = x.shape[0], x.shape[1]
+    d = _as3("directors", np.asarray(directors, dtype=np.float64).reshape(x.shape), x.shape)
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    ln = np.broadcast_to(np.asarray(lengths, dtype=np.float64).reshape((b, n) if np.size(lengths) == b * n else (-1,)), (b, n))
+    k = contact_kernels(real)
+    xa = wp.array(x.astype(npr), dtype=vec, device=dev)
+    da = wp.array(d.astype(npr), dtype=vec, device=dev)
+    la = wp.array(np.ascontiguousarray(ln, dtype=npr), dtype=real, device=dev)
+    e = wp.zeros((b, n), dtype=real, device=dev)
+    f = wp.zeros((b, n), dtype=vec, device=dev)
+    m = wp.zeros((b, n), dtype=vec, device=dev)
+    c = p.cell
+    wp.launch(k.cell_contact_batch, dim=(b, n),
+              inputs=[c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
+                      p.numerics.parallel_tolerance, xa, da, la], outputs=[e, f, m], device=dev)
+    out = [a.numpy().astype(np.float64) for a in (e, f, m)]
+    if single:
+        out = [o[0] for o in out]
+    return Evaluation(*out)
+
+
+_PARTS = {"elastic": 0, "adhesion": 1, "friction": 2}
+
+
+def evaluate_substrate(centres, directors, lengths, *, part: str = "elastic", velocities=None,
+                       angular_velocities=None, params: Parameters | None = None, device="cpu",
+                       precision: str = "float64") -> Evaluation:
+    """Cell–substrate term ``part`` ('elastic' eqs. 7–9, 'adhesion' 10–12, 'friction' 15–16)
+    for each cell independently. Arrays (..., 3) and (...,); friction needs ``velocities``
+    [µm/s] and ``angular_velocities`` [1/s] (zero if omitted) and has zero energy."""
+    if part not in _PARTS:
+        raise ParameterError(f"part = {part!r} is not allowed: expected one of {', '.join(_PARTS)}")
+    p = params or Parameters()
+    real, vec, npr, dev = _setup(precision, device)
+    x = np.asarray(centres, dtype=np.float64)
+    lead = x.shape[:-1]
+    x = x.reshape(-1, 3)
+    nn = np.asarray(directors, dtype=np.float64).reshape(-1, 3)
+    nn = nn / np.linalg.norm(nn, axis=-1, keepdims=True)
+    ln = np.broadcast_to(np.asarray(lengths, dtype=np.float64), lead).reshape(-1)
+    u = np.zeros_like(x) if velocities is None else np.asarray(velocities, dtype=np.float64).reshape(-1, 3)
+    w = np.zeros_like(x) if angular_velocities is None else np.asarray(angular_velocities, dtype=np.float64).reshape(-1, 3)
+    s, c = p.substrate, p.cell
+    k = substrate_kernels(real)
+    nodes, weights = gauss_legendre_unit(s.quadrature_points)
+    arrs = [wp.array(a.astype(npr), dtype=vec, device=dev) for a in (x, nn)]
+    la = wp.array(ln.astype(npr), dtype=real, device=dev)
+    ua, wa = (wp.array(a.astype(npr), dtype=vec, device=dev) for a in (u, w))
+    e = wp.zeros(x.shape[0], dtype=real, device=dev)
+    f = wp.zeros(x.shape[0], dtype=vec, device=dev)
+    m = wp.zeros(x.shape[0], dtype=vec, device=dev)
+    wp.launch(k.substrate_batch, dim=x.shape[0],
+              inputs=[_PARTS[part], c.radius, c.shell_modulus, s.adhesion, s.friction, s.adhesion_regularization,
+                      wp.array(nodes.astype(npr), dtype=real, device=dev),
+                      wp.array(weights.astype(npr), dtype=real, device=dev),
+                      arrs[0], arrs[1], la, ua, wa], outputs=[e, f, m], device=dev)
+    return Evaluation(e.numpy().astype(np.float64).reshape(lead), f.numpy().astype(np.float64).reshape(lead + (3,)),
+                      m.numpy().astype(np.float64).reshape(lead + (3,)))

@@ -1,0 +1,302 @@
+"""Run-constant ``Model`` and capacity-sized ``State`` (see STYLE: Model/State/Solver).
+
+The model holds everything that does not change during a run: parameters, declared
+effects, box, device, float type, time step and its stability estimate. The state holds
+what does: per-cell arrays sized by *capacity* with the live count on the device.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from kernels.dynamics import dynamics_kernels
+from kernels.geometry import mat_type, vec_type
+
+from .params import ParameterError, Parameters
+
+#: effects a scene may declare (issue 4 adds the gel ones)
+KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
+
+
+def _real(precision: str):
+    return wp.float64 if precision == "float64" else wp.float32
+
+
+@dataclass(frozen=True)
+class StabilityEstimate:
+    """Stability of the per-cell linearly implicit scheme (docs/numerics.md).
+
+    Explicit stiffness: for m ẍ + c ẋ + k x = 0 stepped as v⁺ = (m v + Δt F)/(m + cΔt),
+    x⁺ = x + Δt v⁺, the step is stable for k Δt² < 4m + 2cΔt, i.e.
+    Δt < Δt_crit = (c + √(c² + 4km))/k. Implicit own stiffness (the default): each cell
+    adds Δt·K_ii to its matrix; since any sum of pair springs obeys K ≤ 2·blockdiag(K), the
+    linearised step is stable for every Δt (``dt_crit`` = inf) and Δt is an accuracy knob.
+    """
+
+    stiffness: float  #: k used [pN/µm], referred to the newborn mass (pair and rotation factors)
+    mass: float  #: smallest cell mass [pN·s²/µm]
+    drag: float  #: c = η₀ [pN·s/µm]
+    dt_crit: float  #: [s] (inf for the implicit scheme)
+    dt_crit_explicit: float  #: what an explicit-stiffness step would need [s]
+    dt: float  #: the step used [s]
+    relaxation_time: float  #: slowest single-contact relaxation time [s]
+    doubling_time: float  #: [s]
+
+    @property
+    def margin(self) -> float:
+        """Δt_crit / Δt (> 1 means stable by the estimate)."""
+        return self.dt_crit / self.dt
+
+    @property
+    def relaxation_ratio(self) -> float:
+        """relaxation time / doubling time: ≪ 1 for quasi-static growth."""
+        return self.relaxation_time / self.doubling_time
+
+    def summary(self) -> str:
+        crit = (f"critical {self.dt_crit:.4g} s, margin {self.margin:.2f}" if math.isfinite(self.dt_crit) else
+                f"implicit stiffness: unconditionally stable when linearised; explicit would need < {self.dt_crit_explicit:.3g} s")
+        return (
+            f"dt = {self.dt:.4g} s ({crit}); "
+            f"relaxation time {self.relaxation_time:.3g} s = {self.relaxation_ratio:.2e} x doubling time"
+        )
+
+
+def hertz_stiffness(p: Parameters, delta: float, r_eff: float | None = None) -> float:
+    """dF/dδ of eq. (1) at overlap δ [pN/µm]."""
+    c = p.cell
+    r = c.radius if r_eff is None else r_eff
+    dc = c.radius - c.core_radius
+    if delta <= dc:
+        return 3.75 * c.shell_modulus * math.sqrt(r) * math.sqrt(max(delta, 0.0))
+    return 3.75 * c.core_modulus * math.sqrt(r) * math.sqrt(delta - dc)
+
+
+def flat_equilibrium_overlap(p: Parameters) -> float:
+    """δ of a flat cell where elastic (8) balances adhesion (11): δ^{3/2} = Σ₀/(4E₀R^½) [µm]."""
+    c, s = p.cell, p.substrate
+    return (s.adhesion / (4.0 * c.shell_modulus * math.sqrt(c.radius))) ** (2.0 / 3.0)
+
+
+def cell_volume(radius: float, length: float) -> float:
+    return 4.0 / 3.0 * math.pi * radius**3 + math.pi * radius**2 * length
+
+
+def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
+    """Δt_crit from the stiffest expected contact, the ambient drag and the cell masses.
+
+    Each stiffness is taken per unit of the mass it moves and referred to the newborn mass
+    m₀ = ρV(L₀): cell–cell, 2 k_cc(δ_design) for two newborns (reduced mass m₀/2), times
+    the rotation factor max(1, max_L (L/2)²/(ℓ²/12 + R²/4) · V(L₀)/V(L)) for a contact at a
+    rod end; substrate, the normal stiffness of a flat cell of length L_max at its adhesive
+    equilibrium (elastic (8) plus the curvature of adhesion (10)) times V(L₀)/V(L_max).
+    """
+    c, n = p.cell, p.numerics
+    r, l0, lm = c.radius, c.newborn_length, c.division_length
+    v0, vm = cell_volume(r, l0), cell_volume(r, lm)
+    rot = max(1.0, max((ll / 2) ** 2 / ((ll + 2 * r) ** 2 / 12 + r * r / 4) * v0 / cell_volume(r, ll) for ll in (l0, lm)))
+    k = 0.0
+    if "cell_contact" in effects:
+        k = max(k, 2.0 * rot * hertz_stiffness(p, n.design_overlap))
+    if "substrate" in effects:
+        de = max(flat_equilibrium_overlap(p), p.substrate.adhesion_regularization, 1e-6)
+        ksub = 2.0 * c.shell_modulus * r * lm
+        ksub += 0.25 * p.substrate.adhesion * math.sqrt(r) * lm * de**-1.5
+        k = max(k, ksub * v0 / vm)
+    k = max(k, 1e-12)
+    m_min = n.density * v0
+    m_max = n.density * vm
+    eta = p.dynamics.ambient_viscosity
+    dt_explicit = (eta + math.sqrt(eta * eta + 4.0 * k * m_min)) / k
+    if n.integrator == "explicit":
+        dt_crit = dt_explicit
+        dt = n.time_step if n.time_step > 0 else n.safety * dt_crit
+        # slowest decay of one contact: ring-down 2m/c when under-damped, c/k when over-damped
+        tau = 2.0 * m_max / eta if eta * eta < 4.0 * k * m_max else eta / k
+    else:
+        dt_crit = math.inf
+        dt = n.time_step if n.time_step > 0 else c.doubling_time / n.steps_per_doubling
+        # one contact mode decays per step by (m/Δt + c)/(m/Δt + c + Δt k): time ≈ (c + m/Δt)/k + Δt
+        mk = 4.0 * k * m_max
+        tau = 2.0 * m_max / (eta + dt * k) if (eta + dt * k) ** 2 < mk else (eta + m_max / dt) / k + dt
+    return StabilityEstimate(k, m_min, eta, dt_crit, dt_explicit, dt, tau, c.doubling_time)
+
+
+@dataclass(frozen=True)
+class Box:
+    """Simulation domain [µm]: cells may leave it (results stay correct), it sizes the grid."""
+
+    lo: tuple[float, float, float] = (-100.0, -100.0, 0.0)
+    hi: tuple[float, float, float] = (100.0, 100.0, 40.0)
+
+    def __post_init__(self):
+        for a in range(3):
+            if not self.hi[a] > self.lo[a]:
+                raise ParameterError(f"box: hi[{a}] = {self.hi[a]!r} must exceed lo[{a}] = {self.lo[a]!r} um")
+
+
+class Model:
+    """What does not change during a run. Build with ``Model(params, effects, box, device)``."""
+
+    def __init__(self, params: Parameters, effects=KNOWN_EFFECTS, box: Box = Box(), device=None):
+        effects = tuple(effects)
+        for e in effects:
+            if e not in KNOWN_EFFECTS:
+                raise ParameterError(f"effects: {e!r} is not an effect: expected any of {', '.join(KNOWN_EFFECTS)}")
+        self.params = params
+        self.effects = frozenset(effects)
+        self.box = box
+        self.device = wp.get_device(device)
+        self.precision = params.numerics.precision
+        self.real = _real(self.precision)
+        self.vec = vec_type(self.real)
+        self.mat = mat_type(self.real)
+        self.np_real = np.float64 if self.real == wp.float64 else np.float32
+        self.stability = stability_estimate(params, self.effects)
+        self.dt = self.stability.dt
+        c = params.cell
+        #: centre-distance radius that holds every possible contact [µm]
+        self.search_radius = c.division_length + 2.0 * c.radius
+        #: Δt factor of the own-stiffness blocks (0 for the explicit scheme)
+        self.implicit_stiffness = params.numerics.integrator == "implicit"
+        #: trust-region radius of the implicit scheme [µm] (0 = off; never for explicit)
+        self.displacement_cap = params.numerics.displacement_cap if self.implicit_stiffness else 0.0
+        self.kernels = dynamics_kernels(self.real)
+        self._grid_layout()
+
+    def has(self, effect: str) -> bool:
+        return effect in self.effects
+
+    def _grid_layout(self):
+        """Hash-grid dims covering the box, plus one spare z-cell where dead slots park."""
+        w = self.search_radius
+        dims, i_hi = [], []
+        for a in range(3):
+            lo, hi = math.floor(self.box.lo[a] / w), math.floor(self.box.hi[a] / w)
+            dims.append(hi - lo + 1)
+            i_hi.append(hi)
+        dims[2] += 1
+        self.grid_dims = tuple(int(d) for d in dims)
+        #: parking position of unused slots: a hash cell no point of the box maps to
+        self.sentinel = (0.0, 0.0, (i_hi[2] + 1.5) * w)
+
+    def describe(self) -> str:
+        return f"device {self.device}, {self.precision}, effects {sorted(self.effects)}; " + self.stability.summary()
+
+
+_KINEMATIC = ("x", "n", "length", "u", "omega")
+_PER_CELL_SHARED = ("gamma", "cell_id", "parent_id")
+_SHARED = ("gamma", "cell_id", "parent_id", "count", "next_id", "clock", "step", "error", "overflow", "capped")
+
+
+class State:
+    """Time-varying per-cell arrays, sized by ``capacity``; ``count[0]`` live cells.
+
+    Kinematic arrays (double-buffered by the simulation): ``x`` centres [µm] (capacity,)
+    vec3; ``n`` unit directors (capacity,) vec3; ``length`` cylinder length L [µm]
+    (capacity,); ``u`` velocity [µm/s]; ``omega`` angular velocity [1/s]. Population arrays
+    (shared between the two buffers, changed only by division): ``gamma`` growth rate
+    [1/s], ``cell_id`` and ``parent_id`` (persistent ids, −1 = none), ``count`` (1,) int32,
+    ``next_id`` (1,) int32, ``clock`` (1,) float64 time [s], ``step`` (1,) int64,
+    ``error`` (3,) int32 guard record, ``overflow`` (1,) int32, ``capped`` (1,) int32
+    count of cell-steps limited by the trust region.
+    """
+
+    def __init__(self, model: Model, capacity: int, shared: "State | None" = None):
+        self.model = model
+        self.capacity = int(capacity)
+        dev, vec, real = model.device, model.vec, model.real
+        sent = np.tile(np.array(model.sentinel, dtype=model.np_real), (self.capacity, 1))
+        self.x = wp.array(sent, dtype=vec, device=dev)
+        nn = np.zeros((self.capacity, 3), dtype=model.np_real)
+        nn[:, 0] = 1.0
+        self.n = wp.array(nn, dtype=vec, device=dev)
+        self.length = wp.zeros(self.capacity, dtype=real, device=dev)
+        self.u = wp.zeros(self.capacity, dtype=vec, device=dev)
+        self.omega = wp.zeros(self.capacity, dtype=vec, device=dev)
+        if shared is None:
+            self.gamma = wp.zeros(self.capacity, dtype=real, device=dev)
+            self.cell_id = wp.full(self.capacity, -1, dtype=wp.int32, device=dev)
+            self.parent_id = wp.full(self.capacity, -1, dtype=wp.int32, device=dev)
+            self.count = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.next_id = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.clock = wp.zeros(1, dtype=wp.float64, device=dev)
+            self.step = wp.zeros(1, dtype=wp.int64, device=dev)
+            self.error = wp.zeros(3, dtype=wp.int32, device=dev)
+            self.overflow = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.capped = wp.zeros(1, dtype=wp.int32, device=dev)
+        else:
+            for k in _SHARED:
+                setattr(self, k, getattr(shared, k))
+
+    # -- host access (not used on ordinary steps)
+    def live_count(self) -> int:
+        return int(self.count.numpy()[0])
+
+    def to_numpy(self) -> dict:
+        """Live cells as numpy arrays (copies): position, director, length, velocity, ..."""
+        n = self.live_count()
+        return {
+            "position": self.x.numpy()[:n].astype(np.float64),
+            "director": self.n.numpy()[:n].astype(np.float64),
+            "length": self.length.numpy()[:n].astype(np.float64),
+            "velocity": self.u.numpy()[:n].astype(np.float64),
+            "angular_velocity": self.omega.numpy()[:n].astype(np.float64),
+            "growth_rate": self.gamma.numpy()[:n].astype(np.float64),
+            "id": self.cell_id.numpy()[:n].copy(),
+            "parent_id": self.parent_id.numpy()[:n].copy(),
+        }
+
+    @property
+    def time(self) -> float:
+        return float(self.clock.numpy()[0])
+
+    @property
+    def steps(self) -> int:
+        return int(self.step.numpy()[0])
+
+    def grown(self, capacity: int, shared: "State | None" = None) -> "State":
+        """A copy with a larger capacity (every live cell kept)."""
+        new = State(self.model, capacity, shared=shared)
+        names = _KINEMATIC + (_SHARED if shared is None else ())
+        for k in names:
+            old = getattr(self, k)
+            dst = getattr(new, k)
+            if k in _KINEMATIC or k in _PER_CELL_SHARED:
+                wp.copy(dst, old, count=self.capacity)
+            else:
+                wp.copy(dst, old)
+        return new
+
+    def set_cells(self, position, director, length, velocity=None, angular_velocity=None, ids=None):
+        """Place cells on the host (set-up only). Directors are normalised."""
+        m = self.model
+        position = np.atleast_2d(np.asarray(position, dtype=np.float64))
+        k = position.shape[0]
+        if k > self.capacity:
+            raise ParameterError(f"seed cells: {k} cells do not fit the capacity {self.capacity}")
+        director = np.atleast_2d(np.asarray(director, dtype=np.float64))
+        director = director / np.linalg.norm(director, axis=1, keepdims=True)
+        length = np.broadcast_to(np.asarray(length, dtype=np.float64), (k,))
+        vel = np.zeros((k, 3)) if velocity is None else np.asarray(velocity, dtype=np.float64)
+        om = np.zeros((k, 3)) if angular_velocity is None else np.asarray(angular_velocity, dtype=np.float64)
+        ids = np.arange(k, dtype=np.int32) if ids is None else np.asarray(ids, dtype=np.int32)
+        for name, arr in (("x", position), ("n", director), ("u", vel), ("omega", om)):
+            host = getattr(self, name).numpy()
+            host[:k] = arr
+            getattr(self, name).assign(host)
+        host = self.length.numpy()
+        host[:k] = length
+        self.length.assign(host)
+        host = self.cell_id.numpy()
+        host[:k] = ids
+        self.cell_id.assign(host)
+        self.count.assign(np.array([k], dtype=np.int32))
+        self.next_id.assign(np.array([int(ids.max()) + 1 if k else 0], dtype=np.int32))
+        c, d = m.params.cell, m.params.dynamics
+        wp.launch(m.kernels.init_growth_rates, dim=self.capacity,
+                  inputs=[d.seed, c.growth_rate, c.growth_rate_cv, self.count, self.cell_id, self.gamma],
+                  device=m.device)
+

@@ -1,0 +1,190 @@
+"""Validated parameter objects (MODEL.md §13). Internal units: µm, s, pN (see ``units``).
+
+Each field carries its unit and allowed range; a bad value raises ``ParameterError`` naming
+the parameter, the value and what is allowed. Values are physical inputs except in
+``NumericsParams``, whose fields are numerical knobs (docs/numerics.md gives their cost).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from . import units
+
+
+class ParameterError(ValueError):
+    """A parameter value is not allowed; the message names field, value and range."""
+
+
+def _p(default, unit: str, lo=None, hi=None, *, lo_open=False, choices=None, doc=""):
+    return field(
+        default=default,
+        metadata={"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc},
+    )
+
+
+def _range_text(md) -> str:
+    if md["choices"] is not None:
+        return "one of " + ", ".join(repr(c) for c in md["choices"])
+    lo, hi = md["lo"], md["hi"]
+    lb = "(" if md["lo_open"] else "["
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    return f"{lb}{lo_s}, {hi_s}]" + (f" {md['unit']}" if md["unit"] else "")
+
+
+class _Validated:
+    _section = ""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            md = f.metadata
+            v = getattr(self, f.name)
+            name = f"{self._section}.{f.name}"
+            if md.get("choices") is not None:
+                if v not in md["choices"]:
+                    raise ParameterError(f"{name} = {v!r} is not allowed: expected {_range_text(md)}")
+                continue
+            kind = type(f.default)
+            if kind is bool:
+                if not isinstance(v, bool):
+                    raise ParameterError(f"{name} = {v!r} is not allowed: expected true or false")
+                continue
+            if kind is int:
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise ParameterError(f"{name} = {v!r} is not allowed: expected an integer in {_range_text(md)}")
+            elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ParameterError(f"{name} = {v!r} is not allowed: expected a number in {_range_text(md)}")
+            else:
+                object.__setattr__(self, f.name, float(v))
+                v = float(v)
+                if not math.isfinite(v):
+                    raise ParameterError(f"{name} = {v!r} is not allowed: expected a finite number in {_range_text(md)}")
+            lo, hi = md["lo"], md["hi"]
+            bad = (lo is not None and (v < lo or (md["lo_open"] and v == lo))) or (hi is not None and v > hi)
+            if bad:
+                raise ParameterError(f"{name} = {v!r} is out of range: allowed {_range_text(md)}")
+        self._check()
+
+    def _check(self):
+        pass
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def describe(cls) -> list[tuple[str, object, str, str, str]]:
+        """(name, default, unit, allowed range, doc) for every field."""
+        return [
+            (f"{cls._section}.{f.name}", f.default, f.metadata["unit"], _range_text(f.metadata), f.metadata["doc"])
+            for f in dataclasses.fields(cls)
+        ]
+
+
+@dataclass(frozen=True)
+class CellParams(_Validated):
+    """Cell geometry, mechanics and growth (MODEL.md §2–3)."""
+
+    _section = "cell"
+    radius: float = _p(0.8, units.LENGTH, 0.0, 10.0, lo_open=True, doc="R, cell + matrix radius")
+    core_radius: float = _p(0.5, units.LENGTH, 0.0, 10.0, lo_open=True, doc="R_c, hard-core radius (< R)")
+    division_length: float = _p(3.6, units.LENGTH, 0.0, 100.0, lo_open=True, doc="L_max, cylinder length at division (> 2R)")
+    shell_modulus: float = _p(300.0, units.MODULUS, 0.0, 1e7, lo_open=True, doc="E_0, soft-shell contact stiffness")
+    core_modulus: float = _p(30e3, units.MODULUS, 0.0, 1e9, lo_open=True, doc="E_c, hard-core contact stiffness")
+    doubling_time: float = _p(3600.0, units.TIME, 1.0, 1e7, doc="t_double, sets γ₀ (MODEL.md §13 Decision)")
+    growth_rate_cv: float = _p(0.2, "", 0.0, 1.0, doc="coefficient of variation of γ (0.2 in the model; 0 = identical cells)")
+
+    def _check(self):
+        if self.core_radius >= self.radius:
+            raise ParameterError(
+                f"cell.core_radius = {self.core_radius!r} is not allowed: must be below cell.radius = {self.radius!r} um"
+            )
+        if self.division_length <= 2.0 * self.radius:
+            raise ParameterError(
+                f"cell.division_length = {self.division_length!r} is not allowed: must exceed 2*cell.radius = "
+                f"{2 * self.radius!r} um so that daughters have L0 = L_max/2 - R > 0"
+            )
+
+    @property
+    def newborn_length(self) -> float:
+        """L₀ = L_max/2 − R [µm]."""
+        return 0.5 * self.division_length - self.radius
+
+    @property
+    def growth_rate(self) -> float:
+        """γ₀ [1/s] from t_double = (1/γ) ln((10R + 6L₀)/(4R + 3L₀)) (MODEL.md §2)."""
+        r, l0 = self.radius, self.newborn_length
+        return math.log((10 * r + 6 * l0) / (4 * r + 3 * l0)) / self.doubling_time
+
+
+@dataclass(frozen=True)
+class SubstrateParams(_Validated):
+    """Rigid substrate z = 0 (MODEL.md §6–7)."""
+
+    _section = "substrate"
+    adhesion: float = _p(20.0, "pN/um", 0.0, 1e7, doc="Σ₀, cell–substrate adhesion energy (20 pN/µm = 2e-5 J/m²; see docs)")
+    friction: float = _p(2e5, "Pa*s", 0.0, 1e12, doc="η₁, substrate friction viscosity")
+    quadrature_points: int = _p(8, "", 1, 64, doc="Gauss–Legendre points on the contact interval")
+    adhesion_regularization: float = _p(0.01, units.LENGTH, 0.0, 1.0, doc="δ_reg: √δ replaced by a quadratic below it (0 = off)")
+
+
+@dataclass(frozen=True)
+class DynamicsParams(_Validated):
+    """Drag and noise (MODEL.md §7–8)."""
+
+    _section = "dynamics"
+    ambient_viscosity: float = _p(2.0, "pN*s/um", 0.0, 1e9, lo_open=True, doc="η₀ (2e-6 Pa·s·m normalized, MODEL.md §13)")
+    noise: float = _p(1e-7, "", 0.0, 1.0, doc="noise force / (E₀R²) and moment / (E₀R³) per step (0 = off)")
+    seed: int = _p(1, "", 0, 2**31 - 1, doc="seed of growth-rate draws and noise")
+
+
+@dataclass(frozen=True)
+class NumericsParams(_Validated):
+    """Numerical knobs (docs/numerics.md): none of them is physics."""
+
+    _section = "numerics"
+    precision: str = _p("float32", "", choices=("float32", "float64"), doc="floating-point type of all kernels")
+    integrator: str = _p("implicit", "", choices=("implicit", "explicit"),
+                         doc="implicit: drag and each cell's own contact stiffness implicit; explicit: drag only")
+    time_step: float = _p(0.0, units.TIME, 0.0, 1e4, doc="Δt; 0 = automatic (see docs/numerics.md)")
+    steps_per_doubling: float = _p(1e4, "", 10.0, 1e9, doc="implicit: automatic Δt = t_double / this")
+    safety: float = _p(0.5, "", 0.0, 1.0, lo_open=True, doc="explicit: automatic Δt = safety × Δt_crit")
+    density: float = _p(0.0, "pN*s^2/um^4", 0.0, 1e9, doc="numerical mass density ρ (mass scaling); 0 = overdamped")
+    design_overlap: float = _p(0.3, units.LENGTH, 0.0, 10.0, lo_open=True, doc="cell–cell overlap δ at which the stiffness for Δt_crit is taken")
+    parallel_tolerance: float = _p(1e-3, "", 0.0, 0.5, lo_open=True, doc="|n_i×n_j| below which the contact point blends to the overlap midpoint")
+    displacement_cap: float = _p(0.05, units.LENGTH, 0.0, 100.0,
+                                 doc="implicit: trust region, no centre-line point moves further per step (0 = off)")
+    max_displacement: float = _p(0.2, units.LENGTH, 0.0, 100.0, lo_open=True, doc="guard: a step moving a cell further stops the run")
+    check_interval: int = _p(50, "", 1, 100000, doc="steps between host checks (count, capacity, guards)")
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """All parameters of a run."""
+
+    cell: CellParams = field(default_factory=CellParams)
+    substrate: SubstrateParams = field(default_factory=SubstrateParams)
+    dynamics: DynamicsParams = field(default_factory=DynamicsParams)
+    numerics: NumericsParams = field(default_factory=NumericsParams)
+
+    def replace(self, **sections):
+        return dataclasses.replace(self, **sections)
+
+    def to_dict(self) -> dict:
+        return {k: {f.name: getattr(getattr(self, k), f.name) for f in dataclasses.fields(getattr(self, k))}
+                for k in ("cell", "substrate", "dynamics", "numerics")}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Parameters":
+        sections = {"cell": CellParams, "substrate": SubstrateParams, "dynamics": DynamicsParams, "numerics": NumericsParams}
+        kw = {}
+        for key, val in d.items():
+            if key not in sections:
+                raise ParameterError(f"{key} is not a parameter section: expected one of {', '.join(sections)}")
+            known = {f.name for f in dataclasses.fields(sections[key])}
+            for k in val:
+                if k not in known:
+                    raise ParameterError(f"{key}.{k} is not a parameter: expected one of {', '.join(sorted(known))}")
+            kw[key] = sections[key](**val)
+        return cls(**kw)

@@ -1,0 +1,151 @@
+"""Scenes: a TOML file that declares the box, seed cells, run length, output cadence,
+parameters and the list of effects (only declared effects are built). Built-in scenes
+live in ``scenarios/``; ``load_scene(name_or_path, overrides)`` validates everything and
+reports the first bad field with its value and what is allowed.
+"""
+from __future__ import annotations
+
+import copy
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+import numpy as np
+
+from .model import KNOWN_EFFECTS, Box, Model
+from .params import ParameterError, Parameters
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+_TOP = {"name", "description", "effects", "box", "seed", "run", "cell", "substrate", "dynamics", "numerics"}
+_RUN = {"duration": (float, "s", 0.0), "frame_interval": (float, "s", 0.0), "stop_count": (int, "cells", 1),
+        "capacity": (int, "cells", 2)}
+_SEED = {"position": list, "director": list, "length": float, "on_substrate": bool}
+_REQUIRES = {"substrate": (), "growth": (), "noise": (), "cell_contact": ()}
+
+
+@dataclass
+class Scene:
+    name: str
+    description: str
+    params: Parameters
+    effects: tuple
+    box: Box
+    seeds: dict
+    run: dict
+    text: str
+
+    def build(self, device=None):
+        """Model and a Simulation with the seed cells placed."""
+        from .simulation import Simulation
+
+        model = Model(self.params, self.effects, self.box, device=device)
+        sim = Simulation(model, capacity=self.run.get("capacity", 64))
+        sim.add_cells(self.seeds["position"], self.seeds["director"], self.seeds["length"])
+        return model, sim
+
+
+def builtin_scenes() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(data: dict, overrides) -> dict:
+    """``["gel.modulus=1e3", ...]`` applied to the scene dict (values parsed as TOML)."""
+    data = copy.deepcopy(data)
+    for item in overrides or ():
+        if "=" not in item:
+            raise ParameterError(f"--set {item!r} is not allowed: expected KEY=VALUE, e.g. cell.shell_modulus=500")
+        key, val = item.split("=", 1)
+        parts = key.strip().split(".")
+        d = data
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+            if not isinstance(d, dict):
+                raise ParameterError(f"--set {key}: {p} is not a section")
+        d[parts[-1]] = _parse_value(val.strip())
+    return data
+
+
+def load_scene(name_or_path: str, overrides=None) -> Scene:
+    scenes = builtin_scenes()
+    path = scenes.get(name_or_path)
+    if path is None:
+        path = Path(name_or_path)
+        if not path.exists():
+            raise ParameterError(f"scene {name_or_path!r} is neither a built-in scene ({', '.join(scenes)}) nor a file")
+    text = path.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"scene file {path}: {e}") from None
+    data = apply_overrides(data, overrides)
+    return scene_from_dict(data, text)
+
+
+def scene_from_dict(data: dict, text: str = "") -> Scene:
+    for k in data:
+        if k not in _TOP:
+            raise ParameterError(f"{k} is not a scene field: expected one of {', '.join(sorted(_TOP))}")
+    effects = data.get("effects", list(KNOWN_EFFECTS))
+    if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
+        raise ParameterError(f"effects = {effects!r} is not allowed: expected a list of names from {', '.join(KNOWN_EFFECTS)}")
+    for e in effects:
+        if e not in KNOWN_EFFECTS:
+            raise ParameterError(f"effects: {e!r} is not an effect: expected any of {', '.join(KNOWN_EFFECTS)}")
+        for need in _REQUIRES[e]:
+            if need not in effects:
+                raise ParameterError(f"effects: {e!r} needs {need!r}, which the scene does not declare")
+    params = Parameters.from_dict({k: data[k] for k in ("cell", "substrate", "dynamics", "numerics") if k in data})
+    b = data.get("box", {})
+    for k in b:
+        if k not in ("lo", "hi"):
+            raise ParameterError(f"box.{k} is not a box field: expected lo, hi")
+    try:
+        box = Box(tuple(float(v) for v in b.get("lo", Box.lo)), tuple(float(v) for v in b.get("hi", Box.hi)))
+    except (TypeError, ValueError):
+        raise ParameterError(f"box = {b!r} is not allowed: expected lo = [x, y, z], hi = [x, y, z] in um") from None
+    run = {}
+    for k, v in data.get("run", {}).items():
+        if k not in _RUN:
+            raise ParameterError(f"run.{k} is not a run field: expected one of {', '.join(_RUN)}")
+        typ, unit, lo = _RUN[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (typ is int and not isinstance(v, int)):
+            raise ParameterError(f"run.{k} = {v!r} is not allowed: expected a {typ.__name__} >= {lo} {unit}")
+        if v < lo:
+            raise ParameterError(f"run.{k} = {v!r} is out of range: allowed >= {lo} {unit}")
+        run[k] = typ(v)
+    seeds = _seed_cells(data.get("seed", {}), params, "substrate" in effects)
+    return Scene(data.get("name", "scene"), data.get("description", ""), params, tuple(effects), box, seeds, run, text)
+
+
+def _seed_cells(seed: dict, params: Parameters, substrate: bool) -> dict:
+    from .model import flat_equilibrium_overlap
+
+    for k in seed:
+        if k not in _SEED:
+            raise ParameterError(f"seed.{k} is not a seed field: expected one of {', '.join(_SEED)}")
+    c = params.cell
+    pos = np.asarray(seed.get("position", [0.0, 0.0, 0.0]), dtype=np.float64).reshape(-1, 3)
+    dirs = np.asarray(seed.get("director", [1.0, 0.0, 0.0]), dtype=np.float64).reshape(-1, 3)
+    if dirs.shape[0] == 1:
+        dirs = np.repeat(dirs, pos.shape[0], axis=0)
+    if np.any(np.linalg.norm(dirs, axis=1) == 0):
+        raise ParameterError("seed.director = [0, 0, 0] is not allowed: expected a non-zero vector")
+    length = float(seed.get("length", c.newborn_length))
+    if not 0.0 <= length <= c.division_length:
+        raise ParameterError(f"seed.length = {length!r} is out of range: allowed [0, {c.division_length}] um (cell.division_length)")
+    if substrate and seed.get("on_substrate", True):
+        pos[:, 2] = c.radius - flat_equilibrium_overlap(params)
+    return {"position": pos, "director": dirs, "length": length}

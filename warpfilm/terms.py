@@ -1,0 +1,165 @@
+"""Force terms and updaters: each declared effect is one small object with a launcher.
+
+A term's ``ops(model, state, acc, dt)`` returns the operations (argument-free callables: recorded
+Warp launches, grid builds) that add its forces [pN] and moments [pN·µm] on the cells of
+``state`` into the accumulators ``acc`` (and its implicit blocks: friction drag, Δt × own stiffness). An updater's
+``ops(model, state, acc, dt)`` changes the state after integration (growth, division).
+The solver records these once per buffer parity and replays them every step, so an ordinary
+step does no argument packing and no host synchronisation. Terms that are not declared are
+never built: nothing is allocated, compiled or launched.
+"""
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+
+def launch(model, kernel, dim, inputs, outputs=()):
+    """A recorded launch: returns the argument-free callable that replays it."""
+    cmd = wp.launch(kernel, dim=dim, inputs=list(inputs), outputs=list(outputs), device=model.device, record_cmd=True)
+    return cmd.launch
+
+from kernels.contact import contact_kernels
+from kernels.substrate import substrate_kernels
+
+
+class Accumulators:
+    """Per-step scratch sized by capacity: ``f`` (capacity,) vec3 [pN], ``m`` (capacity,)
+    vec3 [pN·µm], the implicit blocks ``jac_uu``/``jac_uw``/``jac_ww`` (capacity,) mat33
+    (friction drag plus Δt × own contact stiffness, the 6×6 matrix of each cell),
+    ``energy`` (capacity,) [pN·µm] or shape (0,) when energies are not requested,
+    ``max_overlap`` (1,) [µm]; ``div_flag``/``div_offset`` for division."""
+
+    def __init__(self, model, capacity: int, energy: bool = False):
+        dev, vec, mat, real = model.device, model.vec, model.mat, model.real
+        self.f = wp.zeros(capacity, dtype=vec, device=dev)
+        self.m = wp.zeros(capacity, dtype=vec, device=dev)
+        self.jac_uu = wp.zeros(capacity, dtype=mat, device=dev)
+        self.jac_uw = wp.zeros(capacity, dtype=mat, device=dev)
+        self.jac_ww = wp.zeros(capacity, dtype=mat, device=dev)
+        self.energy = wp.zeros(capacity if energy else 0, dtype=real, device=dev)
+        self.max_overlap = wp.zeros(1, dtype=real, device=dev)
+        self.div_flag = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        self.div_offset = wp.zeros(capacity, dtype=wp.int32, device=dev)
+
+    def clear(self):
+        for a in (self.f, self.m, self.jac_uu, self.jac_uw, self.jac_ww):
+            a.zero_()
+        if self.energy.shape[0]:
+            self.energy.zero_()
+
+
+class CellContact:
+    """Cell–cell Hertz contact, MODEL.md eqs. (1)–(2), over a ``wp.HashGrid`` of centres.
+
+    The grid is rebuilt from the current centres at every evaluation (cost: one radix sort
+    of the centres, small beside the pair loop; docs/numerics.md), and queried with the
+    radius L_max + 2R that bounds the centre distance of any touching pair, so no contact
+    can be missed.
+    """
+
+    name = "cell_contact"
+
+    def __init__(self, model, capacity: int):
+        self.k = contact_kernels(model.real)
+        self.grid = wp.HashGrid(*model.grid_dims, device=model.device, dtype=model.real)
+        self.grid.reserve(capacity)
+
+    def resize(self, model, capacity: int):
+        self.grid.reserve(capacity)
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        c, n = model.params.cell, model.params.numerics
+        grid, x, r = self.grid, state.x, model.search_radius
+        return [
+            lambda: grid.build(x, r),
+            launch(model, self.k.cell_contact, state.capacity,
+                   [grid.id, r, c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
+                    n.parallel_tolerance, dt if model.implicit_stiffness else 0.0,
+                    state.count, state.x, state.n, state.length, state.cell_id],
+                   [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap]),
+        ]
+
+
+def gauss_legendre_unit(npts: int):
+    """Gauss–Legendre nodes and weights on [0, 1]."""
+    x, w = np.polynomial.legendre.leggauss(npts)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+class Substrate:
+    """Rigid plane z = 0: elastic (7–9), adhesion (10–12), friction (15–16) by quadrature."""
+
+    name = "substrate"
+
+    def __init__(self, model, capacity: int):
+        s = model.params.substrate
+        self.k = substrate_kernels(model.real)
+        u, w = gauss_legendre_unit(s.quadrature_points)
+        self.nodes = wp.array(u.astype(model.np_real), dtype=model.real, device=model.device)
+        self.weights = wp.array(w.astype(model.np_real), dtype=model.real, device=model.device)
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        c, s = model.params.cell, model.params.substrate
+        return [launch(model, self.k.substrate_forces, state.capacity,
+                       [c.radius, c.shell_modulus, s.adhesion, s.friction, s.adhesion_regularization,
+                        dt if model.implicit_stiffness else 0.0,
+                        self.nodes, self.weights, state.count, state.x, state.n, state.length],
+                       [acc.f, acc.m, acc.energy, acc.jac_uu, acc.jac_uw, acc.jac_ww])]
+
+
+class Noise:
+    """Symmetry-breaking random force 10⁻⁷E₀R² and moment 10⁻⁷E₀R³ per step (MODEL.md §8)."""
+
+    name = "noise"
+
+    def __init__(self, model, capacity: int):
+        pass
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        c, d = model.params.cell, model.params.dynamics
+        amp_f = d.noise * c.shell_modulus * c.radius**2
+        amp_m = d.noise * c.shell_modulus * c.radius**3
+        if amp_f == 0.0:
+            return []
+        return [launch(model, model.kernels.noise_forces, state.capacity,
+                       [d.seed, amp_f, amp_m, state.count, state.step, state.n, state.cell_id], [acc.f, acc.m])]
+
+
+class Growth:
+    """Growth ΔL = γ(4/3 R + L)Δt and division by prefix-scan compaction (MODEL.md §2)."""
+
+    name = "growth"
+
+    def __init__(self, model, capacity: int):
+        pass
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt):
+        c, d = model.params.cell, model.params.dynamics
+        k = model.kernels
+        flag, offset = acc.div_flag, acc.div_offset
+        return [
+            launch(model, k.grow, state.capacity, [c.radius, c.division_length, dt, state.count, state.gamma],
+                   [state.length, flag]),
+            lambda: wp.utils.array_scan(flag, offset, inclusive=False),
+            launch(model, k.divide, state.capacity,
+                   [c.radius, c.division_length, d.seed, c.growth_rate, c.growth_rate_cv,
+                    state.count, state.next_id, flag, offset],
+                   [state.x, state.n, state.length, state.u, state.omega, state.gamma, state.cell_id, state.parent_id]),
+            launch(model, k.finish_division, 1,
+                   [state.capacity, flag, offset, state.count, state.next_id, state.overflow]),
+        ]
+
+
+#: effect name → class; order is the order of evaluation
+FORCE_TERMS = {"cell_contact": CellContact, "substrate": Substrate, "noise": Noise}
+UPDATERS = {"growth": Growth}

@@ -17,14 +17,19 @@ ERR_NONFINITE_STATE = 2
 ERR_DISPLACEMENT = 3
 
 
+_GOLDEN = wp.constant(wp.uint32(0x9E3779B9))
+_MUR1 = wp.constant(wp.uint32(0x85EBCA6B))
+_MUR2 = wp.constant(wp.uint32(0xC2B2AE35))
+
+
 @wp.func
 def mix32(a: wp.uint32, b: wp.uint32) -> wp.uint32:
     """A 32-bit hash combining two words (murmur3 finaliser style)."""
-    h = a ^ (b + wp.uint32(0x9E3779B9) + (a << wp.uint32(6)) + (a >> wp.uint32(2)))
+    h = a ^ (b + _GOLDEN + (a << wp.uint32(6)) + (a >> wp.uint32(2)))
     h = h ^ (h >> wp.uint32(16))
-    h = h * wp.uint32(0x85EBCA6B)
+    h = h * _MUR1
     h = h ^ (h >> wp.uint32(13))
-    h = h * wp.uint32(0xC2B2AE35)
+    h = h * _MUR2
     h = h ^ (h >> wp.uint32(16))
     return h
 

@@ -9,6 +9,7 @@ __version__ = "0.1.0"
 import warp as _wp
 
 _wp.config.quiet = True
+_wp.config.log_level = max(_wp.config.log_level, _wp.LOG_WARNING)  # no per-module load lines
 
 from . import units  # noqa: E402
 from .evaluate import evaluate_cell_contact, evaluate_substrate  # noqa: E402

@@ -113,9 +113,12 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
         if k not in ("lo", "hi"):
             raise ParameterError(f"box.{k} is not a box field: expected lo, hi")
     try:
-        box = Box(tuple(float(v) for v in b.get("lo", Box.lo)), tuple(float(v) for v in b.get("hi", Box.hi)))
+        lo, hi = (tuple(float(v) for v in b.get(k, getattr(Box, k))) for k in ("lo", "hi"))
+        if len(lo) != 3 or len(hi) != 3:
+            raise ValueError
     except (TypeError, ValueError):
         raise ParameterError(f"box = {b!r} is not allowed: expected lo = [x, y, z], hi = [x, y, z] in um") from None
+    box = Box(lo, hi)
     run = {}
     for k, v in data.get("run", {}).items():
         if k not in _RUN:

@@ -1,0 +1,150 @@
+"""Cell–cell Hertz contact, MODEL.md eqs. (1)–(2)."""
+import numpy as np
+import pytest
+
+import warpfilm as wf
+from conftest import fd_force_moment, rot
+
+P = wf.Parameters()
+R, RC, E0, EC = 0.8, 0.5, 300.0, 30e3
+DC = R - RC
+
+
+def pair_energy(x, n, lengths, params=P):
+    return wf.evaluate_cell_contact(x, n, lengths, params).energy.sum()
+
+
+def hertz_force(delta):
+    if delta <= 0:
+        return 0.0
+    if delta < DC:
+        return 2.5 * E0 * np.sqrt(R) * delta**1.5
+    return 2.5 * (E0 * np.sqrt(R) * DC**1.5 + EC * np.sqrt(R) * (delta - DC) ** 1.5)
+
+
+@pytest.mark.parametrize("delta", [0.05, 0.2, 0.299, 0.301, 0.35, 0.45])
+def test_parallel_cells_analytic(delta):
+    """Two parallel cells at centre-line distance 2R − δ: |F| from eq. (1), no moment."""
+    x = np.array([[0, 0, 0], [0.0, 2 * R - delta, 0]])
+    n = np.array([[1.0, 0, 0], [1.0, 0, 0]])
+    ev = wf.evaluate_cell_contact(x, n, [2.0, 2.0])
+    np.testing.assert_allclose(ev.force[1], [0, hertz_force(delta), 0], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(ev.force[0], -ev.force[1], atol=1e-12)
+    np.testing.assert_allclose(ev.moment, 0, atol=1e-9)
+
+
+def configs(rng, k):
+    """Random touching pairs spanning both Hertz branches and the switch."""
+    out = []
+    while len(out) < k:
+        n1, n2 = rng.normal(size=3), rng.normal(size=3)
+        n1 /= np.linalg.norm(n1)
+        n2 /= np.linalg.norm(n2)
+        l1, l2 = rng.uniform(0.5, 3.6, size=2)
+        x1 = rng.normal(size=3)
+        x2 = x1 + rng.normal(size=3) * 1.2
+        ev = wf.evaluate_cell_contact([x1, x2], [n1, n2], [l1, l2])
+        if ev.energy.sum() > 0:
+            # keep pairs clearly non-parallel (the arm blend band is tested separately)
+            if np.linalg.norm(np.cross(n1, n2)) > 0.05:
+                out.append((np.array([x1, x2]), np.array([n1, n2]), np.array([l1, l2])))
+    return out
+
+
+def test_force_and_moment_are_energy_gradient(rng):
+    for x, n, ln in configs(rng, 25):
+        ev = wf.evaluate_cell_contact(x, n, ln)
+        for i in range(2):
+            def e_of(xi, ni, i=i):
+                xx, nn = x.copy(), n.copy()
+                xx[i], nn[i] = xi, ni
+                return pair_energy(xx, nn, ln)
+
+            f, m = fd_force_moment(e_of, x[i], n[i], h=1e-7, ha=1e-7)
+            scale = max(1.0, np.abs(ev.force).max())
+            np.testing.assert_allclose(ev.force[i], f, atol=2e-5 * scale)
+            np.testing.assert_allclose(ev.moment[i], m, atol=2e-5 * scale * 3)
+
+
+def test_switch_point_continuity():
+    """Force and energy continuous across δ = δ_c (the hard-core switch)."""
+    eps = 1e-9
+    x = lambda d: np.array([[0, 0, 0], [0, 2 * R - d, 0]])  # noqa: E731
+    n = np.array([[1.0, 0, 0], [1.0, 0, 0]])
+    lo = wf.evaluate_cell_contact(x(DC - eps), n, [1, 1])
+    hi = wf.evaluate_cell_contact(x(DC + eps), n, [1, 1])
+    np.testing.assert_allclose(lo.force, hi.force, atol=1e-5)
+    np.testing.assert_allclose(lo.energy, hi.energy, atol=1e-7)
+
+
+def test_equal_opposite_and_angular_momentum(rng):
+    for x, n, ln in configs(rng, 20):
+        ev = wf.evaluate_cell_contact(x, n, ln)
+        np.testing.assert_allclose(ev.force[0], -ev.force[1], atol=1e-12)
+        # total torque about the origin vanishes: the pair force acts along the contact line
+        tot = ev.moment.sum(0) + np.cross(x[0], ev.force[0]) + np.cross(x[1], ev.force[1])
+        np.testing.assert_allclose(tot, 0, atol=1e-8 * max(1, np.abs(ev.force).max()))
+
+
+def test_zero_beyond_contact(rng):
+    for _ in range(30):
+        x1 = rng.normal(size=3)
+        n1, n2 = rng.normal(size=3), rng.normal(size=3)
+        off = rng.normal(size=3)
+        off = off / np.linalg.norm(off) * rng.uniform(2 * R + 3.6 + 1e-6, 10)
+        ev = wf.evaluate_cell_contact([x1, x1 + off], [n1, n2], [3.6, 3.6])
+        assert np.all(ev.force == 0) and np.all(ev.energy == 0)
+    # just outside: tip-to-tip at distance 2R + 1e-9
+    ev = wf.evaluate_cell_contact([[0, 0, 0], [2.0 + 2 * R + 1e-9, 0, 0]], [[1, 0, 0], [1, 0, 0]], [2, 2])
+    assert np.all(ev.force == 0)
+
+
+def test_translation_rotation_invariance(rng):
+    for x, n, ln in configs(rng, 10):
+        ev = wf.evaluate_cell_contact(x, n, ln)
+        ax, ang, t = rng.normal(size=3), rng.uniform(0, 6), rng.normal(size=3) * 5
+        xr = np.array([rot(v, ax, ang) for v in x]) + t
+        nr = np.array([rot(v, ax, ang) for v in n])
+        evr = wf.evaluate_cell_contact(xr, nr, ln)
+        np.testing.assert_allclose(evr.energy, ev.energy, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(evr.force, [rot(v, ax, ang) for v in ev.force], atol=1e-8)
+        np.testing.assert_allclose(evr.moment, [rot(v, ax, ang) for v in ev.moment], atol=1e-8)
+
+
+def test_float32_close_to_float64(rng):
+    for x, n, ln in configs(rng, 10):
+        a = wf.evaluate_cell_contact(x, n, ln, precision="float64")
+        b = wf.evaluate_cell_contact(x, n, ln, precision="float32")
+        np.testing.assert_allclose(b.force, a.force, atol=2e-3 * max(1, np.abs(a.force).max()))
+
+
+def test_batch_matches_single(rng):
+    cs = configs(rng, 4)
+    xb = np.stack([c[0] for c in cs])
+    nb = np.stack([c[1] for c in cs])
+    lb = np.stack([c[2] for c in cs])
+    evb = wf.evaluate_cell_contact(xb, nb, lb)
+    for b, (x, n, ln) in enumerate(cs):
+        ev = wf.evaluate_cell_contact(x, n, ln)
+        np.testing.assert_array_equal(evb.force[b], ev.force)
+
+
+def test_hash_grid_term_matches_brute_force(rng):
+    """The simulation's hash-grid contact term finds every contact the all-pairs loop finds."""
+    p = wf.Parameters(numerics=wf.NumericsParams(precision="float64"))
+    for trial in range(4):
+        k = 120
+        x = rng.uniform(-6, 6, size=(k, 3))
+        x[:, 2] = rng.uniform(0, 6, size=k) + 0.5 * trial
+        n = rng.normal(size=(k, 3))
+        ln = rng.uniform(0, 3.6, size=k)
+        model = wf.Model(p, effects=["cell_contact"], box=wf.Box((-20, -20, -5), (20, 20, 20)), device="cpu")
+        sim = wf.Simulation(model, capacity=256)
+        sim.add_cells(x, n, ln)
+        sim.solver.eval_forces(sim.state, sim.acc)
+        f = sim.acc.f.numpy()[:k]
+        m = sim.acc.m.numpy()[:k]
+        ev = wf.evaluate_cell_contact(x, n, ln, p)
+        assert np.count_nonzero(np.abs(ev.force).sum(1)) > 20
+        np.testing.assert_allclose(f, ev.force, atol=1e-9 * max(1, np.abs(ev.force).max()))
+        np.testing.assert_allclose(m, ev.moment, atol=1e-9 * max(1, np.abs(ev.force).max()))

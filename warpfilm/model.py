@@ -84,12 +84,16 @@ def cell_volume(radius: float, length: float) -> float:
     return 4.0 / 3.0 * math.pi * radius**3 + math.pi * radius**2 * length
 
 
+#: stiff contacts per cell assumed by the explicit estimate (measured: docs/numerics.md)
+COORDINATION = 4
+
+
 def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
     """Δt_crit from the stiffest expected contact, the ambient drag and the cell masses.
 
     Each stiffness is taken per unit of the mass it moves and referred to the newborn mass
-    m₀ = ρV(L₀): cell–cell, 2 k_cc(δ_design) for two newborns (reduced mass m₀/2), times
-    the rotation factor max(1, max_L (L/2)²/(ℓ²/12 + R²/4) · V(L₀)/V(L)) for a contact at a
+    m₀ = ρV(L₀): cell–cell, 2·z·k_cc(δ_design) for a newborn with z = COORDINATION stiff
+    contacts (Gershgorin bound of its row of the stiffness matrix), times the rotation factor max(1, max_L (L/2)²/(ℓ²/12 + R²/4) · V(L₀)/V(L)) for a contact at a
     rod end; substrate, the normal stiffness of a flat cell of length L_max at its adhesive
     equilibrium (elastic (8) plus the curvature of adhesion (10)) times V(L₀)/V(L_max).
     """
@@ -99,7 +103,7 @@ def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
     rot = max(1.0, max((ll / 2) ** 2 / ((ll + 2 * r) ** 2 / 12 + r * r / 4) * v0 / cell_volume(r, ll) for ll in (l0, lm)))
     k = 0.0
     if "cell_contact" in effects:
-        k = max(k, 2.0 * rot * hertz_stiffness(p, n.design_overlap))
+        k = max(k, 2.0 * COORDINATION * rot * hertz_stiffness(p, n.design_overlap))
     if "substrate" in effects:
         de = max(flat_equilibrium_overlap(p), p.substrate.adhesion_regularization, 1e-6)
         ksub = 2.0 * c.shell_modulus * r * lm

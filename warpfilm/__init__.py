@@ -17,6 +17,7 @@ from .io import open_run  # noqa: E402
 from .model import Box, Model, State, stability_estimate  # noqa: E402
 from .params import (  # noqa: E402
     CellParams,
+    GelParams,
     DynamicsParams,
     NumericsParams,
     ParameterError,
@@ -26,7 +27,7 @@ from .params import (  # noqa: E402
 from .simulation import Simulation, SimulationError  # noqa: E402
 
 __all__ = [
-    "Box", "CellParams", "DynamicsParams", "Model", "NumericsParams", "ParameterError", "Parameters",
+    "Box", "CellParams", "DynamicsParams", "GelParams", "Model", "NumericsParams", "ParameterError", "Parameters",
     "Simulation", "SimulationError", "State", "SubstrateParams", "evaluate_cell_contact",
     "evaluate_substrate", "open_run", "stability_estimate", "units",
 ]

@@ -6,6 +6,7 @@
         position  (n,3) f8 [um]     director (n,3) f8      length (n,) f8 [um]
         radius    (n,)  f8 [um]     velocity (n,3) f8 [um/s]  angular_velocity (n,3) f8 [1/s]
         growth_rate (n,) f8 [1/s]   id (n,) i4             parent_id (n,) i4 (-1 = seed)
+        gel/position (m,3) f4 [um]  (gel scenes only)
 
 The file is flushed after every frame, so a killed run keeps every completed frame.
 """
@@ -58,6 +59,10 @@ class RunWriter:
         for k, v in d.items():
             ds = g.create_dataset(k, data=v)
             ds.attrs["unit"] = _UNITS[k]
+        if getattr(sim, "gel", None) is not None:
+            gg = g.create_group("gel")
+            ds = gg.create_dataset("position", data=sim.gel.x.numpy().astype(np.float32))
+            ds.attrs["unit"] = "um"
         self.nframes += 1
         self.f.flush()
 
@@ -81,7 +86,14 @@ class Frame:
 
     @property
     def cells(self) -> dict:
-        return {k: self._g[k][()] for k in self._g.keys()}
+        return {k: self._g[k][()] for k in self._g.keys() if isinstance(self._g[k], h5py.Dataset)}
+
+    @property
+    def gel(self) -> dict | None:
+        """Gel particles of this frame (``position`` (m, 3) float32 [µm]), or None."""
+        if "gel" not in self._g:
+            return None
+        return {k: self._g["gel"][k][()] for k in self._g["gel"].keys()}
 
 
 class Run:

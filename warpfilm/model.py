@@ -18,7 +18,9 @@ from kernels.geometry import mat_type, vec_type
 from .params import ParameterError, Parameters
 
 #: effects a scene may declare (issue 4 adds the gel ones)
-KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
+KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion")
+#: effects each effect needs
+EFFECT_REQUIRES = {"gel_substrate": ("gel", "substrate"), "cell_gel": ("gel",), "cell_gel_adhesion": ("cell_gel",)}
 
 
 def _real(precision: str):
@@ -149,6 +151,9 @@ class Model:
         for e in effects:
             if e not in KNOWN_EFFECTS:
                 raise ParameterError(f"effects: {e!r} is not an effect: expected any of {', '.join(KNOWN_EFFECTS)}")
+            for need in EFFECT_REQUIRES.get(e, ()):
+                if need not in effects:
+                    raise ParameterError(f"effects: {e!r} needs {need!r}, which is not declared")
         self.params = params
         self.effects = frozenset(effects)
         self.box = box

@@ -130,6 +130,31 @@ class SubstrateParams(_Validated):
 
 
 @dataclass(frozen=True)
+class GelParams(_Validated):
+    """The hydrogel network and its contacts (MODEL.md §4–5, §6 last paragraph, §9)."""
+
+    _section = "gel"
+    modulus: float = _p(1e3, units.MODULUS, 0.0, 1e8, lo_open=True, doc="Y, Young's modulus the network is calibrated to")
+    lattice_constant: float = _p(1.15, units.LENGTH, 0.1, 20.0, doc="BCC lattice constant a: number density 2/a³ (resolution knob)")
+    particle_radius: float = _p(1.0, units.LENGTH, 0.0, 20.0, lo_open=True, doc="R_gel, contact radius of a gel particle")
+    bond_cutoff: float = _p(1.5, "", 1.0, 3.0, doc="R^c_gel,2 as a multiple of the mean spacing ρ^(-1/3)")
+    angle_cutoff: float = _p(1.15, "", 0.0, 3.0, doc="R^c_gel,3 as a multiple of the mean spacing (0 = no angles)")
+    angle_stiffness: float = _p(0.01, "", 0.0, 1.0, doc="k_ζ / (k_r ξ₀²), k_ζ ≪ k_r")
+    max_rest_angle: float = _p(160.0, "deg", 90.0, 179.0, doc="angles with larger rest angle are not springs (keeps clear of 180°)")
+    drag: float = _p(0.02, "pN*s/um", 0.0, 1e9, doc="η_gel, Stokes drag per particle (2e-8 Pa·s·m normalized)")
+    substrate_modulus: float = _p(5e3, units.MODULUS, 0.0, 1e9, doc="E₁, gel–substrate contact stiffness")
+    substrate_adhesion: float = _p(50.0, "pN/um", 0.0, 1e9, doc="Σ₁, gel–substrate adhesion (5e-5 J/m²; see docs)")
+    cell_adhesion: float = _p(50.0, "pN/um", 0.0, 1e9, doc="γ_cg = Γ, cell–gel adhesion energy per area (5e-5 J/m²)")
+    void_radius: float = _p(3.0, units.LENGTH, 0.0, 1e4, doc="radius of the empty void around the seed cell")
+    anchor_width: float = _p(1.5, units.LENGTH, 0.0, 1e4, doc="particles this close to the x–y boundaries are anchors")
+    soft_cylinder_radius: float = _p(0.0, units.LENGTH, 0.0, 1e4, doc="radius of a vertical softer cylinder through the seed (0 = none)")
+    soft_factor: float = _p(0.1, "", 0.0, 1.0, lo_open=True, doc="modulus inside the soft cylinder / modulus")
+    packing_iterations: int = _p(60, "", 0, 10000, doc="soft-sphere relaxation sweeps of the random packing")
+    mass_factor: float = _p(1.0, "", 0.0, 1e6, doc="numerical particle mass / (Δt² × its stiffness); 0 = overdamped")
+    damping: float = _p(1.0, "", 0.0, 100.0, doc="numerical drag as a fraction of critical for the box-scale mode")
+
+
+@dataclass(frozen=True)
 class DynamicsParams(_Validated):
     """Drag and noise (MODEL.md §7–8)."""
 
@@ -165,6 +190,7 @@ class Parameters:
 
     cell: CellParams = field(default_factory=CellParams)
     substrate: SubstrateParams = field(default_factory=SubstrateParams)
+    gel: GelParams = field(default_factory=GelParams)
     dynamics: DynamicsParams = field(default_factory=DynamicsParams)
     numerics: NumericsParams = field(default_factory=NumericsParams)
 
@@ -173,11 +199,12 @@ class Parameters:
 
     def to_dict(self) -> dict:
         return {k: {f.name: getattr(getattr(self, k), f.name) for f in dataclasses.fields(getattr(self, k))}
-                for k in ("cell", "substrate", "dynamics", "numerics")}
+                for k in ("cell", "substrate", "gel", "dynamics", "numerics")}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Parameters":
-        sections = {"cell": CellParams, "substrate": SubstrateParams, "dynamics": DynamicsParams, "numerics": NumericsParams}
+        sections = {"cell": CellParams, "substrate": SubstrateParams, "gel": GelParams, "dynamics": DynamicsParams,
+                    "numerics": NumericsParams}
         kw = {}
         for key, val in d.items():
             if key not in sections:

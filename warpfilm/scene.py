@@ -17,16 +17,15 @@ else:  # pragma: no cover
 
 import numpy as np
 
-from .model import KNOWN_EFFECTS, Box, Model
+from .model import EFFECT_REQUIRES, KNOWN_EFFECTS, Box, Model
 from .params import ParameterError, Parameters
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
-_TOP = {"name", "description", "effects", "box", "seed", "run", "cell", "substrate", "dynamics", "numerics"}
+_TOP = {"name", "description", "effects", "box", "seed", "run", "cell", "substrate", "gel", "dynamics", "numerics"}
 _RUN = {"duration": (float, "s", 0.0), "frame_interval": (float, "s", 0.0), "stop_count": (int, "cells", 1),
         "capacity": (int, "cells", 2)}
 _SEED = {"position": list, "director": list, "length": float, "on_substrate": bool}
-_REQUIRES = {"substrate": (), "growth": (), "noise": (), "cell_contact": ()}
 
 
 @dataclass
@@ -44,8 +43,11 @@ class Scene:
         """Model and a Simulation with the seed cells placed."""
         from .simulation import Simulation
 
+        from .gel import Gel
+
         model = Model(self.params, self.effects, self.box, device=device)
-        sim = Simulation(model, capacity=self.run.get("capacity", 64))
+        gel = Gel.build(model, void_centres=self.seeds["position"]) if model.has("gel") else None
+        sim = Simulation(model, capacity=self.run.get("capacity", 64), gel=gel)
         sim.add_cells(self.seeds["position"], self.seeds["director"], self.seeds["length"])
         return model, sim
 
@@ -104,10 +106,10 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
     for e in effects:
         if e not in KNOWN_EFFECTS:
             raise ParameterError(f"effects: {e!r} is not an effect: expected any of {', '.join(KNOWN_EFFECTS)}")
-        for need in _REQUIRES[e]:
+        for need in EFFECT_REQUIRES.get(e, ()):
             if need not in effects:
                 raise ParameterError(f"effects: {e!r} needs {need!r}, which the scene does not declare")
-    params = Parameters.from_dict({k: data[k] for k in ("cell", "substrate", "dynamics", "numerics") if k in data})
+    params = Parameters.from_dict({k: data[k] for k in ("cell", "substrate", "gel", "dynamics", "numerics") if k in data})
     b = data.get("box", {})
     for k in b:
         if k not in ("lo", "hi"):

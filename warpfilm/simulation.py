@@ -18,7 +18,8 @@ from .model import Model, State
 from .solver import Solver
 from .terms import Accumulators
 
-_ERR_TEXT = {1: "non-finite force or moment", 2: "non-finite velocity", 3: "displacement per step above numerics.max_displacement"}
+_ERR_TEXT = {1: "non-finite force or moment", 2: "non-finite velocity", 3: "displacement per step above numerics.max_displacement",
+             4: "non-finite force on a gel particle"}
 
 
 class SimulationError(RuntimeError):
@@ -28,14 +29,15 @@ class SimulationError(RuntimeError):
 class Simulation:
     """A model, a double-buffered state, the solver and the host-side cadence."""
 
-    def __init__(self, model: Model, capacity: int = 64, energy: bool = False):
+    def __init__(self, model: Model, capacity: int = 64, energy: bool = False, gel=None):
         self.model = model
+        self.gel = gel
         self._energy = energy
         self.capacity = max(int(capacity), 2)
         self.states = [State(model, self.capacity)]
         self.states.append(State(model, self.capacity, shared=self.states[0]))
         self.acc = Accumulators(model, self.capacity, energy=energy)
-        self.solver = Solver(model, self.capacity)
+        self.solver = Solver(model, self.capacity, gel=gel)
         self._cur = 0
         self._since_check = 0
         self.last_checked_step = 0
@@ -70,11 +72,12 @@ class Simulation:
         err = st.error.numpy()
         if err[0] > 0:
             slot = int(err[2])
-            cid = int(st.cell_id.numpy()[slot])
+            who = (f"gel particle {slot}" if int(err[1]) == 4 else
+                   f"cell id {int(st.cell_id.numpy()[slot])} (slot {slot})")
             step_now = st.steps
             raise SimulationError(
                 f"run stopped between steps {self.last_checked_step} and {step_now} (t <= {st.time:.6g} s): "
-                f"cell id {cid} (slot {slot}): {_ERR_TEXT.get(int(err[1]), 'unknown')} "
+                f"{who}: {_ERR_TEXT.get(int(err[1]), 'unknown')} "
                 f"[{int(err[0])} cell-step(s) flagged]; time step {self.model.dt:.4g} s, "
                 f"critical estimate {self.model.stability.dt_crit:.4g} s"
             )

@@ -13,10 +13,13 @@ from .terms import FORCE_TERMS, UPDATERS, Accumulators, launch
 
 
 class Solver:
-    def __init__(self, model, capacity: int):
+    def __init__(self, model, capacity: int, gel=None):
         self.model = model
-        self.terms = [cls(model, capacity) for name, cls in FORCE_TERMS.items() if model.has(name)]
-        self.updaters = [cls(model, capacity) for name, cls in UPDATERS.items() if model.has(name)]
+        self.gel = gel
+        if gel is None and model.has("gel"):
+            raise ValueError("a model with the gel effect needs its Gel (warpfilm.gel.Gel.build)")
+        self.terms = [cls(model, capacity, gel=gel) for name, cls in FORCE_TERMS.items() if model.has(name)]
+        self.updaters = [cls(model, capacity, gel=gel) for name, cls in UPDATERS.items() if model.has(name)]
         self._programs = {}
 
     def resize(self, capacity: int):
@@ -27,6 +30,9 @@ class Solver:
     def eval_forces(self, state, acc: Accumulators):
         """Forces and moments of all declared terms on ``state`` into ``acc`` (cleared first)."""
         acc.clear()
+        if self.gel is not None:
+            self.gel.f.zero_()
+            self.gel.jac.zero_()
         for t in self.terms:
             for op in t.ops(self.model, state, acc):
                 op()
@@ -46,6 +52,11 @@ class Solver:
                  m.displacement_cap, state_in.count, state_in.x, state_in.n, state_in.length, state_in.u, state_in.omega],
                 [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, state_out.x, state_out.n, state_out.length, state_out.u, state_out.omega,
                  state_in.clock, state_in.step, state_in.error, state_in.capped]))
+            gl = self.gel
+            if gl is not None:
+                prog.append(launch(m, gl.k.gel_integrate, gl.count,
+                                   [gl.mass, gl.drag, dt, gl.anchor, gl.x_ref, gl.anchor_disp],
+                                   [gl.x, gl.v, gl.f, gl.jac, state_in.error]))
             for u in self.updaters:
                 prog += u.ops(m, state_out, acc, dt)
             if len(self._programs) > 8:

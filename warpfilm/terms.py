@@ -20,6 +20,7 @@ def launch(model, kernel, dim, inputs, outputs=()):
     return cmd.launch
 
 from kernels.contact import contact_kernels
+from kernels.gel import gel_kernels
 from kernels.substrate import substrate_kernels
 
 
@@ -60,7 +61,7 @@ class CellContact:
 
     name = "cell_contact"
 
-    def __init__(self, model, capacity: int):
+    def __init__(self, model, capacity: int, gel=None):
         self.k = contact_kernels(model.real)
         self.grid = wp.HashGrid(*model.grid_dims, device=model.device, dtype=model.real)
         self.grid.reserve(capacity)
@@ -92,7 +93,7 @@ class Substrate:
 
     name = "substrate"
 
-    def __init__(self, model, capacity: int):
+    def __init__(self, model, capacity: int, gel=None):
         s = model.params.substrate
         self.k = substrate_kernels(model.real)
         u, w = gauss_legendre_unit(s.quadrature_points)
@@ -116,7 +117,7 @@ class Noise:
 
     name = "noise"
 
-    def __init__(self, model, capacity: int):
+    def __init__(self, model, capacity: int, gel=None):
         pass
 
     def resize(self, model, capacity: int):
@@ -137,7 +138,7 @@ class Growth:
 
     name = "growth"
 
-    def __init__(self, model, capacity: int):
+    def __init__(self, model, capacity: int, gel=None):
         pass
 
     def resize(self, model, capacity: int):
@@ -160,6 +161,83 @@ class Growth:
         ]
 
 
+class GelNetwork:
+    """Gel pair springs and angle springs (MODEL.md §5) on the gel's own accumulators."""
+
+    name = "gel"
+
+    def __init__(self, model, capacity: int, gel=None):
+        self.gel = gel
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        gl = self.gel
+        sdt = dt if model.implicit_stiffness else 0.0
+        ops = [launch(model, gl.k.bond_forces, gl.count,
+                      [gl.k_unit, sdt, gl.bond_j, gl.bond_l0, gl.bond_n, gl.ymod, gl.x], [gl.f, gl.jac, gl.energy])]
+        if gl.k_angle > 0:
+            ops.append(launch(model, gl.k.angle_forces, gl.count,
+                              [gl.k_angle, sdt, gl.bond_j, gl.ang_ab, gl.ang_c0, gl.ang_n, gl.ymod, gl.x],
+                              [gl.f, gl.jac, gl.energy]))
+        return ops
+
+
+class GelSubstrate:
+    """Gel particles on the glass: Hertz E₁ and adhesion Σ₁ (MODEL.md §6, last paragraph)."""
+
+    name = "gel_substrate"
+
+    def __init__(self, model, capacity: int, gel=None):
+        self.gel = gel
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        gl, gp = self.gel, model.params.gel
+        return [launch(model, gl.k.gel_substrate, gl.count,
+                       [gp.particle_radius, gp.substrate_modulus, gp.substrate_adhesion,
+                        dt if model.implicit_stiffness else 0.0, gl.x], [gl.f, gl.jac, gl.energy])]
+
+
+class CellGel:
+    """Cell–gel Hertz repulsion with R_eq and the hard core (3, 5) plus, when the scene
+    declares ``cell_gel_adhesion``, the JKR-type adhesion π a² γ_cg (4, 6). A hash grid over
+    gel particles is rebuilt each step and queried from each cell."""
+
+    name = "cell_gel"
+
+    def __init__(self, model, capacity: int, gel=None):
+        self.gel = gel
+        gl = gel
+        box = model.box
+        w = model.params.cell.division_length / 2 + model.params.cell.radius + model.params.gel.particle_radius
+        self.search = w
+        dims = [max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / w)) + 1)) for a in range(3)]
+        self.grid = wp.HashGrid(*dims, device=model.device, dtype=model.real)
+        self.grid.reserve(gl.count)
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        gl, c, gp = self.gel, model.params.cell, model.params.gel
+        grid, xg, r = self.grid, gl.x, self.search
+        gamma = gp.cell_adhesion if model.has("cell_gel_adhesion") else 0.0
+        return [
+            lambda: grid.build(xg, r),
+            launch(model, gl.k.cell_gel, state.capacity,
+                   [grid.id, r, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
+                    c.radius - c.core_radius, gamma, dt if model.implicit_stiffness else 0.0,
+                    state.count, state.x, state.n, state.length, gl.x],
+                   [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, gl.f, gl.jac, acc.energy]),
+        ]
+
+
 #: effect name → class; order is the order of evaluation
-FORCE_TERMS = {"cell_contact": CellContact, "substrate": Substrate, "noise": Noise}
+FORCE_TERMS = {"cell_contact": CellContact, "substrate": Substrate, "noise": Noise,
+               "gel": GelNetwork, "gel_substrate": GelSubstrate, "cell_gel": CellGel}
+GEL_TERMS = ("gel", "gel_substrate", "cell_gel")
 UPDATERS = {"growth": Growth}

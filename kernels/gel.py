@@ -1,0 +1,422 @@
+"""The coarse-grained hydrogel, MODEL.md §4–5 and §6 last paragraph.
+
+Gel particles are points of radius R_gel (for contact only) joined by a fixed network:
+pair springs (ELL layout: ``bond_j[i, b]`` the b-th neighbour of particle i, ``bond_l0`` its
+rest length; every bond is stored in both particles' rows, so forces are a per-particle
+gather with no atomics) and angle springs (``ang_ab[i, a]`` packs the two bond slots
+(b₁, b₂) of the a-th angle at vertex i as b₁·64 + b₂, ``ang_c0`` its rest cosine; forces on
+the three particles by atomics). Rest lengths and angles are the initial ones, so the gel
+starts stress-free (MODEL.md §5 Decision). Units: µm, s, pN.
+"""
+import functools
+import math
+
+import warp as wp
+
+from .geometry import geometry
+
+ANG_PACK = 64
+
+
+@functools.cache
+def gel_kernels(real):
+    g = geometry(real)
+    vec, mat = g.vec, g.mat
+
+    @wp.kernel
+    def pack_relax(
+        grid: wp.uint64,
+        d0: real,
+        lo: vec,
+        hi: vec,
+        x: wp.array(dtype=vec),
+        x_out: wp.array(dtype=vec),
+    ):
+        """One iteration of soft-sphere relaxation (diameter d0 [µm]) inside the box: each
+        particle moves by half its summed overlap, capped at d0/4."""
+        i = wp.tid()
+        xi = x[i]
+        dx = vec(real(0.0), real(0.0), real(0.0))
+        query = wp.hash_grid_query(grid, xi, d0)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            if j != i:
+                r = xi - x[j]
+                dist = wp.length(r)
+                if dist < d0 and dist > real(1.0e-9):
+                    dx += r * (real(0.5) * (d0 - dist) / dist)
+        ld = wp.length(dx)
+        if ld > real(0.25) * d0:
+            dx = dx * (real(0.25) * d0 / ld)
+        y = xi + dx
+        x_out[i] = vec(wp.clamp(y[0], lo[0], hi[0]), wp.clamp(y[1], lo[1], hi[1]), wp.clamp(y[2], lo[2], hi[2]))
+
+    @wp.kernel
+    def build_bonds(
+        grid: wp.uint64,
+        cutoff: real,
+        x: wp.array(dtype=vec),
+        bond_j: wp.array2d(dtype=wp.int32),
+        bond_l0: wp.array2d(dtype=real),
+        bond_n: wp.array(dtype=wp.int32),
+        overflow: wp.array(dtype=wp.int32),
+    ):
+        """Every neighbour within ``cutoff`` becomes a bond with its current length as rest length."""
+        i = wp.tid()
+        xi = x[i]
+        kmax = bond_j.shape[1]
+        nb = int(0)
+        query = wp.hash_grid_query(grid, xi, cutoff)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            if j != i:
+                dist = wp.length(x[j] - xi)
+                if dist < cutoff:
+                    if nb < kmax:
+                        bond_j[i, nb] = j
+                        bond_l0[i, nb] = dist
+                    nb += 1
+        if nb > kmax:
+            wp.atomic_max(overflow, 0, nb)
+            nb = kmax
+        bond_n[i] = nb
+
+    @wp.func
+    def bond_angle(a: vec, b: vec) -> real:
+        """Angle between a and b in [0, π], by atan2 (accurate at 0 and π)."""
+        return wp.atan2(wp.length(wp.cross(a, b)), wp.dot(a, b))
+
+    @wp.kernel
+    def build_angles(
+        cutoff3: real,
+        max_angle: real,
+        x: wp.array(dtype=vec),
+        bond_j: wp.array2d(dtype=wp.int32),
+        bond_l0: wp.array2d(dtype=real),
+        bond_n: wp.array(dtype=wp.int32),
+        ang_ab: wp.array2d(dtype=wp.int32),
+        ang_c0: wp.array2d(dtype=real),
+        ang_n: wp.array(dtype=wp.int32),
+    ):
+        """Angles at vertex i between pairs of its bonds shorter than ``cutoff3`` whose rest
+        angle is at most ``max_angle`` (keeps clear of ζ = π, MODEL.md §5); the first
+        ``ang_ab.shape[1]`` such pairs in bond order are kept."""
+        i = wp.tid()
+        amax = ang_ab.shape[1]
+        na = int(0)
+        xi = x[i]
+        nb = bond_n[i]
+        for b1 in range(nb):
+            if bond_l0[i, b1] < cutoff3:
+                for b2 in range(b1 + 1, nb):
+                    if bond_l0[i, b2] < cutoff3 and na < amax:
+                        z0 = bond_angle(x[bond_j[i, b1]] - xi, x[bond_j[i, b2]] - xi)
+                        if z0 <= max_angle:
+                            ang_ab[i, na] = b1 * ANG_PACK + b2
+                            ang_c0[i, na] = wp.cos(z0)
+                            na += 1
+        ang_n[i] = na
+
+    @wp.func
+    def harmonic_mean(a: real, b: real) -> real:
+        return real(2.0) * a * b / (a + b)
+
+    @wp.kernel
+    def bond_forces(
+        # Model:
+        k_unit: real,
+        stiff_dt: real,
+        bond_j: wp.array2d(dtype=wp.int32),
+        bond_l0: wp.array2d(dtype=real),
+        bond_n: wp.array(dtype=wp.int32),
+        ymod: wp.array(dtype=real),
+        # State in:
+        x: wp.array(dtype=vec),
+        # Out:
+        f: wp.array(dtype=vec),
+        jac: wp.array(dtype=mat),
+        energy: wp.array(dtype=real),
+    ):
+        """Pair springs E₂ = Σ k/2 (ξ − ξ₀)² (MODEL.md §5), k = k_unit·harmonic mean of the two
+        particles' modulus factors [pN/µm]. Gather: each particle sums its own bonds (adds to
+        ``f``; own stiffness Δt·k êêᵀ added to ``jac``); energy (may be empty) gets half."""
+        i = wp.tid()
+        xi = x[i]
+        yi = ymod[i]
+        fi = vec(real(0.0), real(0.0), real(0.0))
+        ji = mat()
+        ei = real(0.0)
+        for b in range(bond_n[i]):
+            j = bond_j[i, b]
+            r = x[j] - xi
+            dist = wp.length(r)
+            k = k_unit * harmonic_mean(yi, ymod[j])
+            stretch = dist - bond_l0[i, b]
+            e = r / dist
+            fi += e * (k * stretch)
+            ji += wp.outer(e, e) * (k * stiff_dt)
+            ei += real(0.25) * k * stretch * stretch
+        f[i] = f[i] + fi
+        jac[i] = jac[i] + ji
+        if energy.shape[0] > 0:
+            energy[i] = energy[i] + ei
+
+    @wp.func
+    def angle_term(rj: vec, rk: vec, c0: real, ka: real):
+        """Angle spring in the cosine measure: E = k_ζ/(2 sin²ζ₀)(cos ζ − cos ζ₀)², which equals
+        k_ζ/2 (ζ − ζ₀)² to second order about ζ₀ and, unlike it, is smooth for every ζ
+        including 0 and π (no 1/sin ζ, MODEL.md §5). Returns (E, F_j, F_k); F_i = −(F_j + F_k)."""
+        lj = wp.length(rj)
+        lk = wp.length(rk)
+        uj = rj / lj
+        uk = rk / lk
+        c = wp.dot(uj, uk)
+        kc = ka / wp.max(real(1.0) - c0 * c0, real(1.0e-3))
+        dc = c - c0
+        # ∂cos/∂r_j = (û_k − cos û_j)/|r_j|, ∂cos/∂r_k = (û_j − cos û_k)/|r_k|
+        fj = (uk - uj * c) * (-kc * dc / lj)
+        fk = (uj - uk * c) * (-kc * dc / lk)
+        return real(0.5) * kc * dc * dc, fj, fk
+
+    @wp.kernel
+    def angle_forces(
+        # Model:
+        k_angle: real,
+        stiff_dt: real,
+        bond_j: wp.array2d(dtype=wp.int32),
+        ang_ab: wp.array2d(dtype=wp.int32),
+        ang_c0: wp.array2d(dtype=real),
+        ang_n: wp.array(dtype=wp.int32),
+        ymod: wp.array(dtype=real),
+        # State in:
+        x: wp.array(dtype=vec),
+        # Out:
+        f: wp.array(dtype=vec),
+        jac: wp.array(dtype=mat),
+        energy: wp.array(dtype=real),
+    ):
+        """Angle springs at each vertex i (MODEL.md §5, ``angle_term``), k_ζ = k_angle·y_i
+        [pN·µm/rad²], rest cosines ``ang_c0``. Atomics on the end particles. Their own
+        stiffness is not put in the implicit blocks: k_ζ/ℓ² is ~1% of the pair springs',
+        covered by the particles' numerical mass (docs/numerics.md §Gel)."""
+        i = wp.tid()
+        xi = x[i]
+        ka = k_angle * ymod[i]
+        ei = real(0.0)
+        fi_sum = vec(real(0.0), real(0.0), real(0.0))
+        for a in range(ang_n[i]):
+            code = ang_ab[i, a]
+            j = bond_j[i, code // ANG_PACK]
+            k = bond_j[i, code % ANG_PACK]
+            e, fj, fk = angle_term(x[j] - xi, x[k] - xi, ang_c0[i, a], ka)
+            ei += e
+            wp.atomic_add(f, j, fj)
+            wp.atomic_add(f, k, fk)
+            fi_sum -= fj + fk
+        wp.atomic_add(f, i, fi_sum)
+        if energy.shape[0] > 0:
+            wp.atomic_add(energy, i, ei)
+
+    @wp.kernel
+    def gel_substrate(
+        # Model:
+        r_gel: real,
+        e1: real,
+        sigma1: real,
+        stiff_dt: real,
+        # State in:
+        x: wp.array(dtype=vec),
+        # Out:
+        f: wp.array(dtype=vec),
+        jac: wp.array(dtype=mat),
+        energy: wp.array(dtype=real),
+    ):
+        """Gel particle on the plane z = 0: E = E₁R_gel^½δ^{5/2} − Σ₁πR_gel δ for δ = R_gel − z > 0
+        (MODEL.md §6, last paragraph)."""
+        i = wp.tid()
+        d = r_gel - x[i][2]
+        if d > real(0.0):
+            sq = wp.sqrt(r_gel)
+            sd = wp.sqrt(d)
+            fz = real(2.5) * e1 * sq * d * sd - sigma1 * real(math.pi) * r_gel
+            f[i] = f[i] + vec(real(0.0), real(0.0), fz)
+            kz = real(3.75) * e1 * sq * sd
+            ez = vec(real(0.0), real(0.0), real(1.0))
+            jac[i] = jac[i] + wp.outer(ez, ez) * (kz * stiff_dt)
+            if energy.shape[0] > 0:
+                energy[i] = energy[i] + e1 * sq * d * d * sd - sigma1 * real(math.pi) * r_gel * d
+
+    @wp.func
+    def cell_gel_pair(
+        xc: vec, nc: vec, h: real, xg: vec, radius: real, r_gel: real, r_eq: real,
+        e0: real, ec: real, delta_c: real, gamma_cg: real,
+    ):
+        """Cell centre line vs gel particle, eqs. (3)–(6): returns (U, F on gel, arm s, δ, k, e).
+        Hertz with R_eq = 2R_gel R/(R + R_gel) and the hard-core branch; JKR-type adhesion
+        F = π a² γ_cg toward the cell with a² = δR_eq, energy −πγ_cg R_eq δ²/2."""
+        s = wp.clamp(wp.dot(xg - xc, nc), -h, h)
+        d = xg - (xc + nc * s)
+        dist = wp.length(d)
+        delta = radius + r_gel - dist
+        u = real(0.0)
+        fm = real(0.0)
+        k = real(0.0)
+        e = vec(real(0.0), real(0.0), real(1.0))
+        if delta > real(0.0):
+            if dist > real(1.0e-12):
+                e = d / dist
+            else:
+                e = g.canonical_perp(nc)
+            u, fm, k = g.hertz(delta, wp.sqrt(r_eq), e0, ec, delta_c)
+            u = u - real(0.5 * math.pi) * gamma_cg * r_eq * delta * delta
+            fm = fm - real(math.pi) * gamma_cg * r_eq * delta
+            k = wp.max(k - real(math.pi) * gamma_cg * r_eq, real(0.0))
+        return u, e * fm, s, delta, k, e
+
+    @wp.kernel
+    def cell_gel(
+        # Model:
+        gel_grid: wp.uint64,
+        search: real,
+        radius: real,
+        r_gel: real,
+        e0: real,
+        ec: real,
+        delta_c: real,
+        gamma_cg: real,
+        stiff_dt: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        xg: wp.array(dtype=vec),
+        # Out:
+        f: wp.array(dtype=vec),
+        m: wp.array(dtype=vec),
+        jac_uu: wp.array(dtype=mat),
+        jac_uw: wp.array(dtype=mat),
+        jac_ww: wp.array(dtype=mat),
+        fg: wp.array(dtype=vec),
+        jacg: wp.array(dtype=mat),
+        energy: wp.array(dtype=real),
+    ):
+        """Each cell queries the gel hash grid (radius L_max/2 + R + R_gel) and interacts with
+        every gel particle within R + R_gel of its centre line; equal and opposite forces on the
+        particle, moment s n̂ × F on the cell; own stiffness blocks for both."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        xi = x[i]
+        ni = n[i]
+        h = real(0.5) * length[i]
+        r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
+        fi = vec(real(0.0), real(0.0), real(0.0))
+        mi = vec(real(0.0), real(0.0), real(0.0))
+        ju = mat()
+        juw = mat()
+        jw = mat()
+        ei = real(0.0)
+        query = wp.hash_grid_query(gel_grid, xi, search)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec, delta_c, gamma_cg)
+            if delta > real(0.0):
+                fi -= fgel
+                mi += wp.cross(ni * s, -fgel)
+                ei += u
+                wp.atomic_add(fg, j, fgel)
+                if stiff_dt > real(0.0):
+                    ju, juw, jw = g.add_rank1(ju, juw, jw, k * stiff_dt, e, ni * s)
+                    wp.atomic_add(jacg, j, wp.outer(e, e) * (k * stiff_dt))
+        f[i] = f[i] + fi
+        m[i] = m[i] + mi
+        jac_uu[i] = jac_uu[i] + ju
+        jac_uw[i] = jac_uw[i] + juw
+        jac_ww[i] = jac_ww[i] + jw
+        if energy.shape[0] > 0:
+            energy[i] = energy[i] + ei
+
+    @wp.kernel
+    def gel_integrate(
+        # Model:
+        mass: real,
+        drag: real,
+        dt: real,
+        anchor: wp.array(dtype=wp.int32),
+        x_ref: wp.array(dtype=vec),
+        anchor_disp: wp.array(dtype=vec),
+        # State in/out (in place):
+        x: wp.array(dtype=vec),
+        v: wp.array(dtype=vec),
+        f: wp.array(dtype=vec),
+        jac: wp.array(dtype=mat),
+        error: wp.array(dtype=wp.int32),
+    ):
+        """(m/Δt + η + Δt D) v⁺ = m/Δt v + F, x⁺ = x + Δt v⁺ per particle; anchored components
+        (bit 0/1/2 of ``anchor`` for x/y/z) are set to x_ref + anchor_disp instead. Clears f, jac."""
+        i = wp.tid()
+        a = wp.identity(n=3, dtype=real) * (mass / dt + drag) + jac[i]
+        fi = f[i]
+        vn = wp.inverse(a) * (v[i] * (mass / dt) + fi)
+        xn = x[i] + vn * dt
+        fl = anchor[i]
+        if fl != 0:
+            target = x_ref[i] + anchor_disp[0]
+            for c in range(3):
+                if ((fl >> c) & 1) != 0:
+                    xn[c] = target[c]
+                    vn[c] = real(0.0)
+        if not wp.isfinite(fi):
+            if wp.atomic_add(error, 0, 1) == 0:
+                error[1] = 4
+                error[2] = i
+        x[i] = xn
+        v[i] = vn
+        f[i] = vec(real(0.0), real(0.0), real(0.0))
+        jac[i] = mat()
+
+    @wp.kernel
+    def gel_virial(
+        k_unit: real,
+        k_angle: real,
+        bond_j: wp.array2d(dtype=wp.int32),
+        bond_l0: wp.array2d(dtype=real),
+        bond_n: wp.array(dtype=wp.int32),
+        ang_ab: wp.array2d(dtype=wp.int32),
+        ang_c0: wp.array2d(dtype=real),
+        ang_n: wp.array(dtype=wp.int32),
+        ymod: wp.array(dtype=real),
+        x: wp.array(dtype=vec),
+        w: wp.array(dtype=mat),
+    ):
+        """Per-particle virial W_i = −Σ x_a ⊗ f_a of its share of the network forces [pN·µm]:
+        half of each pair spring, and every angle spring at vertex i. σ = (1/V) Σ_i W_i is the
+        stress of the springs in a region of volume V (tension positive), MODEL.md eq. (18)."""
+        i = wp.tid()
+        xi = x[i]
+        acc = mat()
+        for b in range(bond_n[i]):
+            j = bond_j[i, b]
+            r = x[j] - xi
+            dist = wp.length(r)
+            k = k_unit * harmonic_mean(ymod[i], ymod[j])
+            fij = r * (k * (dist - bond_l0[i, b]) / dist)
+            acc += wp.outer(r, fij) * real(0.5)
+        ka = k_angle * ymod[i]
+        for a in range(ang_n[i]):
+            code = ang_ab[i, a]
+            rj = x[bond_j[i, code // ANG_PACK]] - xi
+            rk = x[bond_j[i, code % ANG_PACK]] - xi
+            e, fj, fk = angle_term(rj, rk, ang_c0[i, a], ka)
+            acc -= wp.outer(rj, fj) + wp.outer(rk, fk)
+        w[i] = acc
+
+    class K:
+        pass
+
+    k = K()
+    for name in ("pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
+                 "cell_gel_pair", "cell_gel", "gel_integrate", "gel_virial", "bond_angle", "angle_term"):
+        setattr(k, name, locals()[name])
+    return k

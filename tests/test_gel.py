@@ -1,0 +1,210 @@
+"""The gel network (MODEL.md §4–5): gradients, symmetry, cut-offs, builder, stress-free, elastic."""
+import numpy as np
+import pytest
+import warp as wp
+
+import warpfilm as wf
+from warpfilm.gel import Gel, gel_equilibrium_overlap, gel_stress
+from warpfilm.terms import CellGel, GelNetwork, GelSubstrate
+
+
+def small_model(effects=("gel",), box=((0, 0, 0), (6, 6, 6)), **gel):
+    p = wf.Parameters(gel=wf.GelParams(**gel), numerics=wf.NumericsParams(precision="float64"))
+    return wf.Model(p, effects=effects, box=wf.Box(*box), device="cpu")
+
+
+def cluster(rng, k=14, dmin=0.75):
+    pts = []
+    while len(pts) < k:
+        q = rng.uniform(2.0, 4.0, size=3)
+        if all(np.linalg.norm(q - p) > dmin for p in pts):
+            pts.append(q)
+    return np.array(pts)
+
+
+def gel_energy_forces(model, gel, terms):
+    gel.energy = wp.zeros(gel.count, dtype=wp.float64)
+    gel.f.zero_()
+    gel.jac.zero_()
+    for t in terms:
+        for op in t.ops(model, None, None, 0.0):
+            op()
+    return gel.energy.numpy().sum(), gel.f.numpy().copy()
+
+
+def test_network_forces_are_energy_gradient(rng):
+    model = small_model()
+    x = cluster(rng)
+    gel = Gel(model, x, np.zeros(len(x), np.int32), np.ones(len(x)))
+    assert gel.ang_n.numpy().sum() > 0 and gel.bond_n.numpy().sum() > 0
+    terms = [GelNetwork(model, 2, gel=gel)]
+    xd = x + rng.normal(scale=0.05, size=x.shape)  # deformed: springs loaded
+    gel.x.assign(xd)
+    e0, f = gel_energy_forces(model, gel, terms)
+    assert e0 > 0
+    h = 1e-6
+    for i in range(len(x)):
+        for a in range(3):
+            for sgn, store in ((1, "p"), (-1, "m")):
+                xx = xd.copy()
+                xx[i, a] += sgn * h
+                gel.x.assign(xx)
+                e, _ = gel_energy_forces(model, gel, terms)
+                if sgn == 1:
+                    ep = e
+                else:
+                    em = e
+            np.testing.assert_allclose(f[i, a], -(ep - em) / (2 * h), atol=1e-6 * max(1, np.abs(f).max()))
+    np.testing.assert_allclose(f.sum(0), 0, atol=1e-9 * np.abs(f).max())  # equal and opposite
+
+
+def test_network_starts_stress_free_and_has_cutoff(rng):
+    model = small_model()
+    x = cluster(rng)
+    gel = Gel(model, x, np.zeros(len(x), np.int32), np.ones(len(x)))
+    e, f = gel_energy_forces(model, gel, [GelNetwork(model, 2, gel=gel)])
+    assert abs(e) < 1e-20 and np.abs(f).max() < 1e-12  # round-off of the rest cosines only
+    n = gel.bond_n.numpy()
+    bj = gel.bond_j.numpy()
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+    for i in range(len(x)):
+        expected = set(np.where((d[i] < gel.cutoff) & (d[i] > 0))[0])
+        assert set(bj[i, : n[i]]) == expected  # exactly the pairs within R^c_gel,2, both ways
+
+
+def test_angles_near_180_degrees_stay_finite():
+    model = small_model(max_rest_angle=179.0, angle_cutoff=1.5)
+    x = np.array([[3.0, 3.0, 3.0], [3.9, 3.0, 3.0], [2.1, 3.0, 3.0]])  # straight chain: ζ₀ = π
+    gel = Gel(model, x, np.zeros(3, np.int32), np.ones(3))
+    assert gel.ang_n.numpy()[0] == 0  # ζ₀ = 180° > max_rest_angle: no spring through the cusp
+    x2 = np.array([[3.0, 3.0, 3.0], [3.9, 3.0, 3.0], [2.1, 3.1, 3.0]])
+    gel = Gel(model, x2, np.zeros(3, np.int32), np.ones(3))
+    assert gel.ang_n.numpy()[0] == 1
+    for y in (0.0, 1e-12, 1e-6, 0.2):
+        gel.x.assign(np.array([[3.0, 3.0, 3.0], [3.9, 3.0, 3.0], [2.1, y + 3.0, 3.0]]))
+        e, f = gel_energy_forces(model, gel, [GelNetwork(model, 2, gel=gel)])
+        assert np.all(np.isfinite(f)) and np.isfinite(e)
+
+
+def test_gel_substrate_gradient_and_equilibrium():
+    model = small_model(effects=("gel", "gel_substrate", "substrate"))
+    gp = model.params.gel
+    z_eq = gp.particle_radius - gel_equilibrium_overlap(gp)
+    x = np.array([[3.0, 3.0, z_eq], [0.5, 0.5, 0.7], [5.0, 5.0, 1.2]])
+    gel = Gel(model, x, np.zeros(3, np.int32), np.ones(3))
+    terms = [GelSubstrate(model, 2, gel=gel)]
+    e, f = gel_energy_forces(model, gel, terms)
+    assert abs(f[0, 2]) < 1e-9  # resting particle in equilibrium
+    assert f[2, 2] == 0  # beyond contact
+    h = 1e-7
+    for i in (0, 1):
+        xp, xm = x.copy(), x.copy()
+        xp[i, 2] += h
+        xm[i, 2] -= h
+        gel.x.assign(xp)
+        ep, _ = gel_energy_forces(model, gel, terms)
+        gel.x.assign(xm)
+        em, _ = gel_energy_forces(model, gel, terms)
+        np.testing.assert_allclose(f[i, 2], -(ep - em) / (2 * h), rtol=1e-6, atol=1e-9)
+
+
+def cell_gel_setup(xg, xc, nc, L, adhesion=True):
+    eff = ["gel", "cell_gel"] + (["cell_gel_adhesion"] if adhesion else [])
+    model = small_model(effects=eff, box=((-5, -5, -5), (5, 5, 5)))
+    gel = Gel(model, np.atleast_2d(xg), np.zeros(len(np.atleast_2d(xg)), np.int32), np.ones(len(np.atleast_2d(xg))))
+    sim = wf.Simulation(model, capacity=4, energy=True, gel=gel)
+    sim.add_cells([xc], [nc], [L])
+    return model, gel, sim
+
+
+def cell_gel_eval(sim, gel, xg=None, xc=None, nc=None):
+    if xg is not None:
+        gel.x.assign(np.atleast_2d(xg))
+    if xc is not None:
+        sim.state.x.assign(np.vstack([xc, sim.state.x.numpy()[1:]]))
+    if nc is not None:
+        sim.state.n.assign(np.vstack([nc, sim.state.n.numpy()[1:]]))
+    gel.energy = wp.zeros(gel.count, dtype=wp.float64)
+    sim.solver = wf.solver.Solver(sim.model, sim.capacity, gel=gel)
+    sim.solver.eval_forces(sim.state, sim.acc)
+    e = sim.acc.energy.numpy()[0] + gel.energy.numpy().sum()
+    return e, sim.acc.f.numpy()[0].copy(), sim.acc.m.numpy()[0].copy(), gel.f.numpy().copy()
+
+
+@pytest.mark.parametrize("adhesion", [False, True])
+def test_cell_gel_gradient_equal_opposite_cutoff(rng, adhesion):
+    from conftest import fd_force_moment
+
+    for _ in range(12):
+        nc = rng.normal(size=3)
+        nc /= np.linalg.norm(nc)
+        L = rng.uniform(0.5, 3.6)
+        s = rng.uniform(-L / 2, L / 2)
+        perp = np.cross(nc, rng.normal(size=3))
+        perp /= np.linalg.norm(perp)
+        delta = rng.uniform(0.02, 0.5)  # across the hard-core switch δ_c = 0.3
+        xg = np.array([s * nc + perp * (1.8 - delta)])
+        model, gel, sim = cell_gel_setup(xg, np.zeros(3), nc, L, adhesion)
+        e0, fc, mc, fg = cell_gel_eval(sim, gel)
+        assert e0 != 0
+        np.testing.assert_allclose(fc, -fg.sum(0), atol=1e-10)  # equal and opposite
+        f_fd, m_fd = fd_force_moment(lambda x, n: cell_gel_eval(sim, gel, xc=x, nc=n)[0], np.zeros(3), nc, h=1e-7, ha=1e-7)
+        sc = max(1, np.abs(fc).max())
+        np.testing.assert_allclose(fc, f_fd, atol=1e-5 * sc)
+        np.testing.assert_allclose(mc, m_fd, atol=1e-5 * sc * L)
+    # beyond R + R_gel of the centre line: nothing
+    model, gel, sim = cell_gel_setup(np.array([[0.0, 1.8 + 1e-6, 0.0]]), np.zeros(3), [1, 0, 0], 2.0, True)
+    e, fc, mc, fg = cell_gel_eval(sim, gel)
+    assert e == 0 and np.all(fc == 0) and np.all(fg == 0)
+
+
+def test_builder_deterministic_and_void():
+    model = small_model(effects=("gel", "substrate", "gel_substrate"), box=((-6, -6, 0), (6, 6, 6)), void_radius=2.5)
+    a = Gel.build(model, void_centres=[[0, 0, 0.75]])
+    b = Gel.build(model, void_centres=[[0, 0, 0.75]])
+    for k in ("x", "bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "anchor"):
+        np.testing.assert_array_equal(getattr(a, k).numpy(), getattr(b, k).numpy())
+    x = a.x.numpy()
+    assert np.linalg.norm(x - [0, 0, 0.75], axis=1).min() >= 2.5
+    assert x[:, 2].min() >= a.model.params.gel.particle_radius - gel_equilibrium_overlap(a.model.params.gel) - 1e-9
+    anch = a.anchor.numpy() != 0
+    assert anch.any() and (np.abs(x[anch, :2]) > 6 - 1.5 - 1e-9).any(axis=1).all()
+
+
+def test_initial_gel_on_glass_is_stress_free_and_stays_put():
+    model = small_model(effects=("gel", "substrate", "gel_substrate"), box=((-6, -6, 0), (6, 6, 8)))
+    gel = Gel.build(model, void_centres=[[0, 0, 0.75]])
+    sig = gel_stress(gel)
+    assert abs(np.trace(sig) / 3) < 10.0  # Pa: below 0.01 kPa
+    x0 = gel.x.numpy().copy()
+    sim = wf.Simulation(model, capacity=2, gel=gel)
+    sim.step(200)
+    drift = np.abs(gel.x.numpy() - x0).max()
+    assert drift < 1e-6, drift
+    assert abs(np.trace(gel_stress(gel)) / 3) < 10.0
+
+
+@pytest.mark.parametrize("modulus", [10.0, 1e3, 1e5])
+def test_youngs_modulus_matches_request(modulus):
+    from warpfilm.gel import measure_modulus
+
+    p = wf.Parameters(gel=wf.GelParams(modulus=modulus), numerics=wf.NumericsParams(precision="float32"))
+    r = measure_modulus(p, (12.0, 12.0, 12.0), axis=2, steps=2000)
+    assert abs(r["young"] / modulus - 1) < 0.10, r["young"]
+    assert 0.1 < r["poisson"] < 0.4
+
+
+def test_moduli_isotropic_along_xyz_and_shear():
+    from warpfilm.gel import measure_modulus
+
+    p = wf.Parameters(gel=wf.GelParams(modulus=1e3), numerics=wf.NumericsParams(precision="float64"))
+    ys, nus = [], []
+    for axis in range(3):
+        r = measure_modulus(p, (12.0, 12.0, 12.0), axis=axis, steps=2000)
+        ys.append(r["young"])
+        nus.append(r["poisson"])
+    assert all(abs(y / 1e3 - 1) < 0.10 for y in ys), ys
+    assert (max(ys) - min(ys)) / np.mean(ys) < 0.10, ys
+    g = measure_modulus(p, (12.0, 12.0, 12.0), axis=2, mode="shear", steps=2000)["shear"]
+    iso = 1e3 / (2 * (1 + np.mean(nus)))
+    assert abs(g / iso - 1) < 0.10, (g, iso)

@@ -23,12 +23,13 @@ def contact_kernels(real):
         xj: vec, nj: vec, hj: real, idj: int,
         radius: real, sqrt_r: real, e0: real, ec: real, delta_c: real, par_tol: real,
     ):
-        """One pair: returns ``(U, F_i, M_i, M_j, delta, k, e, r_i, r_j)``; F_j = −F_i (eqs. 1–2);
-        k = dF/dδ [pN/µm], e the unit normal i→j, r_i, r_j the moment arms [µm]."""
+        """One pair: returns ``(U, F_i, M_i, M_j, delta, k, e, r_i, r_j, k_rot)``; F_j = −F_i
+        (eqs. 1–2); k = dF/dδ [pN/µm], e the unit normal i→j, r_i, r_j the moment arms [µm],
+        k_rot = |F|·arm_rate [pN·µm/rad], the torque stiffness of the near-parallel blend."""
         tie = real(1.0)
         if idi > idj:
             tie = real(-1.0)
-        dist, e, s_arm, t_arm = g.segment_contact(xi, ni, hi, xj, nj, hj, par_tol, tie)
+        dist, e, s_arm, t_arm, arm_rate = g.segment_contact(xi, ni, hi, xj, nj, hj, par_tol, tie)
         delta = real(2.0) * radius - dist
         u, fm, k = g.hertz(delta, sqrt_r, e0, ec, delta_c)
         fi = e * (-fm)  # pushes i away from j
@@ -36,7 +37,7 @@ def contact_kernels(real):
         rj = nj * t_arm
         mi = wp.cross(ri, fi)
         mj = wp.cross(rj, -fi)
-        return u, fi, mi, mj, delta, k, e, ri, rj
+        return u, fi, mi, mj, delta, k, e, ri, rj, fm * arm_rate
 
     @wp.kernel
     def cell_contact(
@@ -49,6 +50,7 @@ def contact_kernels(real):
         delta_c: real,
         par_tol: real,
         stiff_dt: real,
+        k_floor: real,
         # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -66,8 +68,9 @@ def contact_kernels(real):
     ):
         """Hash-grid pair loop. ``energy`` (capacity,) may be empty (shape 0) to skip it;
         each cell gets half of each pair energy [pN·µm]. ``max_overlap[0]`` ← max δ [µm].
-        With ``stiff_dt`` = Δt > 0 each cell's own contact stiffness Δt·k g gᵀ is added to
-        its implicit blocks ``jac_*`` (linearly implicit step, docs/numerics.md)."""
+        With ``stiff_dt`` = Δt > 0 each cell's own contact stiffness Δt·max(k, k_floor) g gᵀ
+        is added to its implicit blocks ``jac_*`` (linearly implicit step; the floor keeps the
+        hardening Hertz law, k(0) = 0, from overshooting; docs/numerics.md)."""
         i = wp.tid()
         if i >= count[0]:
             return
@@ -93,7 +96,7 @@ def contact_kernels(real):
             xj = x[j]
             if wp.length(xj - xi) >= hi + hj + two_r:
                 continue
-            u, fij, mi, mj, delta, kc, e, ri, rj = cell_pair(
+            u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
                 xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
                 radius, sqrt_r, e0, ec, delta_c, par_tol,
             )
@@ -107,10 +110,14 @@ def contact_kernels(real):
                 if energy.shape[0] > 0:
                     wp.atomic_add(energy, j, real(0.5) * u)
                 if stiff_dt > real(0.0):
-                    kdt = kc * stiff_dt
+                    kdt = wp.max(kc, k_floor) * stiff_dt
                     ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ri)
+                    eye = wp.identity(n=3, dtype=real)
+                    jw += (eye - wp.outer(ni, ni)) * (krot * stiff_dt)
                     z = mat()
                     bu, buw, bw = g.add_rank1(z, z, z, kdt, e, rj)
+                    nj = n[j]
+                    bw += (eye - wp.outer(nj, nj)) * (krot * stiff_dt)
                     wp.atomic_add(jac_uu, j, bu)
                     wp.atomic_add(jac_uw, j, buw)
                     wp.atomic_add(jac_ww, j, bw)
@@ -149,7 +156,7 @@ def contact_kernels(real):
         ncell = x.shape[1]
         sqrt_r = wp.sqrt(radius)
         for j in range(i + 1, ncell):
-            u, fij, mi, mj, delta, kc, e, ri, rj = cell_pair(
+            u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
                 x[b, i], n[b, i], real(0.5) * length[b, i], i,
                 x[b, j], n[b, j], real(0.5) * length[b, j], j,
                 radius, sqrt_r, e0, ec, delta_c, par_tol,

@@ -285,6 +285,7 @@ def gel_kernels(real):
         delta_c: real,
         gamma_cg: real,
         stiff_dt: real,
+        k_floor: real,
         # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -303,7 +304,7 @@ def gel_kernels(real):
     ):
         """Each cell queries the gel hash grid (radius L_max/2 + R + R_gel) and interacts with
         every gel particle within R + R_gel of its centre line; equal and opposite forces on the
-        particle, moment s n̂ × F on the cell; own stiffness blocks for both."""
+        particle, moment s n̂ × F on the cell; own stiffness blocks Δt·max(k, k_floor) for both."""
         i = wp.tid()
         if i >= count[0]:
             return
@@ -327,8 +328,9 @@ def gel_kernels(real):
                 ei += u
                 wp.atomic_add(fg, j, fgel)
                 if stiff_dt > real(0.0):
-                    ju, juw, jw = g.add_rank1(ju, juw, jw, k * stiff_dt, e, ni * s)
-                    wp.atomic_add(jacg, j, wp.outer(e, e) * (k * stiff_dt))
+                    kdt = wp.max(k, k_floor) * stiff_dt
+                    ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
+                    wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
         f[i] = f[i] + fi
         m[i] = m[i] + mi
         jac_uu[i] = jac_uu[i] + ju

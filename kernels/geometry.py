@@ -62,7 +62,9 @@ def geometry(real):
         ``d1, d2`` are unit directors, ``h = L/2`` [µm]. Returns ``(dist, e, s_arm, t_arm)``:
         ``dist`` the exact minimum distance [µm] (continuous in the configuration), ``e`` the
         unit vector from cell 1 to cell 2 along it, and the arc-length coordinates
-        ``s_arm, t_arm`` [µm] of the contact point used as moment arms (MODEL.md eq. 2).
+        ``s_arm, t_arm`` [µm] of the contact point used as moment arms (MODEL.md eq. 2), and
+        ``arm_rate`` [µm/rad]: a bound on |∂s_arm/∂θ| + |∂t_arm/∂θ| for |d1×d2| < 2·par_tol
+        (0 beyond), the torque stiffness per unit force that the implicit step needs.
 
         Robustness (docs/model.md §Contact geometry):
         - closest points by Ericson's clamped solve in centred coordinates (no large
@@ -109,6 +111,11 @@ def geometry(real):
         w = smoothstep(real(0.5) * par_tol, par_tol, sin_t)
         s_arm = w * s + (real(1.0) - w) * s_mid
         t_arm = w * t + (real(1.0) - w) * t_mid
+        # the blend's largest slope, 3/par_tol, over a neighbourhood of the band, so that a step
+        # from outside cannot jump across it (the torque changes by |F|·|s − s_mid| there)
+        arm_rate = real(0.0)
+        if sin_t < real(2.0) * par_tol:
+            arm_rate = (real(3.0) / par_tol) * (wp.abs(s - s_mid) + wp.abs(t - t_mid))
         # -- normal
         e = vec(real(0.0), real(0.0), real(0.0))
         eps_len = real(1.0e-9) * (real(1.0) + h1 + h2)
@@ -120,7 +127,7 @@ def geometry(real):
                 e = -e
         else:
             e = canonical_perp(d1) * tie
-        return dist, e, s_arm, t_arm
+        return dist, e, s_arm, t_arm, arm_rate
 
     @wp.func
     def hertz(delta: real, sqrt_r: real, e0: real, ec: real, delta_c: real):

@@ -208,3 +208,32 @@ def test_moduli_isotropic_along_xyz_and_shear():
     g = measure_modulus(p, (12.0, 12.0, 12.0), axis=2, mode="shear", steps=2000)["shear"]
     iso = 1e3 / (2 * (1 + np.mean(nus)))
     assert abs(g / iso - 1) < 0.10, (g, iso)
+
+
+def test_cell_pressed_into_gel_and_released_gel_returns():
+    """Elastic: a cell pushed into the gel and removed leaves the gel where it was."""
+    model = small_model(effects=("gel", "cell_gel", "substrate", "gel_substrate"), box=((-6, -6, 0), (6, 6, 8)),
+                        void_radius=2.5, modulus=1e3)
+    gel = Gel.build(model, void_centres=[[0, 0, 0.75]])
+    x0 = gel.x.numpy().copy()
+    sim = wf.Simulation(model, capacity=4, gel=gel)
+    sim.add_cells([[0, 0, 2.0]], [[1, 0, 0]], [2.0])
+    # press: move the cell upward into the gel in small prescribed steps
+    for k in range(60):
+        xc = sim.state.x.numpy()
+        xc[0] = [0, 0, 2.0 + 0.03 * k]
+        for st in sim.states:
+            st.x.assign(xc)
+        sim.step(2)
+    pressed = np.abs(gel.x.numpy() - x0).max()
+    assert pressed > 0.2
+    # release: take the cell away and let the gel relax
+    xc = sim.state.x.numpy()
+    xc[0] = [0, 0, 500.0]  # far above the gel, clear of everything
+    for st in sim.states:
+        st.x.assign(xc)
+    sim.step(2000)
+    back = np.abs(gel.x.numpy() - x0).max()
+    assert back < 1e-3 * pressed, (pressed, back)
+    anch = gel.anchor.numpy() != 0
+    np.testing.assert_array_equal(gel.x.numpy()[anch], x0[anch])

@@ -13,7 +13,7 @@ def _seg(p1: wp.array(dtype=wp.vec3d), d1: wp.array(dtype=wp.vec3d), h1: wp.arra
          p2: wp.array(dtype=wp.vec3d), d2: wp.array(dtype=wp.vec3d), h2: wp.array(dtype=wp.float64),
          tol: wp.float64, out: wp.array(dtype=wp.float64, ndim=2)):
     i = wp.tid()
-    dist, e, s, t = G.segment_contact(p1[i], d1[i], h1[i], p2[i], d2[i], h2[i], tol, wp.float64(1.0))
+    dist, e, s, t, rate = G.segment_contact(p1[i], d1[i], h1[i], p2[i], d2[i], h2[i], tol, wp.float64(1.0))
     out[i, 0] = dist
     out[i, 1] = e[0]
     out[i, 2] = e[1]

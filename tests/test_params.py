@@ -31,7 +31,9 @@ def test_parameter_errors(section, kw, words):
     [
         (["cell.radius=-2"], ["cell.radius", "-2"]),
         (["cell.colour=3"], ["cell.colour", "not a parameter"]),
-        (["gel.modulus=1e3"], ["gel", "not a scene field"]),
+        (["plasma.density=1e3"], ["plasma", "not a scene field"]),
+        (["gel.modulus=-1"], ["gel.modulus", "-1"]),
+        (["effects=['gel_substrate']"], ["gel_substrate", "needs"]),
         (["effects=['magic']"], ["magic", "not an effect"]),
         (["run.duration=-5"], ["run.duration", "-5"]),
         (["seed.length=99.0"], ["seed.length", "99.0"]),

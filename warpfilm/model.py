@@ -159,6 +159,7 @@ class Model:
         self.box = box
         self.device = wp.get_device(device)
         self.precision = params.numerics.precision
+        c = params.cell
         self.real = _real(self.precision)
         self.vec = vec_type(self.real)
         self.mat = mat_type(self.real)
@@ -168,11 +169,17 @@ class Model:
         c = params.cell
         #: centre-distance radius that holds every possible contact [µm]
         self.search_radius = c.division_length + 2.0 * c.radius
-        #: Δt factor of the own-stiffness blocks (0 for the explicit scheme)
         self.implicit_stiffness = params.numerics.integrator == "implicit"
+        #: factor × Δt multiplies the own-stiffness blocks (0 for the explicit scheme)
+        self.stiff_factor = params.numerics.implicit_factor if self.implicit_stiffness else 0.0
         #: trust-region radius of the implicit scheme [µm] (0 = off; never for explicit)
         self.displacement_cap = params.numerics.displacement_cap if self.implicit_stiffness else 0.0
         self.kernels = dynamics_kernels(self.real)
+        #: stiffness floor of contacts in the implicit blocks [pN/µm]: Hertz k at the design overlap
+        g = params.gel
+        r_eq = 2 * g.particle_radius * c.radius / (c.radius + g.particle_radius)
+        self.k_floor_cell = hertz_stiffness(params, params.numerics.design_overlap)
+        self.k_floor_gel = hertz_stiffness(params, params.numerics.design_overlap, r_eq)
         self._grid_layout()
 
     def has(self, effect: str) -> bool:

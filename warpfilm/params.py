@@ -173,11 +173,13 @@ class NumericsParams(_Validated):
     integrator: str = _p("implicit", "", choices=("implicit", "explicit"),
                          doc="implicit: drag and each cell's own contact stiffness implicit; explicit: drag only")
     time_step: float = _p(0.0, units.TIME, 0.0, 1e4, doc="Δt; 0 = automatic (see docs/numerics.md)")
+    implicit_factor: float = _p(2.0, "", 0.5, 100.0,
+                                doc="implicit: own stiffness enters as factor × Δt × K_ii (2 = no overshoot of pair modes)")
     steps_per_doubling: float = _p(1e4, "", 10.0, 1e9, doc="implicit: automatic Δt = t_double / this")
     safety: float = _p(0.5, "", 0.0, 1.0, lo_open=True, doc="explicit: automatic Δt = safety × Δt_crit")
     density: float = _p(0.0, "pN*s^2/um^4", 0.0, 1e9, doc="numerical mass density ρ (mass scaling); 0 = overdamped")
     design_overlap: float = _p(0.3, units.LENGTH, 0.0, 10.0, lo_open=True, doc="cell–cell overlap δ at which the stiffness for Δt_crit is taken")
-    parallel_tolerance: float = _p(1e-3, "", 0.0, 0.5, lo_open=True, doc="|n_i×n_j| below which the contact point blends to the overlap midpoint")
+    parallel_tolerance: float = _p(0.02, "", 0.0, 0.5, lo_open=True, doc="|n_i×n_j| below which the contact point blends to the overlap midpoint")
     displacement_cap: float = _p(0.05, units.LENGTH, 0.0, 100.0,
                                  doc="implicit: trust region, no centre-line point moves further per step (0 = off)")
     max_displacement: float = _p(0.2, units.LENGTH, 0.0, 100.0, lo_open=True, doc="guard: a step moving a cell further stops the run")

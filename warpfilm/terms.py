@@ -76,7 +76,7 @@ class CellContact:
             lambda: grid.build(x, r),
             launch(model, self.k.cell_contact, state.capacity,
                    [grid.id, r, c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
-                    n.parallel_tolerance, dt if model.implicit_stiffness else 0.0,
+                    n.parallel_tolerance, model.stiff_factor * dt, model.k_floor_cell,
                     state.count, state.x, state.n, state.length, state.cell_id],
                    [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap]),
         ]
@@ -107,7 +107,7 @@ class Substrate:
         c, s = model.params.cell, model.params.substrate
         return [launch(model, self.k.substrate_forces, state.capacity,
                        [c.radius, c.shell_modulus, s.adhesion, s.friction, s.adhesion_regularization,
-                        dt if model.implicit_stiffness else 0.0,
+                        model.stiff_factor * dt,
                         self.nodes, self.weights, state.count, state.x, state.n, state.length],
                        [acc.f, acc.m, acc.energy, acc.jac_uu, acc.jac_uw, acc.jac_ww])]
 
@@ -174,7 +174,7 @@ class GelNetwork:
 
     def ops(self, model, state, acc, dt: float = 0.0):
         gl = self.gel
-        sdt = dt if model.implicit_stiffness else 0.0
+        sdt = model.stiff_factor * dt
         ops = [launch(model, gl.k.bond_forces, gl.count,
                       [gl.k_unit, sdt, gl.bond_j, gl.bond_l0, gl.bond_n, gl.ymod, gl.x], [gl.f, gl.jac, gl.energy])]
         if gl.k_angle > 0:
@@ -199,7 +199,7 @@ class GelSubstrate:
         gl, gp = self.gel, model.params.gel
         return [launch(model, gl.k.gel_substrate, gl.count,
                        [gp.particle_radius, gp.substrate_modulus, gp.substrate_adhesion,
-                        dt if model.implicit_stiffness else 0.0, gl.x], [gl.f, gl.jac, gl.energy])]
+                        model.stiff_factor * dt, gl.x], [gl.f, gl.jac, gl.energy])]
 
 
 class CellGel:
@@ -230,7 +230,7 @@ class CellGel:
             lambda: grid.build(xg, r),
             launch(model, gl.k.cell_gel, state.capacity,
                    [grid.id, r, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
-                    c.radius - c.core_radius, gamma, dt if model.implicit_stiffness else 0.0,
+                    c.radius - c.core_radius, gamma, model.stiff_factor * dt, model.k_floor_gel,
                     state.count, state.x, state.n, state.length, gl.x],
                    [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, gl.f, gl.jac, acc.energy]),
         ]

@@ -22,17 +22,16 @@ import warpfilm as wf  # noqa: E402
 
 
 def colony(n, rng, radius=0.8):
-    """n cells in layers of a disc, ~1.7 µm apart across, 3.0 µm along x."""
-    per_layer = max(1, int(np.ceil(n / max(1, int(np.ceil(n / 400))))))
-    layers = int(np.ceil(n / per_layer))
-    side = int(np.ceil(np.sqrt(per_layer)))
-    pts = []
-    for k in range(layers):
-        for i in range(side):
-            for j in range(side):
-                if len(pts) < n:
-                    pts.append([3.0 * i - 1.5 * side, 1.6 * j - 0.8 * side, radius - 0.04 + 1.6 * k])
-    x = np.array(pts) + rng.normal(scale=0.05, size=(n, 3)) * [1, 1, 0]
+    """n cells in a few layers over the glass, 3.0 µm apart along x, 1.6 µm across and up."""
+    layers = max(1, int(round(n ** (1 / 3) / 4)))
+    per_layer = int(np.ceil(n / layers))
+    side = int(np.ceil(np.sqrt(per_layer / 1.9)))
+    rows = int(np.ceil(per_layer / side))
+    k = np.arange(n)
+    lay, rem = k // per_layer, k % per_layer
+    i, j = rem % side, rem // side
+    x = np.stack([3.0 * (i - side / 2), 1.6 * (j - rows / 2), radius - 0.04 + 1.6 * lay], axis=1)
+    x = x + rng.normal(scale=0.05, size=(n, 3)) * [1, 1, 0]
     th = rng.normal(scale=0.3, size=n)
     d = np.stack([np.cos(th), np.sin(th), 0 * th], axis=1)
     return x, d, rng.uniform(1.0, 2.5, size=n)
@@ -41,10 +40,11 @@ def colony(n, rng, radius=0.8):
 def bench(n, device, steps, precision):
     rng = np.random.default_rng(1)
     p = wf.Parameters(numerics=wf.NumericsParams(precision=precision))
-    box = wf.Box((-120, -120, 0), (120, 120, 40))
+    x, d, ln = colony(n, rng)
+    half = np.abs(x[:, :2]).max() + 10
+    box = wf.Box((-half, -half, 0), (half, half, x[:, 2].max() + 10))
     model = wf.Model(p, box=box, device=device)
     sim = wf.Simulation(model, capacity=2 * n)
-    x, d, ln = colony(n, rng)
     sim.add_cells(x, d, ln)
     sim.step(50)
     wp.synchronize_device(model.device)

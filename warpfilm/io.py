@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from . import __version__
@@ -31,6 +30,8 @@ class RunWriter:
         path = Path(path)
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists: choose another --out or pass --overwrite")
+        import h5py
+
         self.path = path
         self.model = model
         self.f = h5py.File(path, "w")
@@ -86,7 +87,7 @@ class Frame:
 
     @property
     def cells(self) -> dict:
-        return {k: self._g[k][()] for k in self._g.keys() if isinstance(self._g[k], h5py.Dataset)}
+        return {k: self._g[k][()] for k in self._g.keys() if k != "gel"}
 
     @property
     def gel(self) -> dict | None:
@@ -100,6 +101,8 @@ class Run:
     """A run file opened for reading: ``.frames`` (a sequence of ``Frame``), ``.scene``."""
 
     def __init__(self, path):
+        import h5py
+
         self.f = h5py.File(path, "r")
         if self.f.attrs.get("format") != FORMAT:
             raise ValueError(f"{path} is not a warpfilm run file")

@@ -19,6 +19,8 @@ from .params import ParameterError, Parameters
 
 #: effects a scene may declare (issue 4 adds the gel ones)
 KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion")
+#: effects of a model built without a list: the colony on glass
+DEFAULT_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
 #: effects each effect needs
 EFFECT_REQUIRES = {"gel_substrate": ("gel", "substrate"), "cell_gel": ("gel",), "cell_gel_adhesion": ("cell_gel",)}
 
@@ -146,7 +148,7 @@ class Box:
 class Model:
     """What does not change during a run. Build with ``Model(params, effects, box, device)``."""
 
-    def __init__(self, params: Parameters, effects=KNOWN_EFFECTS, box: Box = Box(), device=None):
+    def __init__(self, params: Parameters, effects=DEFAULT_EFFECTS, box: Box = Box(), device=None):
         effects = tuple(effects)
         for e in effects:
             if e not in KNOWN_EFFECTS:

@@ -17,7 +17,7 @@ else:  # pragma: no cover
 
 import numpy as np
 
-from .model import EFFECT_REQUIRES, KNOWN_EFFECTS, Box, Model
+from .model import DEFAULT_EFFECTS, EFFECT_REQUIRES, KNOWN_EFFECTS, Box, Model
 from .params import ParameterError, Parameters
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -100,7 +100,7 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
     for k in data:
         if k not in _TOP:
             raise ParameterError(f"{k} is not a scene field: expected one of {', '.join(sorted(_TOP))}")
-    effects = data.get("effects", list(KNOWN_EFFECTS))
+    effects = data.get("effects", list(DEFAULT_EFFECTS))
     if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
         raise ParameterError(f"effects = {effects!r} is not allowed: expected a list of names from {', '.join(KNOWN_EFFECTS)}")
     for e in effects:

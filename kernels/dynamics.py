@@ -186,7 +186,7 @@ def dynamics_kernels(real):
         code = int(0)
         if not (wp.isfinite(fi) and wp.isfinite(mi)):
             code = ERR_NONFINITE_FORCE
-        elif not (wp.isfinite(up) and wp.isfinite(wp_)):
+        elif not (wp.isfinite(up) and wp.isfinite(wp_) and wp.isfinite(x[i]) and wp.isfinite(ni)):
             code = ERR_NONFINITE_STATE
         elif wp.length(dx) > max_disp or wp.length(wp_) * dt * ell > real(2.0) * max_disp:
             code = ERR_DISPLACEMENT

@@ -36,6 +36,16 @@ def gel_equilibrium_overlap(gp) -> float:
             / (2.5 * gp.substrate_modulus * math.sqrt(gp.particle_radius))) ** (2.0 / 3.0)
 
 
+def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
+    """Permutation sorting points along a Z-order (Morton) curve of cells of size ``cell``."""
+    q = np.floor((x - x.min(axis=0)) / cell).astype(np.uint64)
+    code = np.zeros(x.shape[0], dtype=np.uint64)
+    for bit in range(21):
+        for a in range(3):
+            code |= ((q[:, a] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + a)
+    return np.argsort(code, kind="stable")
+
+
 class Gel:
     """Network (constant during a run) plus the particles' state and accumulators.
 
@@ -124,6 +134,7 @@ class Gel:
         for c in np.atleast_2d(np.asarray(void_centres, dtype=np.float64)).reshape(-1, 3):
             keep &= np.linalg.norm(x - c, axis=1) >= gp.void_radius
         x = x[keep]
+        x = x[morton_order(x, spacing)]  # memory order follows space: coalesced gathers
         anchor = np.zeros(x.shape[0], dtype=np.int32)
         w = gp.anchor_width
         near = ((x[:, 0] < box.lo[0] + w) | (x[:, 0] > box.hi[0] - w) | (x[:, 1] < box.lo[1] + w)

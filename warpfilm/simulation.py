@@ -18,7 +18,7 @@ from .model import Model, State
 from .solver import Solver
 from .terms import Accumulators
 
-_ERR_TEXT = {1: "non-finite force or moment", 2: "non-finite velocity", 3: "displacement per step above numerics.max_displacement",
+_ERR_TEXT = {1: "non-finite force or moment", 2: "non-finite velocity, position or director", 3: "displacement per step above numerics.max_displacement",
              4: "non-finite force on a gel particle"}
 
 

@@ -1,0 +1,107 @@
+"""Hard cases stay bounded; a step above the stability limit stops with a clear error."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import warpfilm as wf
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+from cell_throughput import colony  # noqa: E402
+
+EFFECTS = ("cell_contact", "substrate", "noise", "growth")
+
+
+def packed(precision="float32", **num):
+    p = wf.Parameters(numerics=wf.NumericsParams(precision=precision, **num))
+    m = wf.Model(p, EFFECTS, wf.Box((-30, -30, 0), (30, 30, 20)), device="cpu")
+    sim = wf.Simulation(m, capacity=128)
+    x, d, ln = colony(40, np.random.default_rng(5))
+    sim.add_cells(x, d, ln)
+    return m, sim
+
+
+@pytest.fixture(scope="module")
+def grown_colony():
+    from warpfilm.scene import load_scene
+
+    scene = load_scene("colony", ["run.stop_count=40"])
+    model, sim = scene.build(device="cpu")
+    sim.run(40000, stop_count=40)
+    return model, sim.state.to_numpy()
+
+
+def restart(model, s, **num):
+    p = wf.Parameters(numerics=wf.NumericsParams(**num))
+    m = wf.Model(p, model.effects, model.box, device="cpu")
+    sim = wf.Simulation(m, capacity=256)
+    sim.add_cells(s["position"], s["director"], s["length"], ids=s["id"])
+    return sim
+
+
+def test_explicit_ladder_matches_estimate_within_factor_2(grown_colony):
+    """Below the explicit estimate the run is bounded; at 2x the estimate it stops clearly
+    (measured limit between 1x and 2x, benchmarks/timestep_ladder.py)."""
+    model, s = grown_colony
+    est = wf.stability_estimate(wf.Parameters(numerics=wf.NumericsParams(integrator="explicit")), model.effects)
+    sim = restart(model, s, integrator="explicit", time_step=0.5 * est.dt_crit, max_displacement=0.05)
+    sim.step(2000)
+    sim.check()
+    assert np.all(np.isfinite(sim.state.to_numpy()["position"]))
+    sim = restart(model, s, integrator="explicit", time_step=2.0 * est.dt_crit, max_displacement=0.05)
+    with pytest.raises(wf.SimulationError) as e:
+        sim.step(2000)
+    msg = str(e.value)
+    assert "cell id" in msg and "steps" in msg and "critical estimate" in msg
+
+
+@pytest.mark.parametrize("dt", [0.36, 36.0])
+def test_implicit_bounded_far_above_explicit_limit(dt):
+    m, sim = packed(time_step=dt)
+    sim.step(300)
+    s = sim.state.to_numpy()
+    assert np.all(np.isfinite(s["position"])) and np.abs(s["position"][:, :2]).max() < 60.0
+    assert s["position"][:, 2].max() < 30.0
+
+
+def test_flat_cell_touch_down_vertical_and_tilting_cells_bounded():
+    p = wf.Parameters(numerics=wf.NumericsParams(precision="float64"))
+    m = wf.Model(p, ("substrate", "cell_contact"), wf.Box((-30, -30, 0), (30, 30, 20)), device="cpu")
+    sim = wf.Simulation(m, capacity=64)
+    angles = np.linspace(0, np.pi / 2, 9)
+    x = np.array([[6.0 * k, 0, 0.8 + 1e-9 + 0.5 * 2.0 * np.sin(a)] for k, a in enumerate(angles)])
+    n = np.array([[np.cos(a), 0, np.sin(a)] for a in angles])
+    sim.add_cells(x, n, [2.0] * len(angles))
+    for _ in range(20):
+        sim.step(50)
+        s = sim.state.to_numpy()
+        assert np.all(np.isfinite(s["position"]))
+        zlow = s["position"][:, 2] - 1.0 * np.abs(s["director"][:, 2])
+        assert zlow.min() > 0.0 and s["position"][:, 2].max() < 3.0
+
+
+def test_far_from_origin_float32():
+    """A colony 10³ µm from the origin in float32 behaves like one at the origin."""
+    out = []
+    for off in (0.0, 1000.0):
+        p = wf.Parameters(numerics=wf.NumericsParams(precision="float32"), dynamics=wf.DynamicsParams(noise=0.0))
+        m = wf.Model(p, EFFECTS, wf.Box((off - 30, off - 30, 0), (off + 30, off + 30, 20)), device="cpu")
+        sim = wf.Simulation(m, capacity=128)
+        x, d, ln = colony(40, np.random.default_rng(5))
+        sim.add_cells(x + [off, off, 0], d, ln)
+        sim.step(300)
+        s = sim.state.to_numpy()
+        out.append(s["position"] - [off, off, 0])
+    assert np.abs(out[0] - out[1]).max() < 1e-2  # 1% of R after the packing relaxes by ~µm
+
+
+def test_guard_names_step_cell_and_cause():
+    m, sim = packed()
+    st = sim.state
+    xx = st.x.numpy()
+    xx[3] = [np.nan, 0, 1]
+    st.x.assign(xx)
+    with pytest.raises(wf.SimulationError) as e:
+        sim.step(60)
+    assert "non-finite" in str(e.value) and "slot 3" in str(e.value)

@@ -121,6 +121,16 @@ def gel_kernels(real):
     def harmonic_mean(a: real, b: real) -> real:
         return real(2.0) * a * b / (a + b)
 
+    @wp.func
+    def pair_spring(xi: vec, xj: vec, l0: real, k: real):
+        """Spring of stiffness k [pN/µm] and rest length l0: returns (r = xj − xi, force on i,
+        unit vector e along r, stretch |r| − l0)."""
+        r = xj - xi
+        dist = wp.length(r)
+        e = r / dist
+        stretch = dist - l0
+        return r, e * (k * stretch), e, stretch
+
     @wp.kernel
     def bond_forces(
         # Model:
@@ -148,12 +158,9 @@ def gel_kernels(real):
         ei = real(0.0)
         for b in range(bond_n[i]):
             j = bond_j[i, b]
-            r = x[j] - xi
-            dist = wp.length(r)
             k = k_unit * harmonic_mean(yi, ymod[j])
-            stretch = dist - bond_l0[i, b]
-            e = r / dist
-            fi += e * (k * stretch)
+            r, fb, e, stretch = pair_spring(xi, x[j], bond_l0[i, b], k)
+            fi += fb
             ji += wp.outer(e, e) * (k * stiff_dt)
             ei += real(0.25) * k * stretch * stretch
         f[i] = f[i] + fi
@@ -400,10 +407,7 @@ def gel_kernels(real):
         acc = mat()
         for b in range(bond_n[i]):
             j = bond_j[i, b]
-            r = x[j] - xi
-            dist = wp.length(r)
-            k = k_unit * harmonic_mean(ymod[i], ymod[j])
-            fij = r * (k * (dist - bond_l0[i, b]) / dist)
+            r, fij, eb, stretch = pair_spring(xi, x[j], bond_l0[i, b], k_unit * harmonic_mean(ymod[i], ymod[j]))
             acc += wp.outer(r, fij) * real(0.5)
         ka = k_angle * ymod[i]
         for a in range(ang_n[i]):

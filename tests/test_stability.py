@@ -105,3 +105,50 @@ def test_guard_names_step_cell_and_cause():
     with pytest.raises(wf.SimulationError) as e:
         sim.step(60)
     assert "non-finite" in str(e.value) and "slot 3" in str(e.value)
+
+
+@pytest.mark.parametrize("e0,ec", [(100.0, 30e3), (5e3, 30e3), (300.0, 300e3)])
+def test_stiffness_sweep_deep_contacts_bounded(e0, ec):
+    """Packed colony with overlaps deep in the hard core, across the E₀ sweep and a 10× stiffer core."""
+    p = wf.Parameters(cell=wf.CellParams(shell_modulus=e0, core_modulus=ec))
+    m = wf.Model(p, EFFECTS, wf.Box((-30, -30, 0), (30, 30, 20)), device="cpu")
+    sim = wf.Simulation(m, capacity=128)
+    x, d, ln = colony(40, np.random.default_rng(5))
+    x[:, 0] *= 0.8  # squeeze along x: overlaps up to ~1.7 µm
+    sim.add_cells(x, d, ln)
+    sim.step(400)
+    s = sim.state.to_numpy()
+    assert np.all(np.isfinite(s["position"])) and s["position"][:, 2].max() < 20
+
+
+def test_mother_pinned_between_neighbours_divides_bounded():
+    p = wf.Parameters(cell=wf.CellParams(growth_rate_cv=0.0))
+    m = wf.Model(p, EFFECTS, wf.Box((-30, -30, 0), (30, 30, 20)), device="cpu")
+    sim = wf.Simulation(m, capacity=16)
+    lm, r = 3.6, 0.8
+    z = 0.756
+    # mother about to divide, tips touching two neighbours that are themselves hemmed in
+    x = [[0, 0, z], [lm / 2 + r + 1.0 + r - 0.05, 0, z], [-(lm / 2 + r + 1.0 + r - 0.05), 0, z],
+         [0, 1.55, z], [0, -1.55, z]]
+    sim.add_cells(x, [[1, 0, 0]] * 5, [lm - 1e-4, 2.0, 2.0, 3.0, 3.0])
+    sim.step(2000)
+    s = sim.state.to_numpy()
+    assert sim.state.live_count() >= 6
+    assert np.all(np.isfinite(s["position"])) and np.abs(s["position"]).max() < 30
+
+
+@pytest.mark.parametrize("modulus", [10.0, 1e5])
+def test_gel_extreme_moduli_with_cell_bounded(modulus):
+    from warpfilm.gel import Gel
+
+    p = wf.Parameters(gel=wf.GelParams(modulus=modulus, void_radius=2.5))
+    m = wf.Model(p, ("cell_contact", "growth", "substrate", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion"),
+                 wf.Box((-6, -6, 0), (6, 6, 8)), device="cpu")
+    gel = Gel.build(m, void_centres=[[0, 0, 0.75]])
+    sim = wf.Simulation(m, capacity=16, gel=gel)
+    sim.add_cells([[0, 0, 2.0]], [[1, 0, 0.1]], [3.4])  # tips start inside the gel
+    sim.step(600)
+    g = gel.x.numpy()
+    s = sim.state.to_numpy()
+    assert np.all(np.isfinite(g)) and np.all(np.isfinite(s["position"]))
+    assert np.abs(g - gel.x_ref.numpy()).max() < 3.0

@@ -40,6 +40,8 @@ def _cmd_run(args):
     model, sim = scene.build(device=device)
     duration = args.duration if args.duration is not None else scene.run.get("duration", 3600.0)
     print(f"warpfilm run {scene.name}: {model.describe()}", file=sys.stderr)
+    if sim.gel is not None:
+        print(sim.gel.describe(), file=sys.stderr)
     try:
         writer = RunWriter(args.out, model, scene.text, overwrite=args.overwrite)
     except FileExistsError as e:

@@ -189,7 +189,6 @@ def gel_kernels(real):
     def angle_forces(
         # Model:
         k_angle: real,
-        stiff_dt: real,
         bond_j: wp.array2d(dtype=wp.int32),
         ang_ab: wp.array2d(dtype=wp.int32),
         ang_c0: wp.array2d(dtype=real),
@@ -199,7 +198,6 @@ def gel_kernels(real):
         x: wp.array(dtype=vec),
         # Out:
         f: wp.array(dtype=vec),
-        jac: wp.array(dtype=mat),
         energy: wp.array(dtype=real),
     ):
         """Angle springs at each vertex i (MODEL.md §5, ``angle_term``), k_ζ = k_angle·y_i

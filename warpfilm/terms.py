@@ -179,8 +179,8 @@ class GelNetwork:
                       [gl.k_unit, sdt, gl.bond_j, gl.bond_l0, gl.bond_n, gl.ymod, gl.x], [gl.f, gl.jac, gl.energy])]
         if gl.k_angle > 0:
             ops.append(launch(model, gl.k.angle_forces, gl.count,
-                              [gl.k_angle, sdt, gl.bond_j, gl.ang_ab, gl.ang_c0, gl.ang_n, gl.ymod, gl.x],
-                              [gl.f, gl.jac, gl.energy]))
+                              [gl.k_angle, gl.bond_j, gl.ang_ab, gl.ang_c0, gl.ang_n, gl.ymod, gl.x],
+                              [gl.f, gl.energy]))
         return ops
 
 

@@ -139,17 +139,31 @@ def dynamics_kernels(real):
         axisymmetric body), so ω×Iω ≡ 0. ρ = 0 is the overdamped limit. Trust region:
         with ``disp_cap`` > 0, a step that would move any point of the cell's centre line
         further than ``disp_cap`` [µm] is scaled down to it (``capped[0]`` counts these
-        cell-steps). Guards set ``error = [count, code, slot]``. ``f, m, jac_*`` are zeroed
-        for the next step.
+        cell-steps). Guards set ``error = [count, code, slot, step]``; once set, every later
+        step leaves the state as it is (halted on the device, diagnosed by the host at its
+        next check). ``f, m, jac_*`` are zeroed for the next step.
         """
         i = wp.tid()
-        if i == 0:
+        halted = error[0] > 0
+        if i == 0 and not halted:
             clock[0] = clock[0] + wp.float64(dt)
             step[0] = step[0] + wp.int64(1)
         if i >= count[0]:
             return
         li = length[i]
         ni = n[i]
+        if halted:  # a guard fired: the state is frozen for the host to diagnose
+            x_out[i] = x[i]
+            n_out[i] = ni
+            length_out[i] = li
+            u_out[i] = u[i]
+            omega_out[i] = omega[i]
+            f[i] = vec(real(0.0), real(0.0), real(0.0))
+            m[i] = vec(real(0.0), real(0.0), real(0.0))
+            jac_uu[i] = mat()
+            jac_uw[i] = mat()
+            jac_ww[i] = mat()
+            return
         vol = real(sphere_k) * radius * radius * radius + real(pi) * radius * radius * li
         ell = li + real(2.0) * radius
         mass = density * vol
@@ -190,12 +204,19 @@ def dynamics_kernels(real):
             code = ERR_NONFINITE_STATE
         elif wp.length(dx) > max_disp or wp.length(wp_) * dt * ell > real(2.0) * max_disp:
             code = ERR_DISPLACEMENT
+        xn = x[i] + dx
+        nn = g.rotate(ni, wp_ * dt)
         if code != 0:
             if wp.atomic_add(error, 0, 1) == 0:
                 error[1] = code
                 error[2] = i
-        x_out[i] = x[i] + dx
-        n_out[i] = g.rotate(ni, wp_ * dt)
+                error[3] = wp.int32(step[0])
+            xn = x[i]  # the flagged cell keeps its last good state
+            nn = ni
+            up = vec(real(0.0), real(0.0), real(0.0))
+            wp_ = vec(real(0.0), real(0.0), real(0.0))
+        x_out[i] = xn
+        n_out[i] = nn
         length_out[i] = li
         u_out[i] = up
         omega_out[i] = wp_
@@ -209,14 +230,16 @@ def dynamics_kernels(real):
         # State in:
         count: wp.array(dtype=wp.int32),
         gamma: wp.array(dtype=real),
+        error: wp.array(dtype=wp.int32),
         # Out:
         length: wp.array(dtype=real),
         div_flag: wp.array(dtype=wp.int32),
     ):
-        """ΔL = γ(4/3 R + L)Δt (MODEL.md §2), capped at L_max; flags L ≥ L_max."""
+        """ΔL = γ(4/3 R + L)Δt (MODEL.md §2), capped at L_max; flags L ≥ L_max. Nothing grows
+        once a guard has fired."""
         i = wp.tid()
         flag = int(0)
-        if i < count[0]:
+        if i < count[0] and error[0] == 0:
             li = length[i]
             li = wp.min(li + gamma[i] * (real(four_thirds) * radius + li) * dt, l_max)
             length[i] = li

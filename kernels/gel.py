@@ -363,6 +363,10 @@ def gel_kernels(real):
         """(m/Δt + η + Δt D) v⁺ = m/Δt v + F, x⁺ = x + Δt v⁺ per particle; anchored components
         (bit 0/1/2 of ``anchor`` for x/y/z) are set to x_ref + anchor_disp instead. Clears f, jac."""
         i = wp.tid()
+        if error[0] > 0:  # halted by a guard
+            f[i] = vec(real(0.0), real(0.0), real(0.0))
+            jac[i] = mat()
+            return
         a = wp.identity(n=3, dtype=real) * (mass / dt + drag) + jac[i]
         fi = f[i]
         vn = wp.inverse(a) * (v[i] * (mass / dt) + fi)
@@ -378,6 +382,8 @@ def gel_kernels(real):
             if wp.atomic_add(error, 0, 1) == 0:
                 error[1] = 4
                 error[2] = i
+            xn = x[i]
+            vn = v[i]
         x[i] = xn
         v[i] = vn
         f[i] = vec(real(0.0), real(0.0), real(0.0))

@@ -53,7 +53,7 @@ def test_explicit_ladder_matches_estimate_within_factor_2(grown_colony):
     with pytest.raises(wf.SimulationError) as e:
         sim.step(2000)
     msg = str(e.value)
-    assert "cell id" in msg and "steps" in msg and "critical estimate" in msg
+    assert "cell id" in msg and "step " in msg and "critical estimate" in msg
 
 
 @pytest.mark.parametrize("dt", [0.36, 36.0])
@@ -96,6 +96,26 @@ def test_far_from_origin_float32():
     assert np.abs(out[0] - out[1]).max() < 1e-2  # 1% of R after the packing relaxes by ~µm
 
 
+def test_guard_names_the_term_that_went_non_finite():
+    m, sim = packed()
+
+    class Broken:  # a force term that returns NaN on cell 5
+        name = "broken"
+
+        def ops(self, model, state, acc, dt=0.0):
+            def op():
+                f = acc.f.numpy()
+                f[5] = np.nan
+                acc.f.assign(f)
+            return [op]
+
+    sim.solver.terms.append(Broken())
+    sim.solver._programs.clear()
+    with pytest.raises(wf.SimulationError) as e:
+        sim.step(60)
+    assert "term 'broken'" in str(e.value) and "slot 5" in str(e.value)
+
+
 def test_guard_names_step_cell_and_cause():
     m, sim = packed()
     st = sim.state
@@ -104,7 +124,15 @@ def test_guard_names_step_cell_and_cause():
     st.x.assign(xx)
     with pytest.raises(wf.SimulationError) as e:
         sim.step(60)
-    assert "non-finite" in str(e.value) and "slot 3" in str(e.value)
+    msg = str(e.value)
+    assert "non-finite" in msg and "slot 3" in msg and "step 1 " in msg and "own state" in msg
+    # the device halted the run: later steps changed nothing, the other cells are finite
+    s = sim.state.to_numpy()
+    assert np.isfinite(np.delete(s["position"], 3, axis=0)).all()
+    t_halt = sim.state.time
+    with pytest.raises(wf.SimulationError):
+        sim.step(60)
+    assert sim.state.time == t_halt
 
 
 @pytest.mark.parametrize("e0,ec", [(100.0, 30e3), (5e3, 30e3), (300.0, 300e3)])
@@ -127,9 +155,11 @@ def test_mother_pinned_between_neighbours_divides_bounded():
     sim = wf.Simulation(m, capacity=16)
     lm, r = 3.6, 0.8
     z = 0.756
-    # mother about to divide, tips touching two neighbours that are themselves hemmed in
-    x = [[0, 0, z], [lm / 2 + r + 1.0 + r - 0.05, 0, z], [-(lm / 2 + r + 1.0 + r - 0.05), 0, z],
-         [0, 1.55, z], [0, -1.55, z]]
+    # mother about to divide, pressed at both tips and both sides to the deepest overlap the
+    # model allows (hard cores touching, δ = 2(R − R_c) = 0.6 µm)
+    deep = 2 * (r - 0.5)
+    x = [[0, 0, z], [lm / 2 + r + 1.0 + r - deep, 0, z], [-(lm / 2 + r + 1.0 + r - deep), 0, z],
+         [0, 2 * r - deep, z], [0, -(2 * r - deep), z]]
     sim.add_cells(x, [[1, 0, 0]] * 5, [lm - 1e-4, 2.0, 2.0, 3.0, 3.0])
     sim.step(2000)
     s = sim.state.to_numpy()
@@ -152,3 +182,58 @@ def test_gel_extreme_moduli_with_cell_bounded(modulus):
     s = sim.state.to_numpy()
     assert np.all(np.isfinite(g)) and np.all(np.isfinite(s["position"]))
     assert np.abs(g - gel.x_ref.numpy()).max() < 3.0
+
+
+R_CELL = 0.8
+
+
+def total_energy(sim, rho):
+    """Potential (all declared terms) + kinetic energy [pN·µm] of the live cells."""
+    sim.solver.eval_forces(sim.state, sim.acc)
+    n = sim.state.live_count()
+    u = sim.acc.energy.numpy()[:n].sum()
+    s = sim.state.to_numpy()
+    ln = s["length"]
+    m = rho * (4 / 3 * np.pi * R_CELL**3 + np.pi * R_CELL**2 * ln)
+    inertia = m * ((ln + 2 * R_CELL) ** 2 / 12 + R_CELL**2 / 4)
+    k = 0.5 * (m * (s["velocity"] ** 2).sum(1) + inertia * (s["angular_velocity"] ** 2).sum(1)).sum()
+    return u + k
+
+
+def test_energy_conserved_without_drag_growth_noise():
+    """Explicit Newton–Euler, η₀ = 0, no noise or growth: three cells collide (side-on, tip-on,
+    with spin). Symplectic Euler: the energy oscillates by a few % during contact (O(Δt)) and
+    returns; stated drift after the collisions: < 1% at Δt = 0.1 Δt_crit."""
+    p = wf.Parameters(dynamics=wf.DynamicsParams(ambient_viscosity=0.0, noise=0.0),
+                      numerics=wf.NumericsParams(integrator="explicit", density=4.0, precision="float64", safety=0.1))
+    m = wf.Model(p, ("cell_contact",), wf.Box((-20, -20, -20), (20, 20, 20)), device="cpu")
+    sim = wf.Simulation(m, capacity=8, energy=True)
+    sim.add_cells([[0, 0, 0], [0.3, 1.8, 0.05], [-3.3, -0.3, 0]], [[1, 0, 0], [1, 0.1, 0.05], [1, 0.1, 0]],
+                  [2.0, 2.5, 1.5], velocity=[[0, 0, 0], [0, -0.3, 0], [0.3, 0, 0]],
+                  angular_velocity=[[0, 0, 0], [0, 0, 0.02], [0, 0, 0]])
+    e0 = total_energy(sim, 4.0)
+    es = []
+    for _ in range(400):
+        sim.step(5)
+        es.append(total_energy(sim, 4.0))
+    es = np.array(es)
+    assert (es.max() - es.min()) / e0 < 0.1
+    assert abs(es[-1] - e0) / e0 < 0.01
+
+
+def test_energy_never_increases_with_drag():
+    """Default implicit overdamped scheme, growth and noise off: a packed colony on glass relaxes
+    and its energy (contacts + substrate) never increases from one step to the next."""
+    p = wf.Parameters(dynamics=wf.DynamicsParams(noise=0.0), numerics=wf.NumericsParams(precision="float64"))
+    m = wf.Model(p, ("cell_contact", "substrate"), wf.Box((-30, -30, 0), (30, 30, 20)), device="cpu")
+    sim = wf.Simulation(m, capacity=128, energy=True)
+    x, d, ln = colony(40, np.random.default_rng(5))
+    sim.add_cells(x, d, ln)
+    e_prev = total_energy(sim, 0.0)
+    e_start = e_prev
+    for _ in range(300):
+        sim.step(1)
+        e = total_energy(sim, 0.0)
+        assert e <= e_prev + 1e-9 * abs(e_start), (e, e_prev)
+        e_prev = e
+    assert e_prev < 0.5 * e_start

@@ -118,6 +118,7 @@ def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
     m_max = n.density * vm
     eta = p.dynamics.ambient_viscosity
     dt_explicit = (eta + math.sqrt(eta * eta + 4.0 * k * m_min)) / k
+    eta = max(eta, 1e-30)
     if n.integrator == "explicit":
         dt_crit = dt_explicit
         dt = n.time_step if n.time_step > 0 else n.safety * dt_crit
@@ -156,6 +157,9 @@ class Model:
             for need in EFFECT_REQUIRES.get(e, ()):
                 if need not in effects:
                     raise ParameterError(f"effects: {e!r} needs {need!r}, which is not declared")
+        if params.dynamics.ambient_viscosity == 0.0 and params.numerics.density == 0.0:
+            raise ParameterError("dynamics.ambient_viscosity = 0.0 is not allowed with numerics.density = 0.0: "
+                                 "an overdamped cell needs drag; give a mass density > 0 or a viscosity > 0")
         self.params = params
         self.effects = frozenset(effects)
         self.box = box
@@ -218,7 +222,7 @@ class State:
     (shared between the two buffers, changed only by division): ``gamma`` growth rate
     [1/s], ``cell_id`` and ``parent_id`` (persistent ids, −1 = none), ``count`` (1,) int32,
     ``next_id`` (1,) int32, ``clock`` (1,) float64 time [s], ``step`` (1,) int64,
-    ``error`` (3,) int32 guard record, ``overflow`` (1,) int32, ``capped`` (1,) int32
+    ``error`` (4,) int32 guard record [count, code, slot, step], ``overflow`` (1,) int32, ``capped`` (1,) int32
     count of cell-steps limited by the trust region.
     """
 
@@ -242,7 +246,7 @@ class State:
             self.next_id = wp.zeros(1, dtype=wp.int32, device=dev)
             self.clock = wp.zeros(1, dtype=wp.float64, device=dev)
             self.step = wp.zeros(1, dtype=wp.int64, device=dev)
-            self.error = wp.zeros(3, dtype=wp.int32, device=dev)
+            self.error = wp.zeros(4, dtype=wp.int32, device=dev)
             self.overflow = wp.zeros(1, dtype=wp.int32, device=dev)
             self.capped = wp.zeros(1, dtype=wp.int32, device=dev)
         else:

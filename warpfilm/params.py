@@ -159,7 +159,7 @@ class DynamicsParams(_Validated):
     """Drag and noise (MODEL.md §7–8)."""
 
     _section = "dynamics"
-    ambient_viscosity: float = _p(2.0, "pN*s/um", 0.0, 1e9, lo_open=True, doc="η₀ (2e-6 Pa·s·m normalized, MODEL.md §13)")
+    ambient_viscosity: float = _p(2.0, "pN*s/um", 0.0, 1e9, doc="η₀ (2e-6 Pa·s·m normalized, MODEL.md §13); 0 needs a mass")
     noise: float = _p(1e-7, "", 0.0, 1.0, doc="noise force / (E₀R²) and moment / (E₀R³) per step (0 = off)")
     seed: int = _p(1, "", 0, 2**31 - 1, doc="seed of growth-rate draws and noise")
 

@@ -71,16 +71,7 @@ class Simulation:
         st = self.state
         err = st.error.numpy()
         if err[0] > 0:
-            slot = int(err[2])
-            who = (f"gel particle {slot}" if int(err[1]) == 4 else
-                   f"cell id {int(st.cell_id.numpy()[slot])} (slot {slot})")
-            step_now = st.steps
-            raise SimulationError(
-                f"run stopped between steps {self.last_checked_step} and {step_now} (t <= {st.time:.6g} s): "
-                f"{who}: {_ERR_TEXT.get(int(err[1]), 'unknown')} "
-                f"[{int(err[0])} cell-step(s) flagged]; time step {self.model.dt:.4g} s, "
-                f"critical estimate {self.model.stability.dt_crit:.4g} s"
-            )
+            raise SimulationError(self._diagnose(err))
         count = st.live_count()
         overflow = int(st.overflow.numpy()[0])
         if overflow or 2 * count > self.capacity:
@@ -91,6 +82,33 @@ class Simulation:
         self.count = count
         self._since_check = 0
         return count
+
+    def _diagnose(self, err) -> str:
+        """Name the step, the agent and the term of a fired guard (the device halted the state)."""
+        st, code, slot = self.state, int(err[1]), int(err[2])
+        where = f"step {int(err[3])} (t ~ {st.time:.6g} s)"
+        if code == 4:
+            who = f"gel particle {slot}"
+            term = "gel network (forces on gel particles)"
+            probe = None
+        else:
+            who = f"cell id {int(st.cell_id.numpy()[slot])} (slot {slot})"
+            probe = slot
+            term = ("the cell's own state (every force term gave finite values)" if code == 2 else
+                    "the integrator (every force term gave finite values)")
+        if probe is not None:
+            for t in self.solver.terms:
+                self.acc.clear()
+                for op in t.ops(self.model, st, self.acc, self.model.dt):
+                    op()
+                fm = np.concatenate([self.acc.f.numpy()[probe], self.acc.m.numpy()[probe]])
+                if not np.all(np.isfinite(fm)):
+                    term = f"term '{t.name}'"
+                    break
+            self.acc.clear()
+        return (f"run stopped at {where}: {who}: {_ERR_TEXT.get(code, 'unknown')}, from {term} "
+                f"[{int(err[0])} cell-step(s) flagged]; time step {self.model.dt:.4g} s, "
+                f"critical estimate {self.model.stability.dt_crit:.4g} s; the state is kept as it was before")
 
     # -- stepping
     def step(self, nsteps: int = 1, dt: float | None = None):

@@ -149,8 +149,8 @@ class Growth:
         k = model.kernels
         flag, offset = acc.div_flag, acc.div_offset
         return [
-            launch(model, k.grow, state.capacity, [c.radius, c.division_length, dt, state.count, state.gamma],
-                   [state.length, flag]),
+            launch(model, k.grow, state.capacity,
+                   [c.radius, c.division_length, dt, state.count, state.gamma, state.error], [state.length, flag]),
             lambda: wp.utils.array_scan(flag, offset, inclusive=False),
             launch(model, k.divide, state.capacity,
                    [c.radius, c.division_length, d.seed, c.growth_rate, c.growth_rate_cv,

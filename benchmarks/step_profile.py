@@ -1,0 +1,61 @@
+"""Time each operation of a scene's recorded step program alone (CPU or GPU).
+
+    python benchmarks/step_profile.py [SCENE] [--device cpu] [--repeat 20] [--set k=v ...]
+
+Builds the scene, takes 10 steps, then replays every operation of the step (hash-grid
+builds, term launches, integration, growth, division) ``--repeat`` times and prints its mean
+time. Also times a bare HashGrid rebuild of the cell grid.
+"""
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import warp as wp  # noqa: E402
+
+from warpfilm.scene import load_scene  # noqa: E402
+
+
+def name_of(op):
+    owner = getattr(op, "__self__", None)
+    if owner is not None and hasattr(owner, "kernel"):
+        return owner.kernel.key.split("__")[-1]
+    return getattr(op, "__qualname__", "op").replace("<lambda>", "host op")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("scene", nargs="?", default="g2-small")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--repeat", type=int, default=20)
+    ap.add_argument("--set", action="append", default=[])
+    a = ap.parse_args()
+    sc = load_scene(a.scene, a.set)
+    model, sim = sc.build(device=a.device)
+    sim.step(10)
+    prog = sim.solver.program(sim.states[0], sim.states[1], sim.acc, model.dt)
+    print(f"scene {a.scene} on {a.device}: {sim.state.live_count()} cells"
+          + (f", {sim.gel.count} gel particles" if sim.gel is not None else ""))
+    total = 0.0
+    for op in prog:
+        wp.synchronize_device(model.device)
+        t0 = time.perf_counter()
+        for _ in range(a.repeat):
+            op()
+        wp.synchronize_device(model.device)
+        ms = (time.perf_counter() - t0) / a.repeat * 1e3
+        total += ms
+        print(f"  {name_of(op):40s} {ms:9.3f} ms")
+    print(f"  {'sum':40s} {total:9.3f} ms")
+    if sim.solver.terms and hasattr(sim.solver.terms[0], "grid"):
+        g = sim.solver.terms[0].grid
+        t0 = time.perf_counter()
+        for _ in range(200):
+            g.build(sim.state.x, model.search_radius)
+        wp.synchronize_device(model.device)
+        print(f"  bare cell HashGrid rebuild ({sim.capacity} slots): {(time.perf_counter() - t0) / 200 * 1e6:.1f} us")
+
+
+if __name__ == "__main__":
+    main()

@@ -91,15 +91,17 @@ def test_degenerate_cases_are_finite_and_deterministic(case):
         assert abs(np.dot(r1[1:4], d1)) < 1e-12  # a normal perpendicular to the rods
 
 
-@pytest.mark.parametrize("tilt", [1e-6, 1e-3])
-def test_nearly_parallel_contact_point_continuous(tilt):
+@pytest.mark.parametrize("tol", [1e-3, 0.02])
+@pytest.mark.parametrize("tilt", [1e-6, 1e-3, 2e-2])
+def test_nearly_parallel_contact_point_continuous(tilt, tol):
     """Sweeping the tilt through zero moves the contact point continuously (no rod-length jump)."""
-    angs = np.linspace(-3 * tilt, 3 * tilt, 601)
+    # sample the sweep finely against the blend band (tol/100 per sample)
+    angs = np.linspace(-3 * tilt, 3 * tilt, max(601, int(6 * tilt / (tol / 100)) + 1))
     d2 = np.stack([np.cos(angs), np.sin(angs), 0 * angs], axis=1)
     p1 = np.zeros((len(angs), 3))
     p2 = np.tile([0.2, 1.3, 0.0], (len(angs), 1))
     d1 = np.tile([1.0, 0, 0], (len(angs), 1))
-    r = seg(p1, d1, 1.5, p2, d2, 1.5, tol=1e-3)
+    r = seg(p1, d1, 1.5, p2, d2, 1.5, tol=tol)
     jumps = np.abs(np.diff(r[:, 4]))
     assert np.all(np.isfinite(r))
     # largest step of the contact point over the sweep is a small fraction of the rod

@@ -237,3 +237,51 @@ def test_energy_never_increases_with_drag():
         assert e <= e_prev + 1e-9 * abs(e_start), (e, e_prev)
         e_prev = e
     assert e_prev < 0.5 * e_start
+
+
+@pytest.mark.parametrize(
+    "name,x2,n2",
+    [
+        ("parallel", [0.3, 1.2, 0], [1, 0, 0]),
+        ("anti-parallel", [0.3, 1.2, 0], [-1, 0, 0]),
+        ("collinear-overlapping", [0.8, 0, 0], [1, 0, 0]),
+        ("crossing", [0, 0, 0], [0, 1, 0]),
+        ("identical", [0, 0, 0], [1, 0, 0]),
+        ("tilt-1e-6", [0.2, 1.3, 0], [1, 1e-6, 0]),
+        ("tilt-1e-3", [0.2, 1.3, 0], [1, 1e-3, 0]),
+    ],
+)
+def test_degenerate_pairs_run_bounded(name, x2, n2):
+    """Each degenerate geometry as a run: two cells in the air, overdamped, 300 steps."""
+    p = wf.Parameters(numerics=wf.NumericsParams(precision="float64"), dynamics=wf.DynamicsParams(noise=0.0))
+    m = wf.Model(p, ("cell_contact",), wf.Box((-20, -20, -20), (20, 20, 20)), device="cpu")
+    sim = wf.Simulation(m, capacity=4)
+    sim.add_cells([[0, 0, 0], x2], [[1, 0, 0], n2], [2.0, 2.0])
+    last = sim.state.to_numpy()["position"]
+    for _ in range(30):
+        sim.step(10)
+        s = sim.state.to_numpy()
+        assert np.all(np.isfinite(s["position"])) and np.all(np.isfinite(s["director"]))
+        assert np.abs(s["position"] - last).max() < 10 * 0.05  # ≤ trust region per step
+        last = s["position"]
+    # they end apart: no overlap left beyond the soft shell
+    ev = wf.evaluate_cell_contact(s["position"], s["director"], s["length"], p)
+    assert np.abs(ev.force).max() < 50.0
+
+
+def test_cell_lifting_off_the_substrate():
+    """Explicit Newton–Euler with mass: an adhered cell launched upward leaves the glass cleanly."""
+    p = wf.Parameters(dynamics=wf.DynamicsParams(noise=0.0),
+                      numerics=wf.NumericsParams(integrator="explicit", density=4.0, precision="float64"))
+    m = wf.Model(p, ("substrate",), wf.Box((-20, -20, 0), (20, 20, 40)), device="cpu")
+    sim = wf.Simulation(m, capacity=4)
+    from warpfilm.model import flat_equilibrium_overlap
+
+    sim.add_cells([[0, 0, 0.8 - flat_equilibrium_overlap(p)]], [[1, 0, 0.05]], [2.0], velocity=[[0, 0, 1.0]])
+    zs = []
+    for _ in range(100):
+        sim.step(20)
+        s = sim.state.to_numpy()
+        assert np.all(np.isfinite(s["position"]))
+        zs.append(s["position"][0, 2])
+    assert max(zs) > 0.8 and min(zs) > 0.0  # it left the plane and never went through it

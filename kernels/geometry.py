@@ -23,8 +23,6 @@ def geometry(real):
     """Build the geometry ``@wp.func`` set for scalar type ``real``; returns a namespace."""
     vec = vec_type(real)
     mat = mat_type(real)
-    zero = real(0.0)
-    one = real(1.0)
 
     @wp.func
     def smoothstep(edge0: real, edge1: real, x: real) -> real:
@@ -195,5 +193,4 @@ def geometry(real):
     g.cross_matrix = cross_matrix
     g.rotate = rotate
     g.add_rank1 = add_rank1
-    del zero, one
     return g

@@ -40,7 +40,6 @@ class Simulation:
         self.solver = Solver(model, self.capacity, gel=gel)
         self._cur = 0
         self._since_check = 0
-        self.last_checked_step = 0
         self.count = 0
 
     @property
@@ -78,7 +77,6 @@ class Simulation:
             self._grow(max(2 * self.capacity, 2 * count))
             st = self.state
             st.overflow.zero_()
-        self.last_checked_step = st.steps
         self.count = count
         self._since_check = 0
         return count

@@ -239,5 +239,4 @@ class CellGel:
 #: effect name → class; order is the order of evaluation
 FORCE_TERMS = {"cell_contact": CellContact, "substrate": Substrate, "noise": Noise,
                "gel": GelNetwork, "gel_substrate": GelSubstrate, "cell_gel": CellGel}
-GEL_TERMS = ("gel", "gel_substrate", "cell_gel")
 UPDATERS = {"growth": Growth}

@@ -352,7 +352,9 @@ def gel_kernels(real):
         dt: real,
         anchor: wp.array(dtype=wp.int32),
         x_ref: wp.array(dtype=vec),
+        centre: vec,
         anchor_disp: wp.array(dtype=vec),
+        anchor_strain: wp.array(dtype=vec),
         # State in/out (in place):
         x: wp.array(dtype=vec),
         v: wp.array(dtype=vec),
@@ -361,7 +363,9 @@ def gel_kernels(real):
         error: wp.array(dtype=wp.int32),
     ):
         """(m/Δt + η + Δt D) v⁺ = m/Δt v + F, x⁺ = x + Δt v⁺ per particle; anchored components
-        (bit 0/1/2 of ``anchor`` for x/y/z) are set to x_ref + anchor_disp instead. Clears f, jac."""
+        (bit 0/1/2 of ``anchor`` for x/y/z) are set instead to x_ref + anchor_disp[0] +
+        anchor_strain[0] ⊙ (x_ref − centre) (a uniform displacement [µm] plus a diagonal
+        affine strain about ``centre``, e.g. lateral compression). Clears f, jac."""
         i = wp.tid()
         if error[0] > 0:  # halted by a guard
             f[i] = vec(real(0.0), real(0.0), real(0.0))
@@ -373,7 +377,8 @@ def gel_kernels(real):
         xn = x[i] + vn * dt
         fl = anchor[i]
         if fl != 0:
-            target = x_ref[i] + anchor_disp[0]
+            xr = x_ref[i]
+            target = xr + anchor_disp[0] + wp.cw_mul(anchor_strain[0], xr - centre)
             for c in range(3):
                 if ((fl >> c) & 1) != 0:
                     xn[c] = target[c]
@@ -388,6 +393,30 @@ def gel_kernels(real):
         v[i] = vn
         f[i] = vec(real(0.0), real(0.0), real(0.0))
         jac[i] = mat()
+
+    @wp.kernel
+    def compression_ramp(
+        # Model:
+        start: wp.float64,
+        ramp: wp.float64,
+        strain: real,
+        dt: wp.float64,
+        # State in:
+        clock: wp.array(dtype=wp.float64),
+        # Out:
+        anchor_strain: wp.array(dtype=vec),
+    ):
+        """Biaxial lateral compression (MODEL.md §12): anchor strain −strain·s(t) in x and y,
+        s = clamp((t − start)/ramp, 0, 1) (a step when ramp = 0), at the end t = clock + Δt of
+        the step being taken; t, start, ramp, Δt in s."""
+        t = clock[0] + dt
+        s = wp.float64(0.0)
+        if t >= start:
+            s = wp.float64(1.0)
+            if ramp > wp.float64(0.0):
+                s = wp.min((t - start) / ramp, wp.float64(1.0))
+        e = -strain * real(s)
+        anchor_strain[0] = vec(e, e, real(0.0))
 
     @wp.kernel
     def gel_virial(
@@ -427,6 +456,6 @@ def gel_kernels(real):
 
     k = K()
     for name in ("pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
-                 "cell_gel_pair", "cell_gel", "gel_integrate", "gel_virial", "bond_angle", "angle_term"):
+                 "cell_gel_pair", "cell_gel", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

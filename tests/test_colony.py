@@ -8,7 +8,7 @@ from warpfilm.scene import load_scene
 def test_colony_on_glass_grows_to_200_cells(tmp_path):
     scene = load_scene("colony", ["run.stop_count=200"])
     model, sim = scene.build(device="cpu")
-    with wf.io.RunWriter(tmp_path / "colony.h5", model, scene.text) as w:
+    with wf.io.RunWriter(tmp_path / "colony.h5", sim, scene) as w:
         stats = sim.run(scene.run["duration"], writer=w, frame_interval=3600.0, stop_count=200)
     s = sim.state.to_numpy()
     n = s["id"].shape[0]

@@ -9,7 +9,7 @@ def test_g2_small_cells_grow_into_gel(tmp_path):
     scene = load_scene("g2-small", ["run.stop_count=8"])
     model, sim = scene.build(device="cpu")
     x0 = sim.gel.x.numpy().astype(np.float64)
-    with wf.io.RunWriter(tmp_path / "g2.h5", model, scene.text) as w:
+    with wf.io.RunWriter(tmp_path / "g2.h5", sim, scene) as w:
         sim.run(4.2 * 3600, writer=w, frame_interval=3600.0, stop_count=8)
     s = sim.state.to_numpy()
     x = sim.gel.x.numpy().astype(np.float64)

@@ -1,4 +1,6 @@
-"""Command line: ``warpfilm run SCENE --out RUN.h5``, ``warpfilm scenes``, ``warpfilm params``."""
+"""Command line: ``warpfilm run SCENE --out RUN.h5``, ``resume RUN.h5``, ``render RUN.h5 -o PIC.png``,
+``export-vtk RUN.h5 DIR``, ``scenes``, ``params``. Bad input gives one line naming the field and
+what is allowed (exit status 2), never a traceback."""
 from __future__ import annotations
 
 import argparse
@@ -12,52 +14,105 @@ def _cmd_scenes(args):
     from .scene import builtin_scenes, load_scene
 
     for name in builtin_scenes():
-        print(f"{name:24s} {load_scene(name).description}")
+        print(f"{name:26s} {load_scene(name).description}")
     return 0
 
 
 def _cmd_params(args):
-    from .params import CellParams, DynamicsParams, NumericsParams, SubstrateParams
+    from .params import CellParams, CompressionParams, DynamicsParams, GelParams, NumericsParams, SubstrateParams
 
-    for cls in (CellParams, SubstrateParams, DynamicsParams, NumericsParams):
+    for cls in (CellParams, SubstrateParams, GelParams, CompressionParams, DynamicsParams, NumericsParams):
         for name, default, unit, rng, doc in cls.describe():
             print(f"{name:36s} {default!r:>10} {unit:12s} {rng:24s} {doc}")
     return 0
 
 
 def _cmd_run(args):
-    import warp as wp
-
-    from .io import RunWriter
+    from .runner import start
     from .scene import load_scene
     from .simulation import SimulationError
 
     scene = load_scene(args.scene, args.set)
-    device = args.device
-    if device is None:
-        device = "cuda:0" if wp.is_cuda_available() else "cpu"
-    t0 = time.perf_counter()
-    model, sim = scene.build(device=device)
-    duration = args.duration if args.duration is not None else scene.run.get("duration", 3600.0)
-    print(f"warpfilm run {scene.name}: {model.describe()}", file=sys.stderr)
-    if sim.gel is not None:
-        print(sim.gel.describe(), file=sys.stderr)
+    if args.check:
+        return _check_scene(scene, args.device)
     try:
-        writer = RunWriter(args.out, model, scene.text, overwrite=args.overwrite)
+        start(scene, args.out, device=args.device, duration=args.duration, overwrite=args.overwrite,
+              progress=not args.quiet)
     except FileExistsError as e:
         print(f"warpfilm: {e}", file=sys.stderr)
         return 2
-    with writer:
-        try:
-            stats = sim.run(duration, writer=writer, frame_interval=scene.run.get("frame_interval"),
-                            progress=not args.quiet, stop_count=scene.run.get("stop_count"))
-        except SimulationError as e:
-            print(f"\nwarpfilm: {e}\n(frames written before the stop are kept in {args.out})", file=sys.stderr)
-            return 3
-    total = time.perf_counter() - t0
-    print(f"done: {stats['cells']} cells at t = {sim.state.time / 3600:.3f} h after {stats['steps']} steps; "
-          f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s), {total:.1f} s in all; "
-          f"{writer.nframes} frames in {args.out}", file=sys.stderr)
+    except SimulationError as e:
+        print(f"\nwarpfilm: {e}\n(frames and the checkpoint written before the stop are kept in {args.out})",
+              file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"\nwarpfilm: interrupted; continue with: warpfilm resume {args.out}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _check_scene(scene, device):
+    """Validate and size a scene without running it (full-size scenes on a small machine)."""
+    from .gel import estimate_particles
+    from .model import Model
+
+    model = Model(scene.params, scene.effects, scene.box, device=device or "cpu")
+    print(f"scene {scene.name}: valid. {model.describe()}")
+    if model.has("gel"):
+        m = estimate_particles(model)
+        print(f"gel: about {m:.3g} particles, about {m * 548 / 1e9:.2f} GB of device memory (548 B/particle)")
+    return 0
+
+
+def _cmd_resume(args):
+    from .runner import resume
+    from .simulation import SimulationError
+
+    try:
+        resume(args.run, device=args.device, duration=args.duration, progress=not args.quiet)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"warpfilm: {e}", file=sys.stderr)
+        return 2
+    except SimulationError as e:
+        print(f"\nwarpfilm: {e}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"\nwarpfilm: interrupted; continue with: warpfilm resume {args.run}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _open(path):
+    from pathlib import Path
+
+    from .io import open_run
+
+    if not Path(path).exists():
+        raise ParameterError(f"{path}: no such run file")
+    try:
+        return open_run(path)
+    except ValueError as e:
+        raise ParameterError(str(e)) from None
+
+
+def _cmd_render(args):
+    from .render import render_frame, render_movie
+
+    with _open(args.run) as run:
+        if args.movie:
+            out = render_movie(run, args.output, args.color, args.view, not args.no_gel)
+        else:
+            out = render_frame(run, args.output, args.frame, args.color, args.view, not args.no_gel)
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_export_vtk(args):
+    from .render import export_vtk
+
+    with _open(args.run) as run:
+        files = export_vtk(run, args.dir)
+    print(f"wrote {len(files)} files to {args.dir} (open {args.dir}/run.pvd in ParaView)")
     return 0
 
 
@@ -72,7 +127,28 @@ def main(argv=None) -> int:
     r.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scene's)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--check", action="store_true", help="validate the scene and print its size, run nothing")
     r.set_defaults(func=_cmd_run)
+    c = sub.add_parser("resume", help="continue a run file from its last checkpoint")
+    c.add_argument("run", help="run file (HDF5)")
+    c.add_argument("--device", default=None, help="cpu or cuda:0 (default: cuda:0 if present)")
+    c.add_argument("--duration", type=float, default=None, help="new total simulated time [s] from t = 0")
+    c.add_argument("--quiet", action="store_true", help="no progress line")
+    c.set_defaults(func=_cmd_resume)
+    d = sub.add_parser("render", help="picture (PNG) or movie (GIF) of a run")
+    d.add_argument("run", help="run file (HDF5)")
+    d.add_argument("-o", "--output", default="frame.png", help="output file (PNG, or GIF with --movie)")
+    d.add_argument("--frame", type=int, default=-1, help="frame index (default -1: the last)")
+    d.add_argument("--color", default="director_z",
+                   help="per-cell field: director_z, height, speed, order, generation, length, growth_rate, ...")
+    d.add_argument("--view", default="iso", help="iso, top or side")
+    d.add_argument("--no-gel", action="store_true", help="leave out the gel cut")
+    d.add_argument("--movie", action="store_true", help="all frames into an animated GIF")
+    d.set_defaults(func=_cmd_render)
+    e = sub.add_parser("export-vtk", help="VTK files per frame for ParaView")
+    e.add_argument("run", help="run file (HDF5)")
+    e.add_argument("dir", help="output directory")
+    e.set_defaults(func=_cmd_export_vtk)
     s = sub.add_parser("scenes", help="list built-in scenes")
     s.set_defaults(func=_cmd_scenes)
     p = sub.add_parser("params", help="list parameters with units, defaults and ranges")

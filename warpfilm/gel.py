@@ -26,6 +26,8 @@ from .params import ParameterError
 NONAFFINE = 0.767
 BOND_SLOTS = 32
 ANGLE_SLOTS = 24
+#: the network arrays fixed at build time (stored in run files so that a resumed run uses them)
+NETWORK_ARRAYS = ("bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n")
 
 
 def gel_equilibrium_overlap(gp) -> float:
@@ -46,18 +48,29 @@ def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
     return np.argsort(code, kind="stable")
 
 
+def estimate_particles(model) -> float:
+    """Gel particles the box will hold at number density 2/a³ (before the seed void)."""
+    gp, b = model.params.gel, model.box
+    z0 = max(b.lo[2], gp.particle_radius - gel_equilibrium_overlap(gp)) if model.has("substrate") else b.lo[2]
+    return 2.0 / gp.lattice_constant**3 * (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - z0)
+
+
 class Gel:
     """Network (constant during a run) plus the particles' state and accumulators.
 
     Arrays (m = ``count`` particles): ``x`` positions [µm] (m,) vec3, ``v`` velocities
     [µm/s], ``x_ref`` anchor reference positions, ``anchor`` (m,) int32 bit mask of anchored
     components, ``anchor_disp`` (1,) vec3 prescribed displacement of anchors [µm],
+    ``anchor_strain`` (1,) vec3 diagonal affine strain of the anchors about ``centre`` (the
+    box centre) [1], set on the device by the ``lateral_compression`` effect,
     ``ymod`` (m,) local modulus / Y, ``bond_j`` (m, 32) int32 and ``bond_l0`` (m, 32) rest
     lengths [µm], ``bond_n`` (m,), ``ang_ab`` (m, 24) packed bond-slot pairs, ``ang_c0`` rest
     angles [rad], ``ang_n`` (m,), accumulators ``f`` [pN] and ``jac`` (m,) mat33.
     """
 
-    def __init__(self, model, x: np.ndarray, anchor: np.ndarray, ymod: np.ndarray):
+    def __init__(self, model, x: np.ndarray, anchor: np.ndarray, ymod: np.ndarray, network: dict | None = None):
+        """``x`` the built (reference, stress-free) positions; ``network`` the stored bond and
+        angle arrays of a previous build (a resumed run) instead of building them from ``x``."""
         gp = model.params.gel
         dev, vec, real, mat = model.device, model.vec, model.real, model.mat
         self.model = model
@@ -70,6 +83,9 @@ class Gel:
         self.v = wp.zeros(m, dtype=vec, device=dev)
         self.anchor = wp.array(anchor.astype(np.int32), dtype=wp.int32, device=dev)
         self.anchor_disp = wp.zeros(1, dtype=vec, device=dev)
+        self.anchor_strain = wp.zeros(1, dtype=vec, device=dev)
+        b = model.box
+        self.centre = vec(*[npr(0.5 * (b.lo[a] + b.hi[a])) for a in range(3)])
         self.ymod = wp.array(ymod.astype(npr), dtype=real, device=dev)
         self.f = wp.zeros(m, dtype=vec, device=dev)
         self.jac = wp.zeros(m, dtype=mat, device=dev)
@@ -89,7 +105,11 @@ class Gel:
         dims = [max(1, min(512, int(math.ceil(e / self.cutoff)))) for e in ext]
         self.grid = wp.HashGrid(*dims, device=dev, dtype=real)
         self.grid.reserve(m)
-        self._build_network()
+        if network is None:
+            self._build_network()
+        else:
+            for name in NETWORK_ARRAYS:
+                getattr(self, name).assign(np.asarray(network[name]))
         self._calibrate()
 
     # -- construction
@@ -141,7 +161,7 @@ class Gel:
                 | (x[:, 1] > box.hi[1] - w))
         anchor[near] = 7
         ymod = np.ones(x.shape[0])
-        if gp.soft_cylinder_radius > 0:
+        if model.has("patterned_stiffness"):
             c = np.atleast_2d(np.asarray(void_centres, dtype=np.float64)).reshape(-1, 3)
             axis = c[0] if c.shape[0] else np.zeros(3)
             r = np.hypot(x[:, 0] - axis[0], x[:, 1] - axis[1])

@@ -17,12 +17,14 @@ from kernels.geometry import mat_type, vec_type
 
 from .params import ParameterError, Parameters
 
-#: effects a scene may declare (issue 4 adds the gel ones)
-KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion")
+#: effects a scene may declare (docs/model.md §Effects says what each one builds)
+KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion",
+                 "lateral_compression", "patterned_stiffness")
 #: effects of a model built without a list: the colony on glass
 DEFAULT_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
 #: effects each effect needs
-EFFECT_REQUIRES = {"gel_substrate": ("gel", "substrate"), "cell_gel": ("gel",), "cell_gel_adhesion": ("cell_gel",)}
+EFFECT_REQUIRES = {"gel_substrate": ("gel", "substrate"), "cell_gel": ("gel",), "cell_gel_adhesion": ("cell_gel",),
+                   "lateral_compression": ("gel",), "patterned_stiffness": ("gel",)}
 
 
 def _real(precision: str):

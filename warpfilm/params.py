@@ -147,11 +147,25 @@ class GelParams(_Validated):
     cell_adhesion: float = _p(50.0, "pN/um", 0.0, 1e9, doc="γ_cg = Γ, cell–gel adhesion energy per area (5e-5 J/m²)")
     void_radius: float = _p(3.0, units.LENGTH, 0.0, 1e4, doc="radius of the empty void around the seed cell")
     anchor_width: float = _p(1.5, units.LENGTH, 0.0, 1e4, doc="particles this close to the x–y boundaries are anchors")
-    soft_cylinder_radius: float = _p(0.0, units.LENGTH, 0.0, 1e4, doc="radius of a vertical softer cylinder through the seed (0 = none)")
-    soft_factor: float = _p(0.1, "", 0.0, 1.0, lo_open=True, doc="modulus inside the soft cylinder / modulus")
+    soft_cylinder_radius: float = _p(20.0, units.LENGTH, 0.0, 1e4,
+                                     doc="patterned_stiffness: radius of the vertical softer cylinder through the seed")
+    soft_factor: float = _p(0.1, "", 0.0, 1.0, lo_open=True, doc="patterned_stiffness: modulus inside the cylinder / modulus")
     packing_iterations: int = _p(60, "", 0, 10000, doc="soft-sphere relaxation sweeps of the random packing")
     mass_factor: float = _p(1.0, "", 0.0, 1e6, doc="numerical particle mass / (Δt² × its stiffness); 0 = overdamped")
     damping: float = _p(1.0, "", 0.0, 100.0, doc="numerical drag as a fraction of critical for the box-scale mode")
+
+
+@dataclass(frozen=True)
+class CompressionParams(_Validated):
+    """Biaxial lateral compression of the gel (MODEL.md §12, effect ``lateral_compression``):
+    from ``start`` the anchors at the x–y boundaries move affinely towards the box axis,
+    reaching ΔL/L = ``strain`` in x and y after ``ramp`` (linear ramp)."""
+
+    _section = "compression"
+    start: float = _p(36000.0, units.TIME, 0.0, 1e8, doc="t₀, time the compression begins")
+    strain: float = _p(0.2, "", 0.0, 0.9, doc="ΔL_x/L_x = ΔL_y/L_y at the end of the ramp")
+    ramp: float = _p(1800.0, units.TIME, 0.0, 1e8,
+                     doc="duration of the linear ramp (0 = a step; faster than ~0.5 h folds the network, docs/model.md)")
 
 
 @dataclass(frozen=True)
@@ -193,6 +207,7 @@ class Parameters:
     cell: CellParams = field(default_factory=CellParams)
     substrate: SubstrateParams = field(default_factory=SubstrateParams)
     gel: GelParams = field(default_factory=GelParams)
+    compression: CompressionParams = field(default_factory=CompressionParams)
     dynamics: DynamicsParams = field(default_factory=DynamicsParams)
     numerics: NumericsParams = field(default_factory=NumericsParams)
 
@@ -201,12 +216,12 @@ class Parameters:
 
     def to_dict(self) -> dict:
         return {k: {f.name: getattr(getattr(self, k), f.name) for f in dataclasses.fields(getattr(self, k))}
-                for k in ("cell", "substrate", "gel", "dynamics", "numerics")}
+                for k in SECTIONS}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Parameters":
-        sections = {"cell": CellParams, "substrate": SubstrateParams, "gel": GelParams, "dynamics": DynamicsParams,
-                    "numerics": NumericsParams}
+        sections = {"cell": CellParams, "substrate": SubstrateParams, "gel": GelParams,
+                    "compression": CompressionParams, "dynamics": DynamicsParams, "numerics": NumericsParams}
         kw = {}
         for key, val in d.items():
             if key not in sections:
@@ -217,3 +232,7 @@ class Parameters:
                     raise ParameterError(f"{key}.{k} is not a parameter: expected one of {', '.join(sorted(known))}")
             kw[key] = sections[key](**val)
         return cls(**kw)
+
+
+#: parameter sections in scene files and run files, in order
+SECTIONS = ("cell", "substrate", "gel", "compression", "dynamics", "numerics")

@@ -18,13 +18,13 @@ else:  # pragma: no cover
 import numpy as np
 
 from .model import DEFAULT_EFFECTS, EFFECT_REQUIRES, KNOWN_EFFECTS, Box, Model
-from .params import ParameterError, Parameters
+from .params import SECTIONS, ParameterError, Parameters
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
-_TOP = {"name", "description", "effects", "box", "seed", "run", "cell", "substrate", "gel", "dynamics", "numerics"}
+_TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
 _RUN = {"duration": (float, "s", 0.0), "frame_interval": (float, "s", 0.0), "stop_count": (int, "cells", 1),
-        "capacity": (int, "cells", 2)}
+        "capacity": (int, "cells", 2), "checkpoint_every": (int, "frames", 0), "gel_every": (int, "frames", 0)}
 _SEED = {"position": list, "director": list, "length": float, "on_substrate": bool}
 
 
@@ -38,18 +38,33 @@ class Scene:
     seeds: dict
     run: dict
     text: str
+    data: dict
 
-    def build(self, device=None):
-        """Model and a Simulation with the seed cells placed."""
+    def build(self, device=None, gel_network: dict | None = None):
+        """Model and a Simulation with the seed cells placed (``gel_network``: the stored gel
+        of a run file, used instead of building a new one)."""
+        from .gel import Gel
         from .simulation import Simulation
 
-        from .gel import Gel
-
         model = Model(self.params, self.effects, self.box, device=device)
-        gel = Gel.build(model, void_centres=self.seeds["position"]) if model.has("gel") else None
+        gel = None
+        if model.has("gel"):
+            if gel_network is None:
+                gel = Gel.build(model, void_centres=self.seeds["position"])
+            else:
+                net = dict(gel_network)
+                gel = Gel(model, net.pop("x_ref"), net.pop("anchor"), net.pop("ymod"), network=net)
         sim = Simulation(model, capacity=self.run.get("capacity", 64), gel=gel)
         sim.add_cells(self.seeds["position"], self.seeds["director"], self.seeds["length"])
         return model, sim
+
+    def settings(self, duration: float | None = None) -> dict:
+        """The run cadence as run: duration [s], frame_interval [s], stop_count, checkpoint_every."""
+        r = {"duration": 3600.0, "frame_interval": 0.0, "stop_count": 0, "checkpoint_every": 1, "gel_every": 1}
+        r.update({k: v for k, v in self.run.items() if k != "capacity"})
+        if duration is not None:
+            r["duration"] = float(duration)
+        return r
 
 
 def builtin_scenes() -> dict[str, Path]:
@@ -109,7 +124,10 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
         for need in EFFECT_REQUIRES.get(e, ()):
             if need not in effects:
                 raise ParameterError(f"effects: {e!r} needs {need!r}, which the scene does not declare")
-    params = Parameters.from_dict({k: data[k] for k in ("cell", "substrate", "gel", "dynamics", "numerics") if k in data})
+    for k in SECTIONS:
+        if k in data and not isinstance(data[k], dict):
+            raise ParameterError(f"{k} = {data[k]!r} is not allowed: expected a section [{k}] of parameters")
+    params = Parameters.from_dict({k: data[k] for k in SECTIONS if k in data})
     b = data.get("box", {})
     for k in b:
         if k not in ("lo", "hi"):
@@ -131,8 +149,43 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
         if v < lo:
             raise ParameterError(f"run.{k} = {v!r} is out of range: allowed >= {lo} {unit}")
         run[k] = typ(v)
+    if "compression" in data and "lateral_compression" not in effects:
+        raise ParameterError("compression: the scene sets compression parameters but does not declare the "
+                             "'lateral_compression' effect; add it to effects or remove [compression]")
+    gl = data.get("gel", {})
+    if any(k in gl for k in ("soft_cylinder_radius", "soft_factor")) and "patterned_stiffness" not in effects:
+        raise ParameterError("gel.soft_cylinder_radius / gel.soft_factor are set but the scene does not declare the "
+                             "'patterned_stiffness' effect; add it to effects or remove them")
+    if "gel" in data and "gel" not in effects:
+        raise ParameterError("gel: the scene sets gel parameters but does not declare the 'gel' effect")
     seeds = _seed_cells(data.get("seed", {}), params, "substrate" in effects)
-    return Scene(data.get("name", "scene"), data.get("description", ""), params, tuple(effects), box, seeds, run, text)
+    _check_geometry(box, seeds, params, effects)
+    return Scene(data.get("name", "scene"), data.get("description", ""), params, tuple(effects), box, seeds, run, text,
+                 copy.deepcopy(data))
+
+
+def _check_geometry(box: Box, seeds: dict, params: Parameters, effects):
+    """Seeds inside the box; with a gel, the seed void inside the box and holding the seed cell."""
+    c = params.cell
+    half = 0.5 * seeds["length"] + c.radius
+    for p in seeds["position"]:
+        for a, ax in enumerate("xyz"):
+            if not box.lo[a] <= p[a] <= box.hi[a]:
+                raise ParameterError(f"seed.position = {[float(v) for v in p]} is not allowed: the seed centre must lie "
+                                     f"inside the box, {ax} in [{box.lo[a]}, {box.hi[a]}] um")
+    if "gel" not in effects:
+        return
+    g = params.gel
+    if g.void_radius < half:
+        raise ParameterError(f"gel.void_radius = {g.void_radius!r} is not allowed: the void must hold the seed cell, "
+                             f">= {half:g} um (half its length plus its radius)")
+    for p in seeds["position"]:
+        for a, ax in enumerate("xyz"):
+            lo = box.lo[a] if not (a == 2 and "substrate" in effects) else -np.inf
+            if p[a] - g.void_radius < lo or p[a] + g.void_radius > box.hi[a]:
+                raise ParameterError(f"box = {list(box.lo)} .. {list(box.hi)} um is too small for the seed void: "
+                                     f"gel.void_radius = {g.void_radius} um around the seed at {ax} = {p[a]:g} um "
+                                     f"leaves the box; enlarge the box or shrink gel.void_radius")
 
 
 def _seed_cells(seed: dict, params: Parameters, substrate: bool) -> dict:

@@ -57,6 +57,15 @@ class Simulation:
             getattr(other, name).assign(getattr(self.state, name))
 
     # -- capacity
+    def reallocate(self, capacity: int):
+        """Fresh, empty states of ``capacity`` (restoring a checkpoint)."""
+        self.states = [State(self.model, capacity)]
+        self.states.append(State(self.model, capacity, shared=self.states[0]))
+        self._cur = 0
+        self.capacity = capacity
+        self.acc = Accumulators(self.model, capacity, energy=self._energy)
+        self.solver.resize(capacity)
+
     def _grow(self, capacity: int):
         cur = self.states[self._cur].grown(capacity)
         oth = self.states[1 - self._cur].grown(capacity, shared=cur)
@@ -120,51 +129,68 @@ class Simulation:
             if self._since_check >= ci:
                 self.check()
 
+    def launches_per_step(self) -> list[str]:
+        """Names of the operations one step replays (kernel launches, grid builds, scans)."""
+        a, b = self.states[self._cur], self.states[1 - self._cur]
+        names = []
+        for op in self.solver.program(a, b, self.acc, self.model.dt):
+            k = getattr(getattr(op, "__self__", None), "kernel", None)
+            names.append(k.key.split("__")[-1] if k is not None else getattr(op, "op_name", "op"))
+        return names
+
     def run(self, duration: float, *, writer=None, frame_interval: float | None = None,
-            progress: bool = False, stop_count: int | None = None, stream=sys.stderr):
-        """Advance by ``duration`` [s]; write a frame every ``frame_interval`` [s] (and at the
-        start and end) through ``writer.write_frame(sim)``; stop early once ``stop_count``
-        cells exist. Returns a dict of counters (steps, wall time, cell-steps/s)."""
+            progress: bool = False, stop_count: int | None = None, stream=sys.stderr, end_step: int | None = None):
+        """Advance by ``duration`` [s] (or up to the absolute step ``end_step``: a resumed run);
+        write a frame every ``frame_interval`` [s] of simulated time, counted from t = 0, plus
+        one at the start of a fresh run and one at the end, through ``writer.write_frame(sim)``
+        (which also checkpoints); stop early once ``stop_count`` cells exist. Progress: a bar
+        with simulated time, cells, steps/s and ETA. Returns counters (steps, wall time, cell-steps/s)."""
         dt = self.model.dt
-        nsteps = int(math.ceil(duration / dt - 1e-9))
-        per_frame = nsteps if not frame_interval else max(1, int(round(frame_interval / dt)))
+        start = self.state.steps
+        if end_step is None:
+            end_step = start + int(math.ceil(duration / dt - 1e-9))
+        nsteps = max(0, end_step - start)
+        per_frame = (nsteps + start + 1) if not frame_interval else max(1, int(round(frame_interval / dt)))
         ci = self.model.params.numerics.check_interval
         t0 = _time.perf_counter()
         cell_steps = 0
         count = self.check()
-        if writer is not None:
+        if writer is not None and writer.nframes == 0:
             writer.write_frame(self)
         done = 0
         last_print = 0.0
-        while done < nsteps:
-            chunk = min(ci - self._since_check, nsteps - done, per_frame - (done % per_frame))
+        stopped = stop_count is not None and count >= stop_count
+        while done < nsteps and not stopped:
+            step = start + done
+            chunk = min(ci - self._since_check, nsteps - done, per_frame - (step % per_frame))
             self.step(chunk)
             done += chunk
             count_before = count
-            at_frame = done % per_frame == 0 or done == nsteps
+            at_frame = (start + done) % per_frame == 0 or done == nsteps
             if self._since_check != 0 and at_frame:
                 self.check()
             count = self.count
             cell_steps += chunk * 0.5 * (count_before + count)
-            if writer is not None and (done % per_frame == 0 or done == nsteps):
+            stopped = stop_count is not None and count >= stop_count
+            if stopped and self._since_check != 0:
+                self.check()
+            if writer is not None and (at_frame or stopped):
                 writer.write_frame(self)
             now = _time.perf_counter()
-            if progress and (now - last_print > 0.5 or done == nsteps):
+            if progress and (now - last_print > 0.5 or done == nsteps or stopped):
                 last_print = now
                 el = now - t0
                 rate = done / el if el > 0 else 0.0
                 eta = (nsteps - done) / rate if rate > 0 else float("inf")
+                frac = done / nsteps if nsteps else 1.0
+                bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
                 stream.write(
-                    f"\r  t = {self.state.time / 3600:7.3f} h  cells {count:7d}  step {done}/{nsteps}  "
-                    f"{rate:8.0f} steps/s  ETA {eta:6.0f} s "
+                    f"\r  [{bar}] {100 * frac:5.1f}%  t = {self.state.time / 3600:7.3f} h  cells {count:7d}  "
+                    f"{rate:7.0f} steps/s  ETA {eta:6.0f} s "
                 )
                 stream.flush()
-            if stop_count is not None and count >= stop_count:
-                if writer is not None and not (done % per_frame == 0 or done == nsteps):
-                    writer.write_frame(self)
-                break
         if progress:
             stream.write("\n")
         wall = _time.perf_counter() - t0
-        return {"steps": done, "wall_s": wall, "cells": count,
+        return {"steps": done, "wall_s": wall, "cells": count, "stopped": stopped,
                 "cell_steps_per_s": cell_steps / wall if wall > 0 else float("nan")}

@@ -55,7 +55,7 @@ class Solver:
             gl = self.gel
             if gl is not None:
                 prog.append(launch(m, gl.k.gel_integrate, gl.count,
-                                   [gl.mass, gl.drag, dt, gl.anchor, gl.x_ref, gl.anchor_disp],
+                                   [gl.mass, gl.drag, dt, gl.anchor, gl.x_ref, gl.centre, gl.anchor_disp, gl.anchor_strain],
                                    [gl.x, gl.v, gl.f, gl.jac, state_in.error]))
             for u in self.updaters:
                 prog += u.ops(m, state_out, acc, dt)

@@ -19,6 +19,12 @@ def launch(model, kernel, dim, inputs, outputs=()):
     cmd = wp.launch(kernel, dim=dim, inputs=list(inputs), outputs=list(outputs), device=model.device, record_cmd=True)
     return cmd.launch
 
+
+def named(name: str, fn):
+    """An argument-free operation that is not a kernel launch (grid build, scan), with a name."""
+    fn.op_name = name
+    return fn
+
 from kernels.contact import contact_kernels
 from kernels.gel import gel_kernels
 from kernels.substrate import substrate_kernels
@@ -73,7 +79,7 @@ class CellContact:
         c, n = model.params.cell, model.params.numerics
         grid, x, r = self.grid, state.x, model.search_radius
         return [
-            lambda: grid.build(x, r),
+            named("hash_grid_build(cells)", lambda: grid.build(x, r)),
             launch(model, self.k.cell_contact, state.capacity,
                    [grid.id, r, c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
                     n.parallel_tolerance, model.stiff_factor * dt, model.k_floor_cell,
@@ -151,7 +157,7 @@ class Growth:
         return [
             launch(model, k.grow, state.capacity,
                    [c.radius, c.division_length, dt, state.count, state.gamma, state.error], [state.length, flag]),
-            lambda: wp.utils.array_scan(flag, offset, inclusive=False),
+            named("array_scan(division)", lambda: wp.utils.array_scan(flag, offset, inclusive=False)),
             launch(model, k.divide, state.capacity,
                    [c.radius, c.division_length, d.seed, c.growth_rate, c.growth_rate_cv,
                     state.count, state.next_id, flag, offset],
@@ -227,7 +233,7 @@ class CellGel:
         grid, xg, r = self.grid, gl.x, self.search
         gamma = gp.cell_adhesion if model.has("cell_gel_adhesion") else 0.0
         return [
-            lambda: grid.build(xg, r),
+            named("hash_grid_build(gel)", lambda: grid.build(xg, r)),
             launch(model, gl.k.cell_gel, state.capacity,
                    [grid.id, r, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
                     c.radius - c.core_radius, gamma, model.stiff_factor * dt, model.k_floor_gel,
@@ -236,7 +242,27 @@ class CellGel:
         ]
 
 
+class LateralCompression:
+    """Moves the lateral anchors by the biaxial strain ramp of MODEL.md §12 (one launch of
+    one thread per step, reading the device clock: no host work, graph-capturable). It runs
+    with the force terms, before integration, and sets the anchors' target for the end of the step."""
+
+    name = "lateral_compression"
+
+    def __init__(self, model, capacity: int, gel=None):
+        self.gel = gel
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        cp, gl = model.params.compression, self.gel
+        return [launch(model, gl.k.compression_ramp, 1, [cp.start, cp.ramp, cp.strain, dt, state.clock],
+                       [gl.anchor_strain])]
+
+
 #: effect name → class; order is the order of evaluation
 FORCE_TERMS = {"cell_contact": CellContact, "substrate": Substrate, "noise": Noise,
-               "gel": GelNetwork, "gel_substrate": GelSubstrate, "cell_gel": CellGel}
+               "gel": GelNetwork, "gel_substrate": GelSubstrate, "cell_gel": CellGel,
+               "lateral_compression": LateralCompression}
 UPDATERS = {"growth": Growth}

@@ -1,0 +1,82 @@
+"""Starting and resuming runs: a scene, a device, a run file (what ``warpfilm run/resume`` do)."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+from .params import ParameterError
+
+
+def default_device():
+    import warp as wp
+
+    return "cuda:0" if wp.is_cuda_available() else "cpu"
+
+
+def _report(stream, sim, stats, out, writer, t0):
+    total = time.perf_counter() - t0
+    stream.write(f"done: {stats['cells']} cells at t = {sim.state.time / 3600:.3f} h after {stats['steps']} steps; "
+                 f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s), {total:.1f} s in all; "
+                 f"{writer.nframes} frames in {out}\n")
+
+
+def start(scene, out, device=None, duration=None, overwrite=False, progress=True, stream=sys.stderr) -> dict:
+    """Build ``scene`` on ``device`` and run it into the run file ``out`` (frames + checkpoints)."""
+    from .io import RunWriter
+
+    t0 = time.perf_counter()
+    device = device or default_device()
+    settings = scene.settings(duration)
+    if not overwrite:
+        from pathlib import Path
+
+        if Path(out).exists():
+            raise FileExistsError(f"{out} exists: choose another --out or pass --overwrite")
+    model, sim = scene.build(device=device)
+    stream.write(f"warpfilm run {scene.name}: {model.describe()}\n")
+    if sim.gel is not None:
+        stream.write(sim.gel.describe() + "\n")
+    with RunWriter(out, sim, scene, settings, overwrite=overwrite) as writer:
+        stats = _go(sim, writer, settings, None, progress, stream)
+    _report(stream, sim, stats, out, writer, t0)
+    return stats
+
+
+def _go(sim, writer, settings, end_step, progress, stream):
+    return sim.run(settings["duration"], writer=writer, frame_interval=settings.get("frame_interval") or None,
+                   progress=progress, stop_count=settings.get("stop_count") or None, stream=stream, end_step=end_step)
+
+
+def resume(path, device=None, duration=None, progress=True, stream=sys.stderr) -> dict:
+    """Continue the run in ``path`` from its newest checkpoint, to the scene's duration (or to a
+    new total ``duration`` [s] from t = 0). Frames after that checkpoint are dropped and
+    recomputed; on the same device the continuation is bit-identical on the CPU."""
+    from .io import RunWriter, open_run, prepare_resume, restore
+
+    t0 = time.perf_counter()
+    with open_run(path) as run:
+        ck = run.checkpoint()
+        if ck is None:
+            raise ParameterError(f"{path}: holds no checkpoint (killed before its first frame); start it again")
+        scene = run.scene
+        settings = run.settings
+        network = run.gel_network()
+        dt_file = float(run.attrs["time_step"])
+    if duration is not None:
+        settings["duration"] = float(duration)
+    device = device or default_device()
+    model, sim = scene.build(device=device, gel_network=network)
+    if model.dt != dt_file:
+        raise ParameterError(f"{path}: time step {dt_file} s in the file, {model.dt} s rebuilt: not the same model")
+    restore(sim, ck)
+    end_step = int(math.ceil(settings["duration"] / model.dt - 1e-9))
+    stream.write(f"warpfilm resume {scene.name}: from t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
+                 f"{sim.count} cells, frame {ck['frame']}) to t = {settings['duration'] / 3600:.3f} h on {model.device}\n")
+    f = prepare_resume(path, ck["frame"])
+    f.attrs["run_settings"] = json.dumps(settings)
+    with RunWriter(path, sim, settings=settings, _file=f) as writer:
+        stats = _go(sim, writer, settings, end_step, progress, stream)
+    _report(stream, sim, stats, path, writer, t0)
+    return stats

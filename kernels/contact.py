@@ -133,6 +133,55 @@ def contact_kernels(real):
             wp.atomic_max(max_overlap, 0, dmax)
 
     @wp.kernel
+    def cell_virial(
+        # Model:
+        grid: wp.uint64,
+        search_radius: real,
+        radius: real,
+        e0: real,
+        ec: real,
+        delta_c: real,
+        par_tol: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        cell_id: wp.array(dtype=wp.int32),
+        # Out:
+        w: wp.array(dtype=mat),
+    ):
+        """Per-cell contact virial of (18), W_i = Σ_j r_ij ⊗ F_ij [pN·µm]: r_ij from the centre of
+        i to the contact point (midway through the overlap), F_ij the force on i. Adds into
+        ``w`` (capacity,) mat33; σ_i = W_i / V_i. Σ_i W_i is the global pair virial."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        xi = x[i]
+        ni = n[i]
+        hi = real(0.5) * length[i]
+        sqrt_r = wp.sqrt(radius)
+        two_r = real(2.0) * radius
+        query = wp.hash_grid_query(grid, xi, search_radius)
+        j = int(0)
+        acc = mat()
+        nlive = count[0]
+        while wp.hash_grid_query_next(query, j):
+            if j == i or j >= nlive:
+                continue
+            hj = real(0.5) * length[j]
+            xj = x[j]
+            if wp.length(xj - xi) >= hi + hj + two_r:
+                continue
+            u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
+                xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
+                radius, sqrt_r, e0, ec, delta_c, par_tol,
+            )
+            if delta > real(0.0):
+                acc += wp.outer(ri + e * (radius - real(0.5) * delta), fij)
+        w[i] = w[i] + acc
+
+    @wp.kernel
     def cell_contact_batch(
         # Model:
         radius: real,
@@ -176,4 +225,5 @@ def contact_kernels(real):
     k.cell_pair = cell_pair
     k.cell_contact = cell_contact
     k.cell_contact_batch = cell_contact_batch
+    k.cell_virial = cell_virial
     return k

@@ -339,6 +339,30 @@ def dynamics_kernels(real):
         if i < count[0]:
             gamma[i] = draw_growth_rate(seed, cell_id[i], gamma0, cv)
 
+    @wp.kernel
+    def drag_virial(
+        # Model:
+        radius: real,
+        eta0: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        omega: wp.array(dtype=vec),
+        # Out:
+        w_vis: wp.array(dtype=mat),
+    ):
+        """Ambient-drag virial of (19) [pN·µm]: drag density −(η₀/ℓ)(u + ω × s n̂) along the
+        rod, ℓ = L + 2R (the density whose totals are the drag coefficients η₀ and η₀ℓ²/12 of
+        ``integrate``); the translational part integrates to zero about the centre, leaving
+        W = −(η₀ℓ²/12) n̂ ⊗ (ω × n̂)."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        ni = n[i]
+        ell = length[i] + real(2.0) * radius
+        w_vis[i] = w_vis[i] - wp.outer(ni, wp.cross(omega[i], ni)) * (eta0 * ell * ell / real(12.0))
+
     class K:
         pass
 
@@ -350,4 +374,5 @@ def dynamics_kernels(real):
     k.divide = divide
     k.finish_division = finish_division
     k.init_growth_rates = init_growth_rates
+    k.drag_virial = drag_virial
     return k

@@ -345,6 +345,44 @@ def gel_kernels(real):
             energy[i] = energy[i] + ei
 
     @wp.kernel
+    def cell_gel_virial(
+        # Model:
+        gel_grid: wp.uint64,
+        search: real,
+        radius: real,
+        r_gel: real,
+        e0: real,
+        ec: real,
+        delta_c: real,
+        gamma_cg: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        xg: wp.array(dtype=vec),
+        # Out:
+        w: wp.array(dtype=mat),
+    ):
+        """Cell–gel part of (18) per cell [pN·µm]: r from the cell centre to the contact point
+        (on the centre line at arm s, then R − δ/2 towards the particle), F the force on the cell."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        xi = x[i]
+        ni = n[i]
+        h = real(0.5) * length[i]
+        r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
+        acc = mat()
+        query = wp.hash_grid_query(gel_grid, xi, search)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec, delta_c, gamma_cg)
+            if delta > real(0.0):
+                acc += wp.outer(ni * s + e * (radius - real(0.5) * delta), -fgel)
+        w[i] = w[i] + acc
+
+    @wp.kernel
     def gel_integrate(
         # Model:
         mass: real,
@@ -456,6 +494,6 @@ def gel_kernels(real):
 
     k = K()
     for name in ("pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
-                 "cell_gel_pair", "cell_gel", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
+                 "cell_gel_pair", "cell_gel", "cell_gel_virial", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

@@ -271,10 +271,71 @@ def substrate_kernels(real):
                 f[i] = ez * (-ad_z)
                 m[i] = wp.cross(ni, ez) * (-ad_c)
 
+    @wp.kernel
+    def substrate_virial(
+        # Model:
+        radius: real,
+        e0: real,
+        sigma0: real,
+        eta1: real,
+        dreg: real,
+        nodes: wp.array(dtype=real),
+        weights: wp.array(dtype=real),
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        u: wp.array(dtype=vec),
+        omega: wp.array(dtype=vec),
+        # Out:
+        w_int: wp.array(dtype=mat),
+        w_vis: wp.array(dtype=mat),
+    ):
+        """Substrate virial per cell [pN·µm], forces acting at the contact points on the plane,
+        r(s) = (s n_x, s n_y, −z) from the centre. Elastic + adhesion (18): the normal load
+        f(s) ẑ has ∫f = F_z = −∂E/∂z and ∫s f = −∂E/∂n_z (the moment), so W = (∫s f) n_∥ ⊗ ẑ
+        − z F_z ẑ ⊗ ẑ exactly for the quadrature energy. Friction (19, viscous): the drag
+        density −η₁ a(s)/R · P(u + ω × s n̂) at each quadrature point (P: tangential projector)."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        xi = x[i]
+        ni = n[i]
+        h = real(0.5) * length[i]
+        e_el, el_z, el_c, e_ad, ad_z, ad_c = substrate_energy(xi[2], ni[2], h, radius, e0, sigma0, dreg, nodes, weights)
+        fz = -(el_z + ad_z)
+        mu = -(el_c + ad_c)
+        ez = vec(real(0.0), real(0.0), real(1.0))
+        npar = vec(ni[0], ni[1], real(0.0))
+        w_int[i] = w_int[i] + wp.outer(npar * mu - ez * (xi[2] * fz), ez)
+        c = ni[2]
+        sa, sb, dsa_dz, dsa_dc, dsb_dz, dsb_dc = contact_interval(xi[2], c, h, radius)
+        jac = sb - sa
+        acc = mat()
+        if jac > real(0.0) and eta1 > real(0.0):
+            sqrt_r = wp.sqrt(radius)
+            p = real(1.0) - c * c
+            q = c * c
+            a0 = radius - xi[2]
+            ui = u[i]
+            wi = omega[i]
+            for k in range(nodes.shape[0]):
+                s = sa + jac * nodes[k]
+                d = wp.max(a0 - c * s, real(0.0))
+                gv, gd = adhesion_g(d, dreg)
+                area = sqrt_r * p * gv + real(math.pi) * radius * q
+                wt = weights[k] * jac * eta1 * area / radius
+                v = ui + wp.cross(wi, ni * s)
+                ft = vec(v[0], v[1], real(0.0)) * (-wt)
+                acc += wp.outer(vec(s * ni[0], s * ni[1], -xi[2]), ft)
+        w_vis[i] = w_vis[i] + acc
+
     class K:
         pass
 
     k = K()
+    k.substrate_virial = substrate_virial
     k.substrate_energy = substrate_energy
     k.substrate_blocks = substrate_blocks
     k.substrate_forces = substrate_forces

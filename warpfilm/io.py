@@ -32,6 +32,14 @@ CELL_FIELDS = {
     "radius": ("f8", (), "um"), "velocity": ("f8", (3,), "um/s"), "angular_velocity": ("f8", (3,), "1/s"),
     "growth_rate": ("f8", (), "1/s"), "id": ("i4", (), "1"), "parent_id": ("i4", (), "1"),
 }
+#: extra per-cell fields of scenes that declare the ``stress`` effect
+STRESS_FIELDS = {"stress": ("f8", (3, 3), "Pa"), "stress_viscous": ("f8", (3, 3), "Pa")}
+
+
+def cell_fields(model) -> dict:
+    return {**CELL_FIELDS, **(STRESS_FIELDS if model.has("stress") else {})}
+
+
 #: per-cell checkpoint arrays (State attribute → trailing shape); full capacity, model precision
 _CK_CELLS = {"x": (3,), "n": (3,), "length": (), "u": (3,), "omega": (3,), "gamma": (), "cell_id": (), "parent_id": ()}
 _CK_INTS = ("count", "next_id", "step", "overflow", "capped")
@@ -96,7 +104,7 @@ class RunWriter:
         for name, unit in (("time", "s"), ("step", "1"), ("count", "1"), ("offset", "1"), ("gel_index", "1")):
             _extendible(fr, name, "f8" if name == "time" else "i8", (), chunk_rows=256, unit=unit)
         cg = f.create_group("cells")
-        for name, (dt, tr, unit) in CELL_FIELDS.items():
+        for name, (dt, tr, unit) in cell_fields(model).items():
             _extendible(cg, name, dt, tr, unit=unit)
         gel = sim.gel
         if gel is not None:
@@ -105,6 +113,11 @@ class RunWriter:
             ds = gg.create_dataset("position", shape=(0, m, 3), maxshape=(None, m, 3), dtype="f4",
                                    chunks=(1, min(m, 1 << 16), 3))
             ds.attrs["unit"] = "um"
+            if model.has("stress"):
+                ds = gg.create_dataset("stress", shape=(0, m, 6), maxshape=(None, m, 6), dtype="f4",
+                                       chunks=(1, min(m, 1 << 16), 6))
+                ds.attrs["unit"] = "Pa"
+                ds.attrs["components"] = "xx yy zz xy xz yz"
             net = gg.create_group("network")
             net.create_dataset("x_ref", data=gel.x_ref.numpy())
             net.create_dataset("anchor", data=gel.anchor.numpy())
@@ -151,11 +164,16 @@ class RunWriter:
         d = st.to_numpy()
         n = d["length"].shape[0]
         d["radius"] = np.full(n, sim.model.params.cell.radius)
+        stress = sim.model.has("stress")
+        if stress:
+            from .stress import cell_stress
+
+            d["stress"], d["stress_viscous"] = cell_stress(sim)
         f = self.f
         k = self.nframes
         cg = f["cells"]
         off = cg["length"].shape[0]
-        for name in CELL_FIELDS:
+        for name in cg.keys():
             ds = cg[name]
             ds.resize(off + n, axis=0)
             ds[off:off + n] = d[name]
@@ -165,6 +183,12 @@ class RunWriter:
             gi = ds.shape[0]
             ds.resize(gi + 1, axis=0)
             ds[gi] = sim.gel.x.numpy().astype(np.float32)
+            if stress:
+                from .stress import gel_particle_stress
+
+                ds = f["gel/stress"]
+                ds.resize(gi + 1, axis=0)
+                ds[gi] = gel_particle_stress(sim.gel)
         fr = f["frames"]
         for name, v in (("time", st.time), ("step", st.steps), ("count", n), ("offset", off), ("gel_index", gi)):
             fr[name].resize(k + 1, axis=0)
@@ -239,7 +263,8 @@ class Frame:
     def gel(self) -> dict | None:
         if "gel" not in self._f or self._gi < 0:
             return None
-        return {"position": self._f["gel/position"][self._gi]}
+        g = self._f["gel"]
+        return {k: g[k][self._gi] for k in ("position", "stress") if k in g}
 
     def __repr__(self):
         return f"Frame({self.index}, t = {self.time:.1f} s, {self.count} cells)"
@@ -279,7 +304,9 @@ class Run:
         for name in self.f["cells"]:
             self.f["cells"][name].refresh()
         if "gel" in self.f:
-            self.f["gel/position"].refresh()
+            for k in ("position", "stress"):
+                if k in self.f["gel"]:
+                    self.f["gel"][k].refresh()
 
     def refresh(self):
         """Re-read the frame index (a run still being written)."""
@@ -405,7 +432,9 @@ def prepare_resume(path, frames: int):
     for name in f["cells"]:
         f["cells"][name].resize(rows, axis=0)
     if "gel" in f:
-        f["gel/position"].resize(gel_rows, axis=0)
+        for k in ("position", "stress"):
+            if k in f["gel"]:
+                f["gel"][k].resize(gel_rows, axis=0)
     fr["committed"][0] = frames
     f.flush()
     return f

@@ -19,7 +19,7 @@ from .params import ParameterError, Parameters
 
 #: effects a scene may declare (docs/model.md §Effects says what each one builds)
 KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion",
-                 "lateral_compression", "patterned_stiffness")
+                 "lateral_compression", "patterned_stiffness", "stress")
 #: effects of a model built without a list: the colony on glass
 DEFAULT_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
 #: effects each effect needs

@@ -1,0 +1,87 @@
+"""Virial stress (MODEL.md §10): a hand-computed pair, per-cell sum = global virial, sign and
+magnitude of pressure in a compressed packing, the substrate and drag parts."""
+import numpy as np
+
+import warpfilm as wf
+from warpfilm.stress import cell_stress, cell_virials
+
+
+def _sim(x, n, length, effects=("cell_contact",), precision="float64", **dyn):
+    p = wf.Parameters(numerics=wf.NumericsParams(precision=precision), dynamics=wf.DynamicsParams(**dyn))
+    m = wf.Model(p, effects=effects, box=wf.Box((-20, -20, 0), (20, 20, 20)), device="cpu")
+    s = wf.Simulation(m, capacity=max(4, 2 * len(x)))
+    s.add_cells(x, n, length)
+    return s
+
+
+def test_parallel_pair_matches_the_hand_computed_tensor():
+    d = 1.4  # centre distance, overlap 0.2 um < δ_c
+    s = _sim([[0, 0, 5], [0, d, 5]], [[1, 0, 0], [1, 0, 0]], [2.0, 2.0])
+    ev = wf.evaluate_cell_contact([[0, 0, 5], [0, d, 5]], [[1, 0, 0], [1, 0, 0]], [2.0, 2.0], precision="float64")
+    f = ev.force[0]  # on cell 0, along -y
+    w, wv = cell_virials(s)
+    delta = 1.6 - d
+    r = np.array([0.0, 0.8 - delta / 2, 0.0])  # centre of 0 to the contact point
+    np.testing.assert_allclose(w[0], np.outer(r, f), atol=1e-9)
+    np.testing.assert_allclose(w[1], np.outer(-r, -f), atol=1e-9)
+    assert w[0][1, 1] < 0  # compressive
+    sig, _ = cell_stress(s)
+    vol = 4 / 3 * np.pi * 0.8**3 + np.pi * 0.64 * 2.0
+    np.testing.assert_allclose(sig[0], np.outer(r, f) / vol, atol=1e-9)
+
+
+def test_sum_of_cell_virials_is_the_global_virial():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-3, 3, (40, 3)) + [0, 0, 8]
+    n = rng.normal(size=(40, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    length = rng.uniform(1.0, 3.6, 40)
+    s = _sim(x, n, length)
+    w, _ = cell_virials(s)
+    # global pair virial Σ_pairs (x_j − x_i) ⊗ F_ij from two-cell evaluations
+    g = np.zeros((3, 3))
+    for i in range(40):
+        for j in range(i + 1, 40):
+            ev = wf.evaluate_cell_contact([x[i], x[j]], [n[i], n[j]], [length[i], length[j]], precision="float64")
+            g += np.outer(x[j] - x[i], ev.force[0])
+    assert np.abs(g).max() > 10  # the packing has contacts
+    np.testing.assert_allclose(w.sum(0), g, rtol=1e-9, atol=1e-9)
+
+
+def test_compressed_packing_has_positive_pressure_of_the_right_size():
+    """A cubic block of parallel cells on a square lattice, squeezed to overlap δ: every
+    interior cell has 4 contacts, so p = 4·F·(R − δ/2)/(3V) with F from Hertz."""
+    delta, L = 0.1, 2.0
+    a = 1.6 - delta
+    xs = [[ix * a, iy * a, 10.0 + iz * (L + 1.6 + 1.0)] for ix in range(5) for iy in range(5) for iz in range(2)]
+    s = _sim(xs, [[0, 0, 1]] * len(xs), [L] * len(xs))
+    sig, _ = cell_stress(s)
+    p = -np.trace(sig, axis1=1, axis2=2) / 3
+    interior = [k for k, c in enumerate(xs) if 0 < c[0] < 4 * a - 1e-9 and 0 < c[1] < 4 * a - 1e-9]
+    c = wf.CellParams()
+    ev = wf.evaluate_cell_contact([xs[0], [a, 0, 10.0]], [[0, 0, 1]] * 2, [L, L], precision="float64")
+    f = abs(ev.force[0][0])
+    vol = 4 / 3 * np.pi * c.radius**3 + np.pi * c.radius**2 * L
+    expect = 4 * f * (c.radius - delta / 2) / (3 * vol)
+    np.testing.assert_allclose(p[interior], expect, rtol=1e-9)
+    assert 1.0 < expect < 100.0  # Pa: a 0.1 um overlap of 300 Pa shells
+    assert np.all(p > 0)
+
+
+def test_substrate_and_drag_parts():
+    """A flat cell pressed into the glass: W_zz = −z F_z < 0; a spinning cell: drag part
+    −(η₀ℓ²/12) n ⊗ (ω × n)."""
+    s = _sim([[0, 0, 0.6]], [[1, 0, 0]], [2.0], effects=("substrate",))
+    w, wv = cell_virials(s)
+    ev = wf.evaluate_substrate([[0, 0, 0.6]], [[1, 0, 0]], [2.0], part="elastic", precision="float64")
+    ea = wf.evaluate_substrate([[0, 0, 0.6]], [[1, 0, 0]], [2.0], part="adhesion", precision="float64")
+    fz = ev.force[0][2] + ea.force[0][2]
+    np.testing.assert_allclose(w[0][2, 2], -0.6 * fz, rtol=1e-9)
+    assert np.abs(w[0] - np.diag(np.diag(w[0]))).max() < 1e-9 * abs(fz)
+    om = np.array([0.0, 0.0, 0.3])
+    s = _sim([[0, 0, 5]], [[1, 0, 0]], [2.0], effects=("cell_contact",))
+    s.state.omega.assign(np.array([om] + [[0, 0, 0]] * 3))
+    _, wv = cell_virials(s)
+    ell = 2.0 + 1.6
+    expect = -wf.DynamicsParams().ambient_viscosity * ell**2 / 12 * np.outer([1, 0, 0], np.cross(om, [1, 0, 0]))
+    np.testing.assert_allclose(wv[0], expect, atol=1e-12)

@@ -121,3 +121,27 @@ def test_density_field_counts_cells_per_volume():
     f = Fields().compute(as_frame({"position": x, "director": np.tile([1.0, 0, 0], (n, 1))}))
     inner = f.density[1:9, :4]
     np.testing.assert_allclose(inner, n / (math.pi * 100 * 4), rtol=0.15)
+
+
+def test_analyze_command_writes_every_figure(tmp_path):
+    import subprocess
+    import sys
+
+    import warpfilm as wf
+    from warpfilm.runner import start
+    from warpfilm.scene import load_scene
+
+    out = tmp_path / "c.h5"
+    start(load_scene("colony", ["run.stop_count=40"]), out, device="cpu", progress=False)
+    with wf.open_run(out) as run:
+        assert run.frames[-1].cells["stress"].shape == (run.frames[-1].count, 3, 3)  # the default scene declares stress
+    r = subprocess.run([sys.executable, "-m", "warpfilm", "analyze", str(out), "-o", str(tmp_path / "a")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    names = {"timeseries.csv", "profiles.csv", "maps.h5", "count_order.png", "radial_stress.png", "rz_maps.png",
+             "bipolar.png", "contact_angle.png"}
+    assert names <= {p.name for p in (tmp_path / "a").iterdir()}
+    rows = (tmp_path / "a" / "timeseries.csv").read_text().splitlines()
+    assert rows[0].startswith("time_h,count,S,S_b") and len(rows) >= 4
+    last = dict(zip(rows[0].split(","), rows[-1].split(",")))
+    assert int(float(last["count"])) >= 40 and 0 <= float(last["S"]) <= 1 and float(last["mean_pressure_Pa"]) > 0

@@ -116,6 +116,15 @@ def _cmd_export_vtk(args):
     return 0
 
 
+def _cmd_analyze(args):
+    from .report import analyze
+
+    with _open(args.run) as run:
+        files = analyze(run, args.output)
+    print(f"wrote {len(files)} files to {args.output}: " + ", ".join(f.name for f in files))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="warpfilm", description="Biofilms growing in hydrogels, on Warp kernels.")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -149,6 +158,10 @@ def main(argv=None) -> int:
     e.add_argument("run", help="run file (HDF5)")
     e.add_argument("dir", help="output directory")
     e.set_defaults(func=_cmd_export_vtk)
+    a = sub.add_parser("analyze", help="time series, profiles, r-z maps and figures of a run")
+    a.add_argument("run", help="run file (HDF5)")
+    a.add_argument("-o", "--output", default="analysis", help="output directory (default ./analysis)")
+    a.set_defaults(func=_cmd_analyze)
     s = sub.add_parser("scenes", help="list built-in scenes")
     s.set_defaults(func=_cmd_scenes)
     p = sub.add_parser("params", help="list parameters with units, defaults and ranges")

@@ -198,6 +198,8 @@ class NumericsParams(_Validated):
                                  doc="implicit: trust region, no centre-line point moves further per step (0 = off)")
     max_displacement: float = _p(0.2, units.LENGTH, 0.0, 100.0, lo_open=True, doc="guard: a step moving a cell further stops the run")
     check_interval: int = _p(50, "", 1, 100000, doc="steps between host checks (count, capacity, guards)")
+    graph: str = _p("auto", "", choices=("auto", "on", "off"),
+                    doc="replay the steps between checks as one captured graph (auto: on, falling back to launches if capture fails)")
 
 
 @dataclass(frozen=True)

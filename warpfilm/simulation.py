@@ -41,6 +41,10 @@ class Simulation:
         self._cur = 0
         self._since_check = 0
         self.count = 0
+        g = model.params.numerics.graph
+        #: replay the steps between host checks as one captured graph (CUDA graph on a GPU)
+        self.use_graphs = g in ("on", "auto")
+        self._graphs = {}
 
     @property
     def state(self) -> State:
@@ -65,6 +69,7 @@ class Simulation:
         self.capacity = capacity
         self.acc = Accumulators(self.model, capacity, energy=self._energy)
         self.solver.resize(capacity)
+        self._graphs.clear()
 
     def _grow(self, capacity: int):
         cur = self.states[self._cur].grown(capacity)
@@ -73,6 +78,7 @@ class Simulation:
         self.capacity = capacity
         self.acc = Accumulators(self.model, capacity, energy=self._energy)
         self.solver.resize(capacity)
+        self._graphs.clear()
 
     def check(self) -> int:
         """Host check: guards, overflow, capacity. Returns the live count."""
@@ -119,15 +125,55 @@ class Simulation:
 
     # -- stepping
     def step(self, nsteps: int = 1, dt: float | None = None):
+        """Advance ``nsteps`` steps of ``dt`` [s] (default: the model's), with a host check
+        every ``numerics.check_interval`` steps. With graphs on, the steps between two checks
+        are captured once (per buffer parity, length and capacity) and replayed as one graph."""
         dt = self.model.dt if dt is None else dt
         ci = self.model.params.numerics.check_interval
-        for _ in range(int(nsteps)):
-            a, b = self.states[self._cur], self.states[1 - self._cur]
-            self.solver.step(a, b, self.acc, dt)
-            self._cur = 1 - self._cur
-            self._since_check += 1
+        left = int(nsteps)
+        while left > 0:
+            k = min(left, ci - self._since_check)
+            if self.use_graphs and k > 1 and dt == self.model.dt:
+                self._replay(k, dt)
+            else:
+                for _ in range(k):
+                    a, b = self.states[self._cur], self.states[1 - self._cur]
+                    self.solver.step(a, b, self.acc, dt)
+                    self._cur = 1 - self._cur
+            self._since_check += k
+            left -= k
             if self._since_check >= ci:
                 self.check()
+
+    def _replay(self, k: int, dt: float):
+        import warp as wp
+
+        key = (self._cur, k)
+        graph = self._graphs.get(key)
+        if graph is None:
+            st = (self.states[self._cur], self.states[1 - self._cur])
+            progs = [self.solver.program(st[0], st[1], self.acc, dt), self.solver.program(st[1], st[0], self.acc, dt)]
+            try:
+                with wp.ScopedCapture(device=self.model.device) as cap:
+                    for s in range(k):
+                        for op in progs[s % 2]:
+                            op()
+            except Exception as e:  # pragma: no cover - device without capture support
+                if self.model.params.numerics.graph == "on":
+                    raise
+                sys.stderr.write(f"warpfilm: graph capture failed on {self.model.device} ({e}); stepping without graphs\n")
+                self.use_graphs = False
+                for s in range(k):
+                    a, b = self.states[self._cur], self.states[1 - self._cur]
+                    self.solver.step(a, b, self.acc, dt)
+                    self._cur = 1 - self._cur
+                return
+            graph = cap.graph
+            if len(self._graphs) > 16:
+                self._graphs.clear()
+            self._graphs[key] = graph
+        wp.capture_launch(graph)
+        self._cur = (self._cur + k) % 2
 
     def launches_per_step(self) -> list[str]:
         """Names of the operations one step replays (kernel launches, grid builds, scans)."""

@@ -144,3 +144,17 @@ def test_bad_input_on_the_command_line_is_one_line(tmp_path):
         assert r.returncode == 2, (args, r.stderr)
         msg = [ln for ln in r.stderr.splitlines() if ln.startswith("warpfilm:")]
         assert len(msg) == 1 and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("name", SMALL)
+def test_small_scenes_run_from_the_command_line(name, tmp_path):
+    """Each CPU-size scene as shipped (no overrides) starts, writes frames and stops cleanly."""
+    out = tmp_path / f"{name}.h5"
+    r = subprocess.run([sys.executable, "-m", "warpfilm", "run", name, "--out", str(out), "--device", "cpu",
+                        "--duration", "900", "--quiet"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with wf.open_run(out) as run:
+        fr = run.frames
+        assert fr[-1].time == pytest.approx(900.0, abs=2.0) and fr[-1].count >= 1
+        assert (fr[0].gel is not None) == ("gel" in run.effects)  # gel positions from frame 0 every gel_every
+        assert run.scene.name == name

@@ -10,7 +10,8 @@ substrate quadrature points, float32 vs float64, adhesion regularisation δ_reg.
 Observables: cell count, biofilm radius and height [µm], S, mean pressure [Pa], fraction of
 vertical cells, verticalisation onset (first frame with ≥ 10% vertical cells) [h]; for the gel,
 cell count, radius, height and the gel displacement next to the void [µm]. Errors are relative
-(|x − x_ref|/|x_ref|; onset: absolute, in h). Growth, noise and contacts make the colony
+(|x − x_ref|/|x_ref|) except for S and the vertical fraction (absolute, both lie in [0, 1]) and
+the onset (absolute, in h). Growth, noise and contacts make the colony
 chaotic, so any change of a knob decorrelates the run from the reference; the same reference
 run with other seeds gives the *seed floor* (the spread that no knob can go below), and each
 error is reported next to it.
@@ -77,8 +78,11 @@ def gel_run(overrides, hours, seed, tmp):
 
 
 def err(a, b, key):
+    """Relative error; absolute for the bounded S and vertical fraction and for the onset [h]."""
     if key == "onset_h":
         return abs(a - b) if np.isfinite(a) and np.isfinite(b) else float("nan")
+    if key in ("S", "vertical"):
+        return abs(a - b)
     return abs(a - b) / max(abs(b), 1e-12)
 
 
@@ -112,6 +116,10 @@ def main():
         knobs = {k: (v[0][-1:], v[1]) for k, v in list(knobs.items())[:2]}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        # warm the kernel cache for every precision, so no wall time below includes compilation
+        for prec in ("float32", "float64"):
+            colony_run([f'numerics.precision="{prec}"'], 0.05, 1, tmp)
+            gel_run([f'numerics.precision="{prec}"'], 0.02, 1, tmp)
         # seed floor: the default reference run with other seeds
         base, bwall, bratio = colony_run([], a.hours, 1, tmp)
         floor = {k: [] for k in OBS}
@@ -119,7 +127,7 @@ def main():
             o, _, _ = colony_run([], a.hours, s, tmp)
             for k in OBS:
                 floor[k].append(err(o[k], base[k], k))
-        floor = {k: float(np.nanmean(v)) if v else float("nan") for k, v in floor.items()}
+        floor = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in floor.items()}
         print(f"colony {a.hours} h on the CPU; default run: {base['count']} cells in {bwall:.1f} s")
         print("seed floor (default settings, seeds 2.. vs 1): " + ", ".join(f"{k} {v:.3g}" for k, v in floor.items()))
         for knob, (settings, ref_ov) in knobs.items():
@@ -139,7 +147,11 @@ def main():
                 print(f" {mark}{label:>16} {w:7.1f} {r:9.2e} " + " ".join(f"{e[k]:9.3g}" for k in OBS))
         # gel spacing
         gref, gwall, gm = gel_run(["gel.lattice_constant=0.95"], a.gel_hours, 1, tmp)
-        print(f"\ngel spacing: reference lattice constant 0.95 um ({gm} particles, {gwall:.1f} s)")
+        g1, _, _ = gel_run([], a.gel_hours, 1, tmp)
+        g2, _, _ = gel_run([], a.gel_hours, 2, tmp)
+        gel_floor = {k: err(g2[k], g1[k], k) for k in GEL_OBS}
+        print(f"\ngel spacing: reference lattice constant 0.95 um ({gm} particles, {gwall:.1f} s); seed floor "
+              + ", ".join(f"{k} {v:.3g}" for k, v in gel_floor.items()))
         for lc in ((1.15,) if a.quick else (1.4, 1.15)):
             o, w, m = gel_run([f"gel.lattice_constant={lc}"], a.gel_hours, 1, tmp)
             e = {k: err(o[k], gref[k], k) for k in GEL_OBS}
@@ -148,7 +160,7 @@ def main():
                          "reference": "gel.lattice_constant=0.95", "reference_wall_s": gwall})
             print(f" {'*' if lc == 1.15 else ' '}{lc:>6} um {m:7d} particles {w:7.1f} s " +
                   " ".join(f"{k} {e[k]:.3g}" for k in GEL_OBS))
-    res = {"hours": a.hours, "gel_hours": a.gel_hours, "seed_floor": floor, "rows": rows,
+    res = {"hours": a.hours, "gel_hours": a.gel_hours, "seed_floor": floor, "gel_seed_floor": gel_floor, "rows": rows,
            "date": time.strftime("%Y-%m-%d"), "device": "cpu",
            "not_studied": "point vs line contact for parallel cells: only the point contact of MODEL.md §3 is "
                           "implemented (with the near-parallel blend), so there is no line-contact setting to compare"}
@@ -159,27 +171,40 @@ def main():
 
 
 def plot(res, path):
+    """Per knob: each observable's error in units of the seed floor against wall time; the
+    default setting is marked, values above 1 are a bias the chaos does not explain."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     knobs = list(dict.fromkeys(r["knob"] for r in res["rows"]))
-    fig, axs = plt.subplots(1, len(knobs), figsize=(3.2 * len(knobs), 3.3), squeeze=False)
-    for ax, knob in zip(axs[0], knobs):
+    ncol = 3
+    nrow = (len(knobs) + ncol - 1) // ncol
+    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
+    for ax in axs.flat[len(knobs):]:
+        ax.axis("off")
+    for ax, knob in zip(axs.flat, knobs):
         rows = [r for r in res["rows"] if r["knob"] == knob]
-        keys = [k for k in ("count", "radius", "S", "vertical", "gel_disp") if k in rows[0]["errors"]]
-        for k in keys:
-            ax.plot([r["wall_s"] for r in rows], [max(r["errors"][k], 1e-6) for r in rows], "o-", label=k)
+        floor = res["gel_seed_floor"] if "gel" in knob else res["seed_floor"]
+        wall = [r["wall_s"] for r in rows]
+        for k in rows[0]["errors"]:
+            f = floor.get(k, float("nan"))
+            if not (f and np.isfinite(f)):
+                continue
+            ax.plot(wall, [max(r["errors"][k] / f, 1e-2) if np.isfinite(r["errors"][k]) else np.nan for r in rows],
+                    "o-", label=k, ms=4)
         for r in rows:
-            if r["default"]:
-                ax.axvline(r["wall_s"], color="k", ls=":", lw=1)
-        if "gel" not in knob:
-            ax.axhline(max(res["seed_floor"]["radius"], 1e-6), color="grey", ls="--", lw=1, label="seed floor (radius)")
+            ax.annotate(r["setting"].split(" (")[0] + (" *" if r["default"] else ""), (r["wall_s"], 1e-2),
+                        textcoords="offset points", xytext=(0, 4), ha="center", fontsize=7, rotation=90)
+        ax.axhline(1.0, color="grey", ls="--", lw=1)
         ax.set_yscale("log")
-        ax.set(xlabel="wall time [s]", ylabel="relative error", title=knob)
-        ax.title.set_fontsize(8)
-    axs[0][0].legend(fontsize=7)
+        ax.set_ylim(5e-3, 50)
+        ax.set(xlabel="wall time per run [s]", ylabel="error / seed floor", title=knob)
+        ax.title.set_fontsize(9)
+    axs.flat[0].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"accuracy vs cost (CPU, colony {res['hours']} h; gel {res['gel_hours']} h); * = default, "
+                 "dashed = seed-to-seed spread", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

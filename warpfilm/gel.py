@@ -114,8 +114,9 @@ class Gel:
 
     # -- construction
     @classmethod
-    def build(cls, model, void_centres=()):
-        """Amorphous packing filling the model's box, minus the seed void (on the device)."""
+    def build(cls, model, void_centres=(), progress=None):
+        """Amorphous packing filling the model's box, minus the seed void (on the device).
+        ``progress``: a text stream for a progress line (large gels take minutes on a CPU)."""
         gp = model.params.gel
         box = model.box
         dev, vec, real = model.device, model.vec, model.real
@@ -141,7 +142,14 @@ class Gel:
         dims = [max(1, min(512, int(math.ceil((h - l) / d0)) + 1)) for l, h in zip(lo, hi)]
         grid = wp.HashGrid(*dims, device=dev, dtype=real)
         lo_v, hi_v = vec(*lo.astype(npr)), vec(*hi.astype(npr))
-        for _ in range(gp.packing_iterations):
+        import time as _t
+
+        t0 = _t.perf_counter()
+        for it in range(gp.packing_iterations):
+            if progress is not None and (it % 5 == 0 or it == gp.packing_iterations - 1):
+                progress.write(f"\r  building gel: {m} particles, packing sweep {it + 1}/{gp.packing_iterations} "
+                               f"({_t.perf_counter() - t0:.0f} s)")
+                progress.flush()
             grid.build(xa, d0)
             wp.launch(k.pack_relax, dim=m, inputs=[grid.id, d0, lo_v, hi_v, xa], outputs=[xb], device=dev)
             xa, xb = xb, xa
@@ -166,6 +174,9 @@ class Gel:
             axis = c[0] if c.shape[0] else np.zeros(3)
             r = np.hypot(x[:, 0] - axis[0], x[:, 1] - axis[1])
             ymod[r < gp.soft_cylinder_radius] = gp.soft_factor
+        if progress is not None:
+            progress.write(f"\r  building gel: packed in {_t.perf_counter() - t0:.0f} s; bonds and angles ...\n")
+            progress.flush()
         return cls(model, x, anchor, ymod)
 
     def _build_network(self):

@@ -122,10 +122,15 @@ class RunWriter:
             net.create_dataset("x_ref", data=gel.x_ref.numpy())
             net.create_dataset("anchor", data=gel.anchor.numpy())
             net.create_dataset("ymod", data=gel.ymod.numpy())
-            from .gel import NETWORK_ARRAYS
-
-            for name in NETWORK_ARRAYS:
-                net.create_dataset(name, data=getattr(gel, name).numpy(), compression="gzip", compression_opts=1)
+            # ELL rows stored packed (only the used slots, row by row): about half the padded size
+            for count, names in (("bond_n", ("bond_j", "bond_l0")), ("ang_n", ("ang_ab", "ang_c0"))):
+                n = getattr(gel, count).numpy()
+                net.create_dataset(count, data=n)
+                for name in names:
+                    a = getattr(gel, name).numpy()
+                    mask = np.arange(a.shape[1])[None, :] < n[:, None]
+                    ds = net.create_dataset(name, data=a[mask], compression="gzip", compression_opts=1)
+                    ds.attrs["slots"] = a.shape[1]
         ck = f.create_group("checkpoint")
         ck.create_dataset("step", data=np.full(2, -1, dtype=np.int64))
         ck.create_dataset("frame", data=np.full(2, -1, dtype=np.int64))
@@ -358,9 +363,19 @@ class Run:
         return out
 
     def gel_network(self) -> dict | None:
+        """The gel network as built (ELL arrays unpacked to their slot layout), or None."""
         if "gel" not in self.f:
             return None
-        return {k: v[()] for k, v in self.f["gel/network"].items()}
+        net = self.f["gel/network"]
+        out = {k: net[k][()] for k in ("x_ref", "anchor", "ymod", "bond_n", "ang_n")}
+        for count, names in (("bond_n", ("bond_j", "bond_l0")), ("ang_n", ("ang_ab", "ang_c0"))):
+            n = out[count]
+            for name in names:
+                ds = net[name]
+                a = np.zeros((n.shape[0], int(ds.attrs["slots"])), dtype=ds.dtype)
+                a[np.arange(a.shape[1])[None, :] < n[:, None]] = ds[()]
+                out[name] = a
+        return out
 
     def close(self):
         if self.f:

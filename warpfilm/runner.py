@@ -34,7 +34,7 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
 
         if Path(out).exists():
             raise FileExistsError(f"{out} exists: choose another --out or pass --overwrite")
-    model, sim = scene.build(device=device)
+    model, sim = scene.build(device=device, progress=stream if progress else None)
     stream.write(f"warpfilm run {scene.name}: {model.describe()}\n")
     if sim.gel is not None:
         stream.write(sim.gel.describe() + "\n")

@@ -40,7 +40,7 @@ class Scene:
     text: str
     data: dict
 
-    def build(self, device=None, gel_network: dict | None = None):
+    def build(self, device=None, gel_network: dict | None = None, progress=None):
         """Model and a Simulation with the seed cells placed (``gel_network``: the stored gel
         of a run file, used instead of building a new one)."""
         from .gel import Gel
@@ -50,7 +50,7 @@ class Scene:
         gel = None
         if model.has("gel"):
             if gel_network is None:
-                gel = Gel.build(model, void_centres=self.seeds["position"])
+                gel = Gel.build(model, void_centres=self.seeds["position"], progress=progress)
             else:
                 net = dict(gel_network)
                 gel = Gel(model, net.pop("x_ref"), net.pop("anchor"), net.pop("ymod"), network=net)

@@ -116,7 +116,7 @@ def _scene_meshes(run, frame, color: str, gel: bool):
         x = g["position"].astype(np.float64)
         x0 = next(f.gel for f in run.frames if f.gel is not None)["position"].astype(np.float64)
         axis = cells["position"][:, :2].mean(0) if frame.count else x[:, :2].mean(0)
-        slab = np.abs(x0[:, 1] - axis[1]) < 0.75
+        slab = (x0[:, 1] - axis[1] > 0.0) & (x0[:, 1] - axis[1] < 1.5)  # a slab just behind the axis
         pm = pv.PolyData(x[slab])
         pm.point_data["gel |dx| [um]"] = np.linalg.norm(x - x0, axis=1)[slab]
         meshes.append(("gel", pm, "gel |dx| [um]"))
@@ -143,7 +143,7 @@ def render_frame(run, out, index: int = -1, color: str = "director_z", view: str
                        scalar_bar_args={"title": label, "color": "black", "vertical": True, "position_x": 0.86,
                                         "width": 0.06, "title_font_size": 18, "label_font_size": 14})
         else:
-            p.add_mesh(mesh, scalars=label, cmap="Greys", point_size=4.0, render_points_as_spheres=True, opacity=0.6,
+            p.add_mesh(mesh, scalars=label, cmap="Blues", point_size=7.0, render_points_as_spheres=True,
                        scalar_bar_args={"title": label, "color": "black", "position_x": 0.04, "vertical": True,
                                         "width": 0.06, "title_font_size": 18, "label_font_size": 14})
     p.add_text(f"{run.scene.name}   t = {frame.time / 3600:.2f} h   {frame.count} cells", color="black", font_size=12)
@@ -153,6 +153,9 @@ def render_frame(run, out, index: int = -1, color: str = "director_z", view: str
         p.view_xz()
     else:
         p.view_isometric()
+        if gel and frame.gel is not None:
+            p.view_xz()  # look through the biofilm at the gel slab behind it
+            p.camera.elevation = 25.0
     p.reset_camera()
     p.camera.zoom(1.3)
     out = Path(out)

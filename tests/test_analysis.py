@@ -145,3 +145,22 @@ def test_analyze_command_writes_every_figure(tmp_path):
     assert rows[0].startswith("time_h,count,S,S_b") and len(rows) >= 4
     last = dict(zip(rows[0].split(","), rows[-1].split(",")))
     assert int(float(last["count"])) >= 40 and 0 <= float(last["S"]) <= 1 and float(last["mean_pressure_Pa"]) > 0
+
+
+def test_analyze_of_a_compression_run_plots_stress_against_scaled_time(tmp_path):
+    import subprocess
+    import sys
+
+    from warpfilm.runner import start
+    from warpfilm.scene import load_scene
+
+    out = tmp_path / "lc.h5"
+    ov = ["box.lo=[-8.0, -8.0, 0.0]", "box.hi=[8.0, 8.0, 6.0]", "compression.start=1800.0", "compression.ramp=600.0",
+          "run.frame_interval=600.0", "run.duration=3600.0"]
+    scene = load_scene("lateral-compression-small", ov)
+    assert "stress" in scene.effects  # the scenario records tau_eq and alignment (MODEL.md §12)
+    start(scene, out, device="cpu", progress=False)
+    r = subprocess.run([sys.executable, "-m", "warpfilm", "analyze", str(out), "-o", str(tmp_path / "a")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "a" / "compression.png").stat().st_size > 10_000

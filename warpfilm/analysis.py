@@ -386,10 +386,11 @@ class Fields(_Result):
 
 class TimeSeries:
     """Scalars of every frame of a run: time [h], count, S, S_b, boundary layer [µm], radius,
-    height, aspect ratio, contact angle [deg], vertical fraction, mean pressure [Pa] (stress runs)."""
+    height, aspect ratio, contact angle [deg], vertical fraction, and for stress runs the mean
+    pressure and τ_eq [Pa] and the mean alignment |n̂₁·n̂_c| over all cells."""
 
     COLUMNS = ("time_h", "count", "S", "S_b", "boundary_layer_um", "radius_um", "height_um", "aspect_ratio",
-               "contact_angle_deg", "vertical_fraction", "mean_pressure_Pa", "mean_tau_eq_Pa")
+               "contact_angle_deg", "vertical_fraction", "mean_pressure_Pa", "mean_tau_eq_Pa", "mean_alignment")
 
     def __init__(self, on_substrate: bool = True):
         self.on_substrate = on_substrate
@@ -411,7 +412,8 @@ class TimeSeries:
                 row.update(S_b=b.order, boundary_layer_um=b.boundary_layer)
             if "stress" in c and n:
                 si = StressInvariants().compute(fr)
-                row.update(mean_pressure_Pa=float(si.pressure.mean()), mean_tau_eq_Pa=float(si.tau_eq.mean()))
+                row.update(mean_pressure_Pa=float(si.pressure.mean()), mean_tau_eq_Pa=float(si.tau_eq.mean()),
+                           mean_alignment=float(si.alignment.mean()))
             rows.append(row)
         self._data = {k: np.array([r[k] for r in rows], dtype=np.float64) for k in self.COLUMNS}
         return self

@@ -3,7 +3,9 @@
 Files: ``timeseries.csv`` (one row per frame, ``TimeSeries.COLUMNS``), ``profiles.csv``
 (radial profiles of p and τ_eq of the last frame, 1 µm bins), ``maps.h5`` (r–z maps of S, p,
 τ_eq, alignment, density, rotation speed with their bin edges), and the figures
-``count_order.png``, ``radial_stress.png``, ``rz_maps.png``, ``bipolar.png``, ``contact_angle.png``.
+``count_order.png``, ``radial_stress.png``, ``rz_maps.png``, ``bipolar.png``, ``contact_angle.png``, and
+for lateral-compression runs ``compression.png`` (mean τ_eq and alignment against (t − t₀)/T_double,
+MODEL.md §12).
 """
 from __future__ import annotations
 
@@ -118,6 +120,19 @@ def analyze(run, outdir) -> list[Path]:
     ax.plot(t, ts["contact_angle_deg"], "o-")
     ax.set(xlabel="t [h]", ylabel="contact angle [deg]", title="contact angle at the substrate")
     out.append(_save(fig, outdir / "contact_angle.png"))
+    if stress and "lateral_compression" in run.effects:
+        prm = run.parameters
+        t0, td = prm["compression"]["start"], prm["cell"]["doubling_time"]
+        x = (ts["time_h"] * 3600.0 - t0) / td
+        fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
+        ax[0].plot(x, ts["mean_tau_eq_Pa"], "o-")
+        ax[0].set(xlabel="(t − t₀) / T_double", ylabel="mean τ_eq [Pa]", title="equivalent shear stress")
+        ax[1].plot(x, ts["mean_alignment"], "o-")
+        ax[1].set(xlabel="(t − t₀) / T_double", ylabel="mean |n̂₁·n̂_c|", title="stress–director alignment")
+        for a in ax:
+            a.axvline(0.0, color="grey", ls=":")
+            a.axvspan(0.0, prm["compression"]["ramp"] / td, color="grey", alpha=0.15)
+        out.append(_save(fig, outdir / "compression.png"))
     return out
 
 

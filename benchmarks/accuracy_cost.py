@@ -4,7 +4,8 @@ reference, and wall time (issue: what accuracy costs).
 Cells: the default colony on glass (with stress output) grown for ``--hours`` (default 7 h,
 about 100 cells), frames every 15 min. Knobs: time step (numerics.steps_per_doubling),
 mass scaling (numerics.density, reported as the quasi-static ratio relaxation/doubling time),
-substrate quadrature points, float32 vs float64, adhesion regularisation δ_reg. Gel: a
+substrate quadrature points, float32 vs float64, adhesion regularisation δ_reg, point vs line
+contact for near-parallel cells (the line variant against the point law). Gel: a
 16 × 16 × 8 µm³ G-II block grown for 4 h, knob the gel spacing (gel.lattice_constant).
 
 Observables: cell count, biofilm radius and height [µm], S, mean pressure [Pa], fraction of
@@ -108,6 +109,9 @@ def main():
              ("8", [], True)],
             ["substrate.quadrature_points=32"]),
         "precision": ([("float32", [], True)], ['numerics.precision="float64"']),
+        "contact law, near-parallel pairs": (
+            [("point", [], True), ("line", ['numerics.contact_law="line"'], False)],
+            []),
         "adhesion regularisation": (
             [("0.05 um", ["substrate.adhesion_regularization=0.05"], False), ("0.01 um", [], True)],
             ["substrate.adhesion_regularization=0.001"]),
@@ -162,8 +166,7 @@ def main():
                   " ".join(f"{k} {e[k]:.3g}" for k in GEL_OBS))
     res = {"hours": a.hours, "gel_hours": a.gel_hours, "seed_floor": floor, "gel_seed_floor": gel_floor, "rows": rows,
            "date": time.strftime("%Y-%m-%d"), "device": "cpu",
-           "not_studied": "point vs line contact for parallel cells: only the point contact of MODEL.md §3 is "
-                          "implemented (with the near-parallel blend), so there is no line-contact setting to compare"}
+           "note": "contact law: the line variant of MODEL.md §3 against the point law (the model's default)"}
     out = ROOT / "benchmarks/results/accuracy_cost.json"
     out.write_text(json.dumps(res, indent=1))
     plot(res, ROOT / "docs/img/accuracy_cost.png")

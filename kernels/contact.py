@@ -6,6 +6,7 @@ with atomics (each unordered pair is visited once, by the lower slot index).
 """
 
 import functools
+import math
 
 import warp as wp
 
@@ -18,20 +19,57 @@ def contact_kernels(real):
     vec, mat = g.vec, g.mat
 
     @wp.func
+    def line_law(delta: real, m: real, e0: real, ec: real, delta_c: real):
+        """Line-contact variant of (1) for near-parallel cells (MODEL.md §3, accuracy study):
+        F = π/4 E₀ m δ with contact length m, continued past δ_c with E_c like (1). Returns
+        (U, |F|, dF/dδ); U = π/8 E₀ m δ² (+ the matching continuation)."""
+        q = real(0.25 * math.pi) * m
+        u = real(0.5) * q * e0 * delta * delta
+        fm = q * e0 * delta
+        k = q * e0
+        if delta > delta_c:
+            dd = delta - delta_c
+            u = real(0.5) * q * e0 * delta_c * delta_c + q * e0 * delta_c * dd + real(0.5) * q * ec * dd * dd
+            fm = q * (e0 * delta_c + ec * dd)
+            k = q * ec
+        return u, fm, k
+
+    @wp.func
     def cell_pair(
         xi: vec, ni: vec, hi: real, idi: int,
         xj: vec, nj: vec, hj: real, idj: int,
-        radius: real, sqrt_r: real, e0: real, ec: real, delta_c: real, par_tol: real,
+        radius: real, sqrt_r: real, e0: real, ec: real, delta_c: real, par_tol: real, line: real,
     ):
         """One pair: returns ``(U, F_i, M_i, M_j, delta, k, e, r_i, r_j, k_rot)``; F_j = −F_i
         (eqs. 1–2); k = dF/dδ [pN/µm], e the unit normal i→j, r_i, r_j the moment arms [µm],
-        k_rot = |F|·arm_rate [pN·µm/rad], the torque stiffness of the near-parallel blend."""
+        k_rot = |F|·arm_rate [pN·µm/rad], the torque stiffness of the near-parallel blend.
+        ``line`` = 1 blends in the line-contact law for |n̂_i × n̂_j| below ``par_tol`` (fully
+        line below par_tol/2, point above par_tol; m = overlap of the two segments along the
+        mean axis; a pair with m = 0 stays a point contact); 0 = point contact everywhere."""
         tie = real(1.0)
         if idi > idj:
             tie = real(-1.0)
         dist, e, s_arm, t_arm, arm_rate = g.segment_contact(xi, ni, hi, xj, nj, hj, par_tol, tie)
         delta = real(2.0) * radius - dist
         u, fm, k = g.hertz(delta, sqrt_r, e0, ec, delta_c)
+        if line > real(0.0) and delta > real(0.0):
+            sin_t = wp.length(wp.cross(ni, nj))
+            if sin_t < par_tol:
+                sg = real(1.0)
+                if wp.dot(ni, nj) < real(0.0):
+                    sg = real(-1.0)
+                ax = wp.normalize(ni + nj * sg)
+                ci = wp.dot(xi, ax)
+                cj = wp.dot(xj, ax)
+                hj_ax = hj * wp.abs(wp.dot(nj, ax))
+                hi_ax = hi * wp.abs(wp.dot(ni, ax))
+                m = wp.min(ci + hi_ax, cj + hj_ax) - wp.max(ci - hi_ax, cj - hj_ax)
+                if m > real(0.0):
+                    w = line * (real(1.0) - g.smoothstep(real(0.5) * par_tol, par_tol, sin_t))
+                    ul, fl, kl = line_law(delta, m, e0, ec, delta_c)
+                    u = w * ul + (real(1.0) - w) * u
+                    fm = w * fl + (real(1.0) - w) * fm
+                    k = w * kl + (real(1.0) - w) * k
         fi = e * (-fm)  # pushes i away from j
         ri = ni * s_arm
         rj = nj * t_arm
@@ -49,6 +87,7 @@ def contact_kernels(real):
         ec: real,
         delta_c: real,
         par_tol: real,
+        line: real,
         stiff_dt: real,
         k_floor: real,
         # State in:
@@ -98,7 +137,7 @@ def contact_kernels(real):
                 continue
             u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
                 xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
-                radius, sqrt_r, e0, ec, delta_c, par_tol,
+                radius, sqrt_r, e0, ec, delta_c, par_tol, line,
             )
             if delta > real(0.0):
                 fi_sum += fij
@@ -142,6 +181,7 @@ def contact_kernels(real):
         ec: real,
         delta_c: real,
         par_tol: real,
+        line: real,
         # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -175,7 +215,7 @@ def contact_kernels(real):
                 continue
             u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
                 xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
-                radius, sqrt_r, e0, ec, delta_c, par_tol,
+                radius, sqrt_r, e0, ec, delta_c, par_tol, line,
             )
             if delta > real(0.0):
                 acc += wp.outer(ri + e * (radius - real(0.5) * delta), fij)
@@ -189,6 +229,7 @@ def contact_kernels(real):
         ec: real,
         delta_c: real,
         par_tol: real,
+        line: real,
         # State in: (batch, cells) configurations
         x: wp.array2d(dtype=vec),
         n: wp.array2d(dtype=vec),
@@ -208,7 +249,7 @@ def contact_kernels(real):
             u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
                 x[b, i], n[b, i], real(0.5) * length[b, i], i,
                 x[b, j], n[b, j], real(0.5) * length[b, j], j,
-                radius, sqrt_r, e0, ec, delta_c, par_tol,
+                radius, sqrt_r, e0, ec, delta_c, par_tol, line,
             )
             if delta > real(0.0):
                 wp.atomic_add(f, b, i, fij)
@@ -223,6 +264,7 @@ def contact_kernels(real):
 
     k = K()
     k.cell_pair = cell_pair
+    k.line_law = line_law
     k.cell_contact = cell_contact
     k.cell_contact_batch = cell_contact_batch
     k.cell_virial = cell_virial

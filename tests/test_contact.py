@@ -148,3 +148,46 @@ def test_hash_grid_term_matches_brute_force(rng):
         assert np.count_nonzero(np.abs(ev.force).sum(1)) > 20
         np.testing.assert_allclose(f, ev.force, atol=1e-9 * max(1, np.abs(ev.force).max()))
         np.testing.assert_allclose(m, ev.moment, atol=1e-9 * max(1, np.abs(ev.force).max()))
+
+
+def _line_params():
+    return wf.Parameters(numerics=wf.NumericsParams(contact_law="line"))
+
+
+def test_line_contact_law_for_parallel_cells():
+    """numerics.contact_law = "line": parallel overlapping cells feel π/4 E₀ m δ (MODEL.md §3
+    variant), m the overlap length; past δ_c the core continues it; the point law is unchanged."""
+    c = wf.CellParams()
+    for offset, m in ((0.0, 2.0), (1.0, 1.0)):
+        for delta in (0.1, 0.25, 0.4):
+            x = [[0, 0, 0], [offset, 1.6 - delta, 0]]
+            n = [[1, 0, 0], [1, 0, 0]]
+            ev = wf.evaluate_cell_contact(x, n, [2.0, 2.0], _line_params())
+            dc = c.radius - c.core_radius
+            f = np.pi / 4 * m * (c.shell_modulus * min(delta, dc) + c.core_modulus * max(delta - dc, 0.0))
+            # rtol 1e-7: Warp types the literal π/4 as float32 even in float64 kernels (3e-8)
+            np.testing.assert_allclose(ev.force[1], [0, f, 0], rtol=1e-7, atol=1e-9)
+            np.testing.assert_allclose(ev.force[0], -ev.force[1], atol=1e-12)
+    pt = wf.evaluate_cell_contact([[0, 0, 0], [0, 1.5, 0]], [[1, 0, 0]] * 2, [2.0, 2.0])
+    hertz = 2.5 * c.shell_modulus * np.sqrt(c.radius) * 0.1**1.5
+    np.testing.assert_allclose(pt.force[1][1], hertz, rtol=1e-9)
+
+
+def test_line_contact_force_is_the_gradient_of_its_energy_along_the_normal():
+    x0 = np.array([[0.0, 0, 0], [0.3, 1.45, 0]])
+    n = [[1, 0, 0], [1, 0, 0]]
+    h = 1e-6
+    e = [wf.evaluate_cell_contact(x0 + [[0, 0, 0], [0, s * h, 0]], n, [2.0, 2.5], _line_params()).energy.sum()
+         for s in (1, -1)]
+    f = wf.evaluate_cell_contact(x0, n, [2.0, 2.5], _line_params()).force[1][1]
+    np.testing.assert_allclose(f, -(e[0] - e[1]) / (2 * h), rtol=1e-6)
+
+
+def test_line_contact_blends_to_the_point_law_outside_the_band():
+    """Beyond the parallel tolerance (0.02 rad) the two laws agree; inside, the line law."""
+    tilt = 0.05
+    n2 = [np.cos(tilt), np.sin(tilt), 0]
+    x = [[0, 0, 0], [0, 1.5, 0]]
+    a = wf.evaluate_cell_contact(x, [[1, 0, 0], n2], [2.0, 2.0], _line_params()).force
+    b = wf.evaluate_cell_contact(x, [[1, 0, 0], n2], [2.0, 2.0]).force
+    np.testing.assert_allclose(a, b, atol=1e-12)

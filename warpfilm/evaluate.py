@@ -71,7 +71,8 @@ def evaluate_cell_contact(centres, directors, lengths, params: Parameters | None
     c = p.cell
     wp.launch(k.cell_contact_batch, dim=(b, n),
               inputs=[c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
-                      p.numerics.parallel_tolerance, xa, da, la], outputs=[e, f, m], device=dev)
+                      p.numerics.parallel_tolerance, 1.0 if p.numerics.contact_law == "line" else 0.0, xa, da, la],
+              outputs=[e, f, m], device=dev)
     out = [a.numpy().astype(np.float64) for a in (e, f, m)]
     if single:
         out = [o[0] for o in out]

@@ -183,6 +183,8 @@ class Model:
         #: trust-region radius of the implicit scheme [µm] (0 = off; never for explicit)
         self.displacement_cap = params.numerics.displacement_cap if self.implicit_stiffness else 0.0
         self.kernels = dynamics_kernels(self.real)
+        #: 1.0 when near-parallel cell pairs use the line-contact law (MODEL.md §3 variant)
+        self.line_contact = 1.0 if params.numerics.contact_law == "line" else 0.0
         #: stiffness floor of contacts in the implicit blocks [pN/µm]: Hertz k at the design overlap
         g = params.gel
         r_eq = 2 * g.particle_radius * c.radius / (c.radius + g.particle_radius)

@@ -193,6 +193,8 @@ class NumericsParams(_Validated):
     safety: float = _p(0.5, "", 0.0, 1.0, lo_open=True, doc="explicit: automatic Δt = safety × Δt_crit")
     density: float = _p(0.0, "pN*s^2/um^4", 0.0, 1e9, doc="numerical mass density ρ (mass scaling); 0 = overdamped")
     design_overlap: float = _p(0.3, units.LENGTH, 0.0, 10.0, lo_open=True, doc="cell–cell overlap δ at which the stiffness for Δt_crit is taken")
+    contact_law: str = _p("point", "", choices=("point", "line"),
+                          doc="cell–cell law of near-parallel pairs: point (Hertz, MODEL.md §3) or line (π/4 E₀ m δ)")
     parallel_tolerance: float = _p(0.02, "", 0.0, 0.5, lo_open=True, doc="|n_i×n_j| below which the contact point blends to the overlap midpoint")
     displacement_cap: float = _p(0.05, units.LENGTH, 0.0, 100.0,
                                  doc="implicit: trust region, no centre-line point moves further per step (0 = off)")

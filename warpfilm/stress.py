@@ -33,7 +33,7 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
         t.grid.build(st.x, m.search_radius)
         wp.launch(t.k.cell_virial, dim=st.capacity,
                   inputs=[t.grid.id, m.search_radius, c.radius, c.shell_modulus, c.core_modulus,
-                          c.radius - c.core_radius, p.numerics.parallel_tolerance, st.count, st.x, st.n, st.length,
+                          c.radius - c.core_radius, p.numerics.parallel_tolerance, m.line_contact, st.count, st.x, st.n, st.length,
                           st.cell_id], outputs=[w_int], device=dev)
     t = _term(sim, "substrate")
     if t is not None:

@@ -82,7 +82,7 @@ class CellContact:
             named("hash_grid_build(cells)", lambda: grid.build(x, r)),
             launch(model, self.k.cell_contact, state.capacity,
                    [grid.id, r, c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
-                    n.parallel_tolerance, model.stiff_factor * dt, model.k_floor_cell,
+                    n.parallel_tolerance, model.line_contact, model.stiff_factor * dt, model.k_floor_cell,
                     state.count, state.x, state.n, state.length, state.cell_id],
                    [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap]),
         ]

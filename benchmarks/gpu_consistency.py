@@ -46,9 +46,10 @@ def gel_run(device, precision, x_gel, anchor, steps=300):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--precisions", nargs="+", default=["float64", "float32"])
     a = ap.parse_args()
     out = {}
-    for prec in ("float64", "float32"):
+    for prec in a.precisions:
         c0, c1 = cells_run("cpu", prec), cells_run(a.device, prec)
         same_ids = np.array_equal(np.sort(c0["id"]), np.sort(c1["id"]))
         o0, o1 = np.argsort(c0["id"]), np.argsort(c1["id"])
@@ -69,8 +70,8 @@ def main():
                               "max_gel_displacement_um": float(moved)}
         print(f"gel {prec}: {len(xg)} particles, gel moved up to {moved:.3g} um; CPU vs GPU max |dx| gel {dgel:.3g} um, "
               f"cell {dcell:.3g} um")
-    Path("benchmarks/results").mkdir(parents=True, exist_ok=True)
-    Path("benchmarks/results/gpu_consistency.json").write_text(json.dumps(out, indent=1))
+        Path("benchmarks/results").mkdir(parents=True, exist_ok=True)
+        Path("benchmarks/results/gpu_consistency.json").write_text(json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":

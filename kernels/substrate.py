@@ -134,6 +134,13 @@ def substrate_kernels(real):
         return e_el, el_z, el_c, e_ad, ad_z, ad_c
 
     @wp.func
+    def friction_density(d: real, p: real, q: real, sqrt_r: real, radius: real, eta1: real, dreg: real) -> real:
+        """Friction drag per unit length η₁ a(s)/R [pN·s/µm²] at overlap d, a(s) the integrand
+        of (10) (p = 1 − n_z², q = n_z²), used by (15)–(16) and by their virial."""
+        gv, gd = adhesion_g(d, dreg)
+        return eta1 * (sqrt_r * p * gv + real(math.pi) * radius * q) / radius
+
+    @wp.func
     def substrate_blocks(
         z: real, n: vec, h: real, radius: real, e0: real, sigma0: real, eta1: real, dreg: real,
         stiff_dt: real, nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
@@ -164,9 +171,7 @@ def substrate_kernels(real):
             for k in range(nodes.shape[0]):
                 s = sa + jac * nodes[k]
                 d = wp.max(a0 - c * s, real(0.0))
-                gv, gd = adhesion_g(d, dreg)
-                area = sqrt_r * p * gv + real(math.pi) * radius * q
-                wt = weights[k] * jac * eta1 * area / radius
+                wt = weights[k] * jac * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
                 cuu += proj * wt
                 cuw += pn * (-wt * s)
                 cww += npn * (-wt * s * s)
@@ -323,9 +328,7 @@ def substrate_kernels(real):
             for k in range(nodes.shape[0]):
                 s = sa + jac * nodes[k]
                 d = wp.max(a0 - c * s, real(0.0))
-                gv, gd = adhesion_g(d, dreg)
-                area = sqrt_r * p * gv + real(math.pi) * radius * q
-                wt = weights[k] * jac * eta1 * area / radius
+                wt = weights[k] * jac * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
                 v = ui + wp.cross(wi, ni * s)
                 ft = vec(v[0], v[1], real(0.0)) * (-wt)
                 acc += wp.outer(vec(s * ni[0], s * ni[1], -xi[2]), ft)

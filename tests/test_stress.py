@@ -85,3 +85,17 @@ def test_substrate_and_drag_parts():
     ell = 2.0 + 1.6
     expect = -wf.DynamicsParams().ambient_viscosity * ell**2 / 12 * np.outer([1, 0, 0], np.cross(om, [1, 0, 0]))
     np.testing.assert_allclose(wv[0], expect, atol=1e-12)
+
+
+def test_substrate_friction_virial_of_a_sliding_cell():
+    """A flat cell sliding along x: friction acts at the contact points (z below the centre),
+    so W_vis[2, 0] = −z F_x, and by symmetry W_vis[0, 0] = 0."""
+    z, u = 0.75, np.array([0.01, 0.0, 0.0])
+    s = _sim([[0, 0, z]], [[1, 0, 0]], [2.0], effects=("substrate",))
+    s.state.u.assign(np.array([u] + [[0, 0, 0]] * 3))
+    _, wv = cell_virials(s)
+    fr = wf.evaluate_substrate([[0, 0, z]], [[1, 0, 0]], [2.0], part="friction", velocities=[u], precision="float64")
+    fx = fr.force[0][0]
+    assert fx < 0
+    np.testing.assert_allclose(wv[0][2, 0], -z * fx, rtol=1e-9)
+    assert abs(wv[0][0, 0]) < 1e-9 * abs(fx)

@@ -37,9 +37,9 @@ def colony(n, rng, radius=0.8):
     return x, d, rng.uniform(1.0, 2.5, size=n)
 
 
-def bench(n, device, steps, precision):
+def bench(n, device, steps, precision, graph="auto"):
     rng = np.random.default_rng(1)
-    p = wf.Parameters(numerics=wf.NumericsParams(precision=precision))
+    p = wf.Parameters(numerics=wf.NumericsParams(precision=precision, graph=graph))
     x, d, ln = colony(n, rng)
     half = np.abs(x[:, :2]).max() + 10
     box = wf.Box((-half, -half, 0), (half, half, x[:, 2].max() + 10))
@@ -54,7 +54,7 @@ def bench(n, device, steps, precision):
     wall = time.perf_counter() - t0
     count = sim.state.live_count()
     return {"cells": n, "cells_end": count, "steps": steps, "wall_s": wall, "step_ms": 1e3 * wall / steps,
-            "cell_steps_per_s": 0.5 * (n + count) * steps / wall, "dt_s": model.dt, "precision": precision}
+            "cell_steps_per_s": 0.5 * (n + count) * steps / wall, "dt_s": model.dt, "precision": precision, "graph": graph}
 
 
 def main():
@@ -63,10 +63,11 @@ def main():
     ap.add_argument("--sizes", type=int, nargs="+", default=[200, 2000])
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--precision", default="float32")
+    ap.add_argument("--graph", default="auto", choices=("auto", "on", "off"), help="numerics.graph")
     ap.add_argument("--out", default="benchmarks/results/cell_throughput.json")
     a = ap.parse_args()
     wp.config.quiet = True
-    rows = [bench(n, a.device, a.steps, a.precision) for n in a.sizes]
+    rows = [bench(n, a.device, a.steps, a.precision, a.graph) for n in a.sizes]
     dev = wp.get_device(a.device)
     name = dev.name if dev.is_cuda else platform.processor() or platform.machine()
     print(f"device {a.device} ({name}), {a.precision}, {date.today()}")

@@ -38,7 +38,7 @@ def profile(strain, ramp, t_end=3600.0):
 
 def main():
     rows = []
-    for strain, ramp in ((0.02, 0.0), (0.2, 0.0), (0.2, 300.0), (0.2, 600.0), (0.2, 1200.0)):
+    for strain, ramp in ((0.02, 0.0), (0.2, 0.0), (0.2, 300.0), (0.2, 600.0), (0.2, 1200.0), (0.2, 1800.0)):
         prof, centres = profile(strain, ramp)
         rows.append({"strain": strain, "ramp_s": ramp, "mean_dx_um": prof, "bin_centres_um": centres})
         print(f"strain {strain:4.2f} ramp {ramp:6.0f} s: " + " ".join(f"{v:6.3f}" for v in prof)

@@ -5,7 +5,7 @@ import warp as wp
 
 import warpfilm as wf
 from warpfilm.gel import Gel, gel_equilibrium_overlap, gel_stress
-from warpfilm.terms import CellGel, GelNetwork, GelSubstrate
+from warpfilm.terms import GelNetwork, GelSubstrate
 
 
 def small_model(effects=("gel",), box=((0, 0, 0), (6, 6, 6)), **gel):

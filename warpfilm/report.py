@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import BipolarOrder, Fields, Interface, Nematic, StressInvariants, TimeSeries, _axis_coords, bin_rz
+from .analysis import Fields, Nematic, StressInvariants, TimeSeries, _axis_coords, bin_rz
 
 
 def _plt():

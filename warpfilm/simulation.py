@@ -136,14 +136,18 @@ class Simulation:
             if self.use_graphs and k > 1 and dt == self.model.dt:
                 self._replay(k, dt)
             else:
-                for _ in range(k):
-                    a, b = self.states[self._cur], self.states[1 - self._cur]
-                    self.solver.step(a, b, self.acc, dt)
-                    self._cur = 1 - self._cur
+                self._launch(k, dt)
             self._since_check += k
             left -= k
             if self._since_check >= ci:
                 self.check()
+
+    def _launch(self, k: int, dt: float):
+        """``k`` steps launched one by one (swapping the double-buffered states)."""
+        for _ in range(k):
+            a, b = self.states[self._cur], self.states[1 - self._cur]
+            self.solver.step(a, b, self.acc, dt)
+            self._cur = 1 - self._cur
 
     def _replay(self, k: int, dt: float):
         import warp as wp
@@ -163,10 +167,7 @@ class Simulation:
                     raise
                 sys.stderr.write(f"warpfilm: graph capture failed on {self.model.device} ({e}); stepping without graphs\n")
                 self.use_graphs = False
-                for s in range(k):
-                    a, b = self.states[self._cur], self.states[1 - self._cur]
-                    self.solver.step(a, b, self.acc, dt)
-                    self._cur = 1 - self._cur
+                self._launch(k, dt)
                 return
             graph = cap.graph
             if len(self._graphs) > 16:

@@ -26,7 +26,6 @@ def named(name: str, fn):
     return fn
 
 from kernels.contact import contact_kernels
-from kernels.gel import gel_kernels
 from kernels.substrate import substrate_kernels
 
 

@@ -21,7 +21,7 @@ def name_of(op):
     owner = getattr(op, "__self__", None)
     if owner is not None and hasattr(owner, "kernel"):
         return owner.kernel.key.split("__")[-1]
-    return getattr(op, "__qualname__", "op").replace("<lambda>", "host op")
+    return getattr(op, "op_name", None) or getattr(op, "__qualname__", "op").replace("<lambda>", "host op")
 
 
 def main():

@@ -52,6 +52,20 @@ def test_resume_is_bit_identical_on_cpu(tmp_path):
         _same_frames(a, b)
         assert a.frames[-1].count >= 8
         assert b.settings["duration"] == 14400
+    # a wall limit stops at a host check between frames, with a checkpoint there; resuming
+    # (again under a wall limit, then to the end) gives the same frames
+    st = start(load_scene("colony", ov), tmp_path / "c.h5", device="cpu", duration=14400, progress=False,
+               wall_limit=1e-9)
+    assert st["wall_limited"] and 0 < st["steps"] < 14400 / 0.36
+    with wf.open_run(tmp_path / "c.h5") as c:
+        ck = c.checkpoint()
+        assert ck["ints"]["step"] == st["steps"] and ck["ints"]["step"] % 5000 != 0 and ck["frame"] == 1
+    st2 = resume(tmp_path / "c.h5", device="cpu", progress=False, wall_limit=1e-9)
+    assert st2["wall_limited"]
+    st3 = resume(tmp_path / "c.h5", device="cpu", progress=False)
+    assert not st3["wall_limited"]
+    with wf.open_run(tmp_path / "a.h5") as a, wf.open_run(tmp_path / "c.h5") as c:
+        _same_frames(a, c)
 
 
 def _launch(out, duration, extra=()):

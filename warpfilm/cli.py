@@ -36,7 +36,7 @@ def _cmd_run(args):
         return _check_scene(scene, args.device)
     try:
         start(scene, args.out, device=args.device, duration=args.duration, overwrite=args.overwrite,
-              progress=not args.quiet)
+              progress=not args.quiet, wall_limit=_wall_limit(args))
     except FileExistsError as e:
         print(f"warpfilm: {e}", file=sys.stderr)
         return 2
@@ -48,6 +48,13 @@ def _cmd_run(args):
         print(f"\nwarpfilm: interrupted; continue with: warpfilm resume {args.out}", file=sys.stderr)
         return 130
     return 0
+
+
+def _wall_limit(args):
+    w = args.wall_limit
+    if w is not None and not w > 0:
+        raise ParameterError(f"--wall-limit = {w}: must be > 0 seconds of stepping")
+    return w
 
 
 def _check_scene(scene, device):
@@ -68,7 +75,8 @@ def _cmd_resume(args):
     from .simulation import SimulationError
 
     try:
-        resume(args.run, device=args.device, duration=args.duration, progress=not args.quiet)
+        resume(args.run, device=args.device, duration=args.duration, progress=not args.quiet,
+               wall_limit=_wall_limit(args))
     except (ValueError, FileNotFoundError) as e:
         print(f"warpfilm: {e}", file=sys.stderr)
         return 2
@@ -136,12 +144,16 @@ def main(argv=None) -> int:
     r.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.add_argument("--check", action="store_true", help="validate the scene and print its size, run nothing")
+    r.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
+                   help="stop after this much stepping wall time at a checkpoint (continue with resume)")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("resume", help="continue a run file from its last checkpoint")
     c.add_argument("run", help="run file (HDF5)")
     c.add_argument("--device", default=None, help="cpu or cuda:0 (default: cuda:0 if present)")
     c.add_argument("--duration", type=float, default=None, help="new total simulated time [s] from t = 0")
     c.add_argument("--quiet", action="store_true", help="no progress line")
+    c.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
+                   help="stop after this much stepping wall time at a checkpoint (resume again)")
     c.set_defaults(func=_cmd_resume)
     d = sub.add_parser("render", help="picture (PNG) or movie (GIF) of a run")
     d.add_argument("run", help="run file (HDF5)")

@@ -17,13 +17,20 @@ def default_device():
 
 def _report(stream, sim, stats, out, writer, t0):
     total = time.perf_counter() - t0
+    if stats.get("wall_limited"):
+        stream.write(f"wall limit: stopped at t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
+                     f"{stats['cells']} cells) after {stats['wall_s']:.1f} s stepping, checkpoint written; "
+                     f"continue with: warpfilm resume {out}\n")
+        return
     stream.write(f"done: {stats['cells']} cells at t = {sim.state.time / 3600:.3f} h after {stats['steps']} steps; "
                  f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s), {total:.1f} s in all; "
                  f"{writer.nframes} frames in {out}\n")
 
 
-def start(scene, out, device=None, duration=None, overwrite=False, progress=True, stream=sys.stderr) -> dict:
-    """Build ``scene`` on ``device`` and run it into the run file ``out`` (frames + checkpoints)."""
+def start(scene, out, device=None, duration=None, overwrite=False, progress=True, stream=sys.stderr,
+          wall_limit=None) -> dict:
+    """Build ``scene`` on ``device`` and run it into the run file ``out`` (frames + checkpoints);
+    with ``wall_limit`` [s] of stepping, stop there at a checkpoint (continue with ``resume``)."""
     from .io import RunWriter
 
     t0 = time.perf_counter()
@@ -39,17 +46,18 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
     if sim.gel is not None:
         stream.write(sim.gel.describe() + "\n")
     with RunWriter(out, sim, scene, settings, overwrite=overwrite) as writer:
-        stats = _go(sim, writer, settings, None, progress, stream)
+        stats = _go(sim, writer, settings, None, progress, stream, wall_limit)
     _report(stream, sim, stats, out, writer, t0)
     return stats
 
 
-def _go(sim, writer, settings, end_step, progress, stream):
+def _go(sim, writer, settings, end_step, progress, stream, wall_limit=None):
     return sim.run(settings["duration"], writer=writer, frame_interval=settings.get("frame_interval") or None,
-                   progress=progress, stop_count=settings.get("stop_count") or None, stream=stream, end_step=end_step)
+                   progress=progress, stop_count=settings.get("stop_count") or None, stream=stream, end_step=end_step,
+                   wall_limit=wall_limit)
 
 
-def resume(path, device=None, duration=None, progress=True, stream=sys.stderr) -> dict:
+def resume(path, device=None, duration=None, progress=True, stream=sys.stderr, wall_limit=None) -> dict:
     """Continue the run in ``path`` from its newest checkpoint, to the scene's duration (or to a
     new total ``duration`` [s] from t = 0). Frames after that checkpoint are dropped and
     recomputed; on the same device the continuation is bit-identical on the CPU."""
@@ -77,6 +85,6 @@ def resume(path, device=None, duration=None, progress=True, stream=sys.stderr) -
     f = prepare_resume(path, ck["frame"])
     f.attrs["run_settings"] = json.dumps(settings)
     with RunWriter(path, sim, settings=settings, _file=f) as writer:
-        stats = _go(sim, writer, settings, end_step, progress, stream)
+        stats = _go(sim, writer, settings, end_step, progress, stream, wall_limit)
     _report(stream, sim, stats, path, writer, t0)
     return stats

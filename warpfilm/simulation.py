@@ -186,12 +186,16 @@ class Simulation:
         return names
 
     def run(self, duration: float, *, writer=None, frame_interval: float | None = None,
-            progress: bool = False, stop_count: int | None = None, stream=sys.stderr, end_step: int | None = None):
+            progress: bool = False, stop_count: int | None = None, stream=sys.stderr, end_step: int | None = None,
+            wall_limit: float | None = None):
         """Advance by ``duration`` [s] (or up to the absolute step ``end_step``: a resumed run);
         write a frame every ``frame_interval`` [s] of simulated time, counted from t = 0, plus
         one at the start of a fresh run and one at the end, through ``writer.write_frame(sim)``
-        (which also checkpoints); stop early once ``stop_count`` cells exist. Progress: a bar
-        with simulated time, cells, steps/s and ETA. Returns counters (steps, wall time, cell-steps/s)."""
+        (which also checkpoints); stop early once ``stop_count`` cells exist. ``wall_limit`` [s]:
+        stop at the first host check after that much wall time and write a checkpoint there
+        (``writer.write_checkpoint``), so the run can be resumed (a batch queue's time limit).
+        Progress: a bar with simulated time, cells, steps/s and ETA. Returns counters (steps,
+        wall time, cell-steps/s, and ``wall_limited``)."""
         dt = self.model.dt
         start = self.state.steps
         if end_step is None:
@@ -207,7 +211,8 @@ class Simulation:
         done = 0
         last_print = 0.0
         stopped = stop_count is not None and count >= stop_count
-        while done < nsteps and not stopped:
+        wall_limited = False
+        while done < nsteps and not stopped and not wall_limited:
             step = start + done
             chunk = min(ci - self._since_check, nsteps - done, per_frame - (step % per_frame))
             self.step(chunk)
@@ -224,6 +229,12 @@ class Simulation:
             if writer is not None and (at_frame or stopped):
                 writer.write_frame(self)
             now = _time.perf_counter()
+            if wall_limit is not None and now - t0 >= wall_limit and done < nsteps and not stopped:
+                wall_limited = True
+                if self._since_check != 0:
+                    self.check()
+                if writer is not None:
+                    writer.write_checkpoint(self)
             if progress and (now - last_print > 0.5 or done == nsteps or stopped):
                 last_print = now
                 el = now - t0
@@ -239,5 +250,5 @@ class Simulation:
         if progress:
             stream.write("\n")
         wall = _time.perf_counter() - t0
-        return {"steps": done, "wall_s": wall, "cells": count, "stopped": stopped,
+        return {"steps": done, "wall_s": wall, "cells": count, "stopped": stopped, "wall_limited": wall_limited,
                 "cell_steps_per_s": cell_steps / wall if wall > 0 else float("nan")}

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# One GPU session's measurements, in the order they are worth most (each step survives the
+# failure of the one before). Run from the repository root on a machine with a CUDA GPU and
+# Warp importable; results go to $OUT (or ./gpu_out): log.txt and res.tgz (the JSON files).
+#
+#   bash benchmarks/gpu_session.sh            # benchmarks (~6 min on an H100/H200)
+#   bash benchmarks/gpu_session.sh g2 SECONDS # full-size G-II for SECONDS of stepping, then stop
+#                                             # at a checkpoint in /tmp/g2.h5
+#   bash benchmarks/gpu_session.sh g2resume SECONDS  # continue it
+#
+# GPU figures are quoted against a CPU baseline (Warp's CPU device, one thread) measured in the
+# same call on the same machine; benchmarks/RESULTS.md records them.
+set -u
+OUT=${OUT:-gpu_out}
+mkdir -p "$OUT" /tmp/res
+export PYTHONUNBUFFERED=1
+log() { echo "=== $(date +%T) $*"; }
+keep() { cp -f benchmarks/results/*.json /tmp/res/ 2>/dev/null; tar czf "$OUT/res.tgz" -C /tmp res; }
+py=python3
+{
+  log "device"
+  nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv
+  nproc; $py -c "import warp as wp; wp.init(); print(wp.__version__, wp.get_cuda_devices())"
+  if [ "${1:-bench}" = "g2" ]; then
+    log "full-size G-II on cuda:0, ${2:-300} s of stepping"
+    $py -m warpfilm run g2 --device cuda:0 --out /tmp/g2.h5 --overwrite --wall-limit "${2:-300}" 2>&1 | tr '\r' '\n' | awk 'NR % 20 == 1 || /done|wall|warpfilm|gel/'
+    $py - <<'EOF'
+import json, warpfilm as wf
+with wf.open_run("/tmp/g2.h5") as r:
+    ck = r.checkpoint()
+    print("frames", [(f.time, f.count) for f in r.frames], "checkpoint step", ck["ints"]["step"] if ck else None)
+EOF
+    keep; exit 0
+  fi
+  if [ "${1:-bench}" = "g2resume" ]; then
+    log "full-size G-II resumed on cuda:0, ${2:-300} s of stepping"
+    $py -m warpfilm resume /tmp/g2.h5 --device cuda:0 --wall-limit "${2:-300}" 2>&1 | tr '\r' '\n' | awk 'NR % 20 == 1 || /done|wall|warpfilm|gel/'
+    keep; exit 0
+  fi
+  log "CPU vs CUDA consistency (float64, float32)"
+  $py benchmarks/gpu_consistency.py --device cuda:0 --precisions float64 float32; keep
+  log "cell throughput: CUDA graphs on, graphs off, CPU baseline"
+  $py benchmarks/cell_throughput.py --device cuda:0 --sizes 100 1000 10000 100000 --steps 400 --out benchmarks/results/cell_gpu.json; keep
+  $py benchmarks/cell_throughput.py --device cuda:0 --sizes 100 1000 10000 100000 --steps 400 --graph off --out benchmarks/results/cell_gpu_nograph.json; keep
+  $py benchmarks/cell_throughput.py --device cpu --sizes 1000 10000 --steps 40 --out benchmarks/results/cell_cpu_same_machine.json; keep
+  log "gel throughput and bandwidth floor: CUDA, CPU baseline"
+  $py benchmarks/gel_throughput.py --device cuda:0 --sizes 1e4 1e5 1e6 1e7 --steps 200 --out benchmarks/results/gel_gpu.json; keep
+  $py benchmarks/gel_throughput.py --device cuda:0 --sizes 1e6 --steps 200 --precision float64 --out benchmarks/results/gel_gpu_f64.json; keep
+  $py benchmarks/gel_throughput.py --device cpu --sizes 1e5 --steps 20 --out benchmarks/results/gel_cpu_same_machine.json; keep
+  log "time per operation of a step: g2-small, and g2 at 1/8 of its volume"
+  $py benchmarks/step_profile.py g2-small --device cuda:0 --repeat 50
+  $py benchmarks/step_profile.py g2 --device cuda:0 --repeat 20 --set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]"
+  keep
+  log "end"
+} 2>&1 | tee "$OUT/log.txt"

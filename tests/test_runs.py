@@ -117,6 +117,19 @@ def test_sigkill_at_random_moments_leaves_readable_files(tmp_path):
     resume(out, device="cpu", progress=False)
     with wf.open_run(ref) as a, wf.open_run(out) as b:
         _same_frames(a, b)
+    # SIGTERM (a batch queue's warning) stops at the next host check with a checkpoint there
+    out = tmp_path / "term.h5"
+    p = _launch(out, duration)
+    _wait_frames(out, 2, p)
+    os.kill(p.pid, signal.SIGTERM)
+    assert p.wait(timeout=60) == 128 + signal.SIGTERM
+    assert "SIGTERM: stopped at t" in p.stderr.read()
+    with wf.open_run(out) as r:
+        ck, last = r.checkpoint(), r.frames[-1]
+        assert ck["frame"] == len(r.frames) and ck["ints"]["step"] >= last.step and len(r.frames) < nref
+    resume(out, device="cpu", progress=False)
+    with wf.open_run(ref) as a, wf.open_run(out) as b:
+        _same_frames(a, b)
 
 
 def test_reader_api_and_scene_as_run(tmp_path):

@@ -35,8 +35,8 @@ def _cmd_run(args):
     if args.check:
         return _check_scene(scene, args.device)
     try:
-        start(scene, args.out, device=args.device, duration=args.duration, overwrite=args.overwrite,
-              progress=not args.quiet, wall_limit=_wall_limit(args))
+        stats = start(scene, args.out, device=args.device, duration=args.duration, overwrite=args.overwrite,
+                      progress=not args.quiet, wall_limit=_wall_limit(args))
     except FileExistsError as e:
         print(f"warpfilm: {e}", file=sys.stderr)
         return 2
@@ -47,7 +47,7 @@ def _cmd_run(args):
     except KeyboardInterrupt:
         print(f"\nwarpfilm: interrupted; continue with: warpfilm resume {args.out}", file=sys.stderr)
         return 130
-    return 0
+    return 128 + stats["signal"] if stats.get("signal") else 0
 
 
 def _wall_limit(args):
@@ -75,8 +75,8 @@ def _cmd_resume(args):
     from .simulation import SimulationError
 
     try:
-        resume(args.run, device=args.device, duration=args.duration, progress=not args.quiet,
-               wall_limit=_wall_limit(args))
+        stats = resume(args.run, device=args.device, duration=args.duration, progress=not args.quiet,
+                       wall_limit=_wall_limit(args))
     except (ValueError, FileNotFoundError) as e:
         print(f"warpfilm: {e}", file=sys.stderr)
         return 2
@@ -86,7 +86,7 @@ def _cmd_resume(args):
     except KeyboardInterrupt:
         print(f"\nwarpfilm: interrupted; continue with: warpfilm resume {args.run}", file=sys.stderr)
         return 130
-    return 0
+    return 128 + stats["signal"] if stats.get("signal") else 0
 
 
 def _open(path):

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
+import threading
 import time
 
 from .params import ParameterError
@@ -18,7 +20,8 @@ def default_device():
 def _report(stream, sim, stats, out, writer, t0):
     total = time.perf_counter() - t0
     if stats.get("wall_limited"):
-        stream.write(f"wall limit: stopped at t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
+        why = signal.Signals(stats["signal"]).name if stats.get("signal") else "wall limit"
+        stream.write(f"{why}: stopped at t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
                      f"{stats['cells']} cells) after {stats['wall_s']:.1f} s stepping, checkpoint written; "
                      f"continue with: warpfilm resume {out}\n")
         return
@@ -52,9 +55,29 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
 
 
 def _go(sim, writer, settings, end_step, progress, stream, wall_limit=None):
-    return sim.run(settings["duration"], writer=writer, frame_interval=settings.get("frame_interval") or None,
-                   progress=progress, stop_count=settings.get("stop_count") or None, stream=stream, end_step=end_step,
-                   wall_limit=wall_limit)
+    """Run with SIGTERM and SIGINT turned into a clean stop: at the next host check a
+    checkpoint is written and the run returns (a second signal interrupts at once)."""
+    signals = []
+
+    def handler(signum, frame):
+        if signals:
+            raise KeyboardInterrupt
+        signals.append(signum)
+        stream.write(f"\nwarpfilm: {signal.Signals(signum).name}: stopping at the next host check with a checkpoint\n")
+
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGTERM, signal.SIGINT):
+            old[s] = signal.signal(s, handler)
+    try:
+        stats = sim.run(settings["duration"], writer=writer, frame_interval=settings.get("frame_interval") or None,
+                        progress=progress, stop_count=settings.get("stop_count") or None, stream=stream,
+                        end_step=end_step, wall_limit=wall_limit, should_stop=lambda: bool(signals))
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    stats["signal"] = signals[0] if signals else None
+    return stats
 
 
 def resume(path, device=None, duration=None, progress=True, stream=sys.stderr, wall_limit=None) -> dict:

@@ -187,13 +187,14 @@ class Simulation:
 
     def run(self, duration: float, *, writer=None, frame_interval: float | None = None,
             progress: bool = False, stop_count: int | None = None, stream=sys.stderr, end_step: int | None = None,
-            wall_limit: float | None = None):
+            wall_limit: float | None = None, should_stop=None):
         """Advance by ``duration`` [s] (or up to the absolute step ``end_step``: a resumed run);
         write a frame every ``frame_interval`` [s] of simulated time, counted from t = 0, plus
         one at the start of a fresh run and one at the end, through ``writer.write_frame(sim)``
         (which also checkpoints); stop early once ``stop_count`` cells exist. ``wall_limit`` [s]:
         stop at the first host check after that much wall time and write a checkpoint there
-        (``writer.write_checkpoint``), so the run can be resumed (a batch queue's time limit).
+        (``writer.write_checkpoint``), so the run can be resumed (a batch queue's time limit);
+        ``should_stop()`` (a callable, e.g. set by a SIGTERM handler) stops the same way.
         Progress: a bar with simulated time, cells, steps/s and ETA. Returns counters (steps,
         wall time, cell-steps/s, and ``wall_limited``)."""
         dt = self.model.dt
@@ -229,7 +230,8 @@ class Simulation:
             if writer is not None and (at_frame or stopped):
                 writer.write_frame(self)
             now = _time.perf_counter()
-            if wall_limit is not None and now - t0 >= wall_limit and done < nsteps and not stopped:
+            if (done < nsteps and not stopped and ((wall_limit is not None and now - t0 >= wall_limit)
+                                                   or (should_stop is not None and should_stop()))):
                 wall_limited = True
                 if self._since_check != 0:
                     self.check()

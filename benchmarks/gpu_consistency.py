@@ -1,7 +1,11 @@
 """CUDA path vs CPU path on the same small scenes (float64 and float32): max differences.
 
-Cells: a 60-cell colony on glass, 400 steps of the full cell model. Gel: a 12 x 12 x 8 µm gel
-on glass (built once on the CPU, the same particles rebuilt into a network on each device)
+Cells: a 60-cell colony on glass, 400 steps of the full cell model, compared after 1, 10, 50
+and 400 steps. The dense colony is chaotic (a 1e-14 µm perturbation grows to ~0.1 µm in 100
+steps), so the CPU run is also compared with a CPU run from positions perturbed by 1e-14 µm
+(float64; 1e-6 µm, about one ulp, in float32):
+the GPU path is consistent when its difference stays at that chaos floor. Gel: a 12 x 12 x 8 µm
+gel on glass (built once on the CPU, the same particles rebuilt into a network on each device)
 with a cell pressing into it, 300 steps. Atomics sum in a different order on the GPU, so
 the two paths agree to round-off amplified by the dynamics, not bitwise.
 
@@ -21,15 +25,27 @@ from cell_throughput import colony  # noqa: E402
 from warpfilm.gel import Gel  # noqa: E402
 
 
-def cells_run(device, precision, steps=400):
+CHECKS = (1, 10, 50, 400)
+
+
+def cells_run(device, precision, eps=0.0):
+    """Snapshots (ordered by cell id) after each of CHECKS steps."""
     rng = np.random.default_rng(3)
     x, d, ln = colony(60, rng)
+    x = x + eps * np.random.default_rng(9).normal(size=x.shape)
     p = wf.Parameters(numerics=wf.NumericsParams(precision=precision))
     m = wf.Model(p, box=wf.Box((-40, -40, 0), (40, 40, 20)), device=device)
     sim = wf.Simulation(m, capacity=256)
     sim.add_cells(x, d, ln)
-    sim.step(steps)
-    return sim.state.to_numpy()
+    out, done = [], 0
+    for k in CHECKS:
+        sim.step(k - done)
+        done = k
+        s = sim.state.to_numpy()
+        o = np.argsort(s["id"])
+        out.append({"id": s["id"][o], "position": s["position"][o].astype(np.float64),
+                    "director": s["director"][o].astype(np.float64)})
+    return out
 
 
 def gel_run(device, precision, x_gel, anchor, steps=300):
@@ -50,14 +66,19 @@ def main():
     a = ap.parse_args()
     out = {}
     for prec in a.precisions:
-        c0, c1 = cells_run("cpu", prec), cells_run(a.device, prec)
-        same_ids = np.array_equal(np.sort(c0["id"]), np.sort(c1["id"]))
-        o0, o1 = np.argsort(c0["id"]), np.argsort(c1["id"])
-        dx = np.abs(c0["position"][o0] - c1["position"][o1]).max()
-        dn = np.abs(c0["director"][o0] - c1["director"][o1]).max()
-        out[f"cells_{prec}"] = {"count_cpu": len(c0["id"]), "count_gpu": len(c1["id"]), "same_ids": bool(same_ids),
-                                "max_dx_um": float(dx), "max_dn": float(dn)}
-        print(f"cells {prec}: {len(c0['id'])} vs {len(c1['id'])} cells, max |dx| = {dx:.3g} um, max |dn| = {dn:.3g}")
+        c0, c1, cp = (cells_run("cpu", prec), cells_run(a.device, prec),
+                      cells_run("cpu", prec, eps=1e-14 if prec == "float64" else 1e-6))
+        rows = []
+        for k, s0, s1, sp in zip(CHECKS, c0, c1, cp):
+            same = np.array_equal(s0["id"], s1["id"])
+            dx = np.abs(s0["position"] - s1["position"]).max() if same else float("nan")
+            dn = np.abs(s0["director"] - s1["director"]).max() if same else float("nan")
+            fx = np.abs(s0["position"] - sp["position"]).max()
+            rows.append({"steps": k, "cells": len(s0["id"]), "same_ids": bool(same), "max_dx_um": float(dx),
+                         "max_dn": float(dn), "chaos_floor_dx_um": float(fx)})
+            print(f"cells {prec} after {k:4d} steps: {len(s0['id'])} vs {len(s1['id'])} cells, GPU-CPU max |dx| = "
+                  f"{dx:.3g} um, |dn| = {dn:.3g}; CPU vs CPU from perturbed positions (chaos floor): {fx:.3g} um")
+        out[f"cells_{prec}"] = rows
         pb = wf.Parameters(gel=wf.GelParams(void_radius=2.5), numerics=wf.NumericsParams(precision="float64"))
         mb = wf.Model(pb, effects=["gel", "substrate", "gel_substrate"], box=wf.Box((-6, -6, 0), (6, 6, 8)), device="cpu")
         g = Gel.build(mb, void_centres=[[0, 0, 0.75]])

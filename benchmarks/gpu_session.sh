@@ -33,23 +33,16 @@ EOF
     keep; exit 0
   fi
   if [ "${1:-bench}" = "diag" ]; then
-    # which operation faults in float32 cells+gel on CUDA, float64 beside it, then the
-    # measurements that float64 allows (full-size G-II first)
+    # which operation faults in float32 cells+gel on CUDA, then the full-size G-II in float64
     F64='numerics.precision="float64"'
-    log "step_check g2-small float32 / float64"
-    timeout 90 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
-    timeout 60 $py benchmarks/step_check.py g2-small --steps 3 --set "$F64" 2>&1 | grep -v release_now | head -12
+    log "step_check g2-small float32"
+    timeout 70 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
     log "compute-sanitizer memcheck, float32"
-    timeout 90 compute-sanitizer --tool memcheck --print-limit 3 $py benchmarks/step_check.py g2-small --steps 1 2>&1 | grep -v release_now | head -60
-    log "full-size G-II, float64, ${2:-150} s of stepping"
-    timeout 300 $py -m warpfilm run g2 --device cuda:0 --out /tmp/g2.h5 --overwrite --wall-limit "${2:-150}" --set "$F64" 2>&1 | tr '\r' '\n' | awk 'NR % 10 == 1 || /done|wall|warpfilm|gel|Error|error/' | grep -v release_now | head -60
-    log "step profiles, float64"
-    timeout 60 $py benchmarks/step_profile.py g2-small --device cuda:0 --repeat 50 --set "$F64" 2>&1 | grep -v release_now | head -30
-    timeout 90 $py benchmarks/step_profile.py g2 --device cuda:0 --repeat 20 --set "$F64" --set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]" 2>&1 | grep -v release_now | head -30
-    log "consistency with the chaos floor, float64"
-    timeout 120 $py benchmarks/gpu_consistency.py --device cuda:0 --precisions float64 2>&1 | grep -v release_now | head -20
-    log "debug-mode step_check float32"
-    timeout 120 $py benchmarks/step_check.py g2-small --steps 1 --debug 2>&1 | grep -v release_now | head -30
+    timeout 70 compute-sanitizer --tool memcheck --print-limit 2 $py benchmarks/step_check.py g2-small --steps 1 2>&1 | grep -v release_now | head -45
+    log "full-size G-II, float64, ${2:-100} s of stepping"
+    timeout 200 $py -m warpfilm run g2 --device cuda:0 --out /tmp/g2.h5 --overwrite --wall-limit "${2:-100}" --set "$F64" 2>&1 | tr '\r' '\n' | awk 'NR % 10 == 1 || /done|wall|warpfilm|gel|rror/' | grep -v release_now | head -40
+    log "step profile g2-small, float64"
+    timeout 40 $py benchmarks/step_profile.py g2-small --device cuda:0 --repeat 50 --set "$F64" 2>&1 | grep -v release_now | head -24
     keep; log "end"; exit 0
   fi
   if [ "${1:-bench}" = "g2resume" ]; then

@@ -29,3 +29,48 @@ def test_graph_replay_is_bit_identical(name, overrides, duration):
         assert np.array_equal(a[k], b[k]), k
     if name == "colony":
         assert sa.capacity > 4 and a["id"].shape[0] >= 8  # grew, divided
+
+
+def test_at_most_one_hash_grid_rebuilt_per_step():
+    """Warp 1.19 uploads each CUDA HashGrid's descriptor from one static host buffer per
+    dtype, so two HashGrids rebuilt inside one captured graph corrupt each other at replay
+    (seen on an H200 as an illegal memory access in every cells+gel scene). The gel side of
+    the cell–gel search is therefore our own cell list; keep it that way."""
+    for name in ("g2-small", "lateral-compression-small", "colony"):
+        model, sim = load_scene(name, []).build(device="cpu")
+        ops = sim.launches_per_step()
+        assert sum(o.startswith("hash_grid_build") for o in ops) <= 1, (name, ops)
+
+
+def test_gel_cell_list_finds_every_neighbour():
+    """Candidates of a cell-list query contain every gel particle within the radius (random
+    particles, random query points, wrap-around included), against brute force."""
+    import warpfilm as wf
+    from warpfilm.gel import Gel
+    from warpfilm.terms import GelCellList
+
+    p = wf.Parameters(gel=wf.GelParams(void_radius=2.0))
+    m = wf.Model(p, effects=["gel"], box=wf.Box((-5, -4, 0), (5, 4, 6)), device="cpu")
+    gel = Gel.build(m)
+    rng = np.random.default_rng(0)
+    xg = gel.x.numpy().astype(np.float64)
+    r = 3.4
+    cl = GelCellList(m, gel, r)
+    cl.build(m)
+    inv, dims = cl.inv, [int(d) for d in cl.dims]
+    start, end, order = cl.start.numpy(), cl.end.numpy(), cl.order.numpy()[:gel.count]
+    assert sorted(order.tolist()) == list(range(gel.count))
+    hits = 0
+    for q in rng.uniform([-7, -6, -2], [7, 6, 8], size=(40, 3)):
+        cand = set()
+        spans = [(int(np.floor((q[a] - r) * inv)), min(int(np.floor((q[a] + r) * inv)) - int(np.floor((q[a] - r) * inv)) + 1, dims[a]))
+                 for a in range(3)]
+        for cz in range(spans[2][0], spans[2][0] + spans[2][1]):
+            for cy in range(spans[1][0], spans[1][0] + spans[1][1]):
+                for cx in range(spans[0][0], spans[0][0] + spans[0][1]):
+                    c = ((cz % dims[2]) * dims[1] + cy % dims[1]) * dims[0] + cx % dims[0]
+                    cand.update(order[start[c]:end[c]].tolist())
+        true = set(np.nonzero(np.linalg.norm(xg - q, axis=1) <= r)[0].tolist())
+        assert true <= cand
+        hits += len(true)
+    assert hits > 1000

@@ -46,9 +46,9 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
     if t is not None:
         gl, gp = sim.gel, p.gel
         gamma = gp.cell_adhesion if m.has("cell_gel_adhesion") else 0.0
-        t.grid.build(gl.x, t.search)
+        t.cells.build(m)
         wp.launch(gl.k.cell_gel_virial, dim=st.capacity,
-                  inputs=[t.grid.id, t.search, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
+                  inputs=t.cells.args() + [t.search, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
                           c.radius - c.core_radius, gamma, st.count, st.x, st.n, st.length, gl.x],
                   outputs=[w_int], device=dev)
     if p.dynamics.ambient_viscosity > 0:

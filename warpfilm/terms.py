@@ -207,36 +207,72 @@ class GelSubstrate:
                         model.stiff_factor * dt, gl.x], [gl.f, gl.jac, gl.energy])]
 
 
+class GelCellList:
+    """Cell list over the gel particles, rebuilt each step by three recorded operations (cell
+    keys, a radix sort of (key, index) limited to the key bits, per-cell ranges by binary
+    search): capturable in a CUDA graph beside the cells' ``wp.HashGrid``. Cells of width
+    ``width`` [µm] (≥ the query radius, so a query visits at most 2-3 cells per axis),
+    coordinates wrapped into ``dims``."""
+
+    def __init__(self, model, gel, width: float):
+        box, m = model.box, gel.count
+        self.width = float(width)
+        self.inv = 1.0 / self.width
+        self.dims = wp.vec3i(*[max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / self.width)) + 2))
+                               for a in range(3)])
+        ncell = int(self.dims[0] * self.dims[1] * self.dims[2])
+        self.ncell = ncell
+        self.bits = max(1, int(ncell - 1).bit_length())
+        dev = model.device
+        self.keys = wp.zeros(2 * m, dtype=wp.int32, device=dev)
+        self.order = wp.zeros(2 * m, dtype=wp.int32, device=dev)
+        self.start = wp.zeros(ncell, dtype=wp.int32, device=dev)
+        self.end = wp.zeros(ncell, dtype=wp.int32, device=dev)
+        self.gel = gel
+
+    def args(self) -> list:
+        """The kernel arguments of a query: inv_width, dims, start, end, order."""
+        return [self.inv, self.dims, self.start, self.end, self.order]
+
+    def ops(self, model) -> list:
+        gl, keys, order, m, bits = self.gel, self.keys, self.order, self.gel.count, self.bits
+        return [
+            launch(model, gl.k.cell_list_keys, m, [self.inv, self.dims, gl.x], [keys, order]),
+            named("radix_sort(gel cell list)", lambda: wp.utils.radix_sort_pairs(keys, order, m, 0, bits)),
+            launch(model, gl.k.cell_list_ranges, self.ncell, [m, keys], [self.start, self.end]),
+        ]
+
+    def build(self, model):
+        """Eager rebuild (outside the step program: virials at frames)."""
+        for op in self.ops(model):
+            op()
+
+
 class CellGel:
     """Cell–gel Hertz repulsion with R_eq and the hard core (3, 5) plus, when the scene
-    declares ``cell_gel_adhesion``, the JKR-type adhesion π a² γ_cg (4, 6). A hash grid over
-    gel particles is rebuilt each step and queried from each cell."""
+    declares ``cell_gel_adhesion``, the JKR-type adhesion π a² γ_cg (4, 6). Each cell queries
+    a cell list over the gel particles (``GelCellList``, rebuilt every step) within
+    L_div/2 + R + R_gel of its centre."""
 
     name = "cell_gel"
 
     def __init__(self, model, capacity: int, gel=None):
         self.gel = gel
-        gl = gel
-        box = model.box
         w = model.params.cell.division_length / 2 + model.params.cell.radius + model.params.gel.particle_radius
         self.search = w
-        dims = [max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / w)) + 1)) for a in range(3)]
-        self.grid = wp.HashGrid(*dims, device=model.device, dtype=model.real)
-        self.grid.reserve(gl.count)
+        self.cells = GelCellList(model, gel, w)
 
     def resize(self, model, capacity: int):
         pass
 
     def ops(self, model, state, acc, dt: float = 0.0):
         gl, c, gp = self.gel, model.params.cell, model.params.gel
-        grid, xg, r = self.grid, gl.x, self.search
         gamma = gp.cell_adhesion if model.has("cell_gel_adhesion") else 0.0
-        return [
-            named("hash_grid_build(gel)", lambda: grid.build(xg, r)),
+        return self.cells.ops(model) + [
             launch(model, gl.k.cell_gel, state.capacity,
-                   [grid.id, r, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
-                    c.radius - c.core_radius, gamma, model.stiff_factor * dt, model.k_floor_gel,
-                    state.count, state.x, state.n, state.length, gl.x],
+                   self.cells.args() + [self.search, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
+                                        c.radius - c.core_radius, gamma, model.stiff_factor * dt, model.k_floor_gel,
+                                        state.count, state.x, state.n, state.length, gl.x],
                    [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, gl.f, gl.jac, acc.energy]),
         ]
 

@@ -6,7 +6,9 @@
 #   bash benchmarks/gpu_session.sh            # benchmarks (~6 min on an H100/H200)
 #   bash benchmarks/gpu_session.sh g2 SECONDS # full-size G-II for SECONDS of stepping, then stop
 #                                             # at a checkpoint in /tmp/g2.h5
-#   bash benchmarks/gpu_session.sh g2resume SECONDS  # continue it
+#   bash benchmarks/gpu_session.sh g2resume SECONDS  # continue it (the 12 h run is ~21 min on an
+#                                             # H200: one g2 call and two g2resume calls of 500 s)
+#   bash benchmarks/gpu_session.sh diag       # the float32 cells+gel fault diagnosis of 2026-12-13
 #
 # GPU figures are quoted against a CPU baseline (Warp's CPU device, one thread) measured in the
 # same call on the same machine; benchmarks/RESULTS.md records them.
@@ -50,6 +52,9 @@ EOF
     $py -m warpfilm resume /tmp/g2.h5 --device cuda:0 --wall-limit "${2:-300}" 2>&1 | tr '\r' '\n' | awk 'NR % 20 == 1 || /done|wall|warpfilm|gel/'
     keep; exit 0
   fi
+  log "captured graphs on gel scenes (the fault fixed blind on 2026-12-13 would show here)"
+  timeout 90 $py benchmarks/graph_check.py g2-small --steps 300
+  timeout 90 $py benchmarks/graph_check.py g2 --steps 200 --set "box.lo=[-30.0,-30.0,0.0]" --set "box.hi=[30.0,30.0,30.0]"
   log "CPU vs CUDA consistency (float64, float32)"
   $py benchmarks/gpu_consistency.py --device cuda:0 --precisions float64 float32; keep
   log "cell throughput: CUDA graphs on, graphs off, CPU baseline"

@@ -31,6 +31,19 @@ def test_graph_replay_is_bit_identical(name, overrides, duration):
         assert sa.capacity > 4 and a["id"].shape[0] >= 8  # grew, divided
 
 
+def test_pre_replay_grid_build_changes_nothing():
+    """On CUDA the cell grid is built once on the host before each replay (so Warp's static
+    descriptor buffer holds it); forced on here on the CPU, the states stay bit-identical."""
+    ov = ["run.stop_count=100000"]
+    a, _ = _run("colony", ov, "on", 3 * 3600)
+    _, sim = load_scene("colony", [*ov, 'numerics.graph="on"']).build(device="cpu")
+    sim._cuda = True
+    sim.run(3 * 3600)
+    b = sim.state.to_numpy()
+    for k in b:
+        assert np.array_equal(a[k], b[k]), k
+
+
 def test_at_most_one_hash_grid_rebuilt_per_step():
     """Warp 1.19 uploads each CUDA HashGrid's descriptor from one static host buffer per
     dtype, so two HashGrids rebuilt inside one captured graph corrupt each other at replay

@@ -283,13 +283,6 @@ def gel_kernels(real):
     # per dtype, so two HashGrids rebuilt inside one captured CUDA graph (this and the cells')
     # corrupt each other at replay. Cells of width w, coordinates floor(p/w) wrapped into dims.
     @wp.func
-    def cl_coord(v: real, inv: real, d: int) -> int:
-        c = int(wp.floor(v * inv)) % d
-        if c < 0:
-            c += d
-        return c
-
-    @wp.func
     def cl_span(lo: real, hi: real, inv: real, d: int):
         """First cell coordinate (unwrapped) and count of cells covering [lo, hi], at most d."""
         a = int(wp.floor(lo * inv))
@@ -302,6 +295,19 @@ def gel_kernels(real):
         if r < 0:
             r += d
         return r
+
+    @wp.func
+    def cl_box(p: vec, r: real, inv: real, dims: wp.vec3i):
+        """Cells covering the cube p ± r: first (unwrapped) coordinate and count per axis."""
+        x0, nx = cl_span(p[0] - r, p[0] + r, inv, dims[0])
+        y0, ny = cl_span(p[1] - r, p[1] + r, inv, dims[1])
+        z0, nz = cl_span(p[2] - r, p[2] + r, inv, dims[2])
+        return x0, nx, y0, ny, z0, nz
+
+    @wp.func
+    def cl_index(cx: int, cy: int, cz: int, dims: wp.vec3i) -> int:
+        """Linear index of the (wrapped) cell (cx, cy, cz)."""
+        return (cl_wrap(cz, dims[2]) * dims[1] + cl_wrap(cy, dims[1])) * dims[0] + cl_wrap(cx, dims[0])
 
     @wp.kernel
     def cell_list_keys(
@@ -317,10 +323,8 @@ def gel_kernels(real):
         """keys[i] = linear cell index of particle i, order[i] = i (then sorted by key)."""
         i = wp.tid()
         p = x[i]
-        cx = cl_coord(p[0], inv_width, dims[0])
-        cy = cl_coord(p[1], inv_width, dims[1])
-        cz = cl_coord(p[2], inv_width, dims[2])
-        keys[i] = (cz * dims[1] + cy) * dims[0] + cx
+        keys[i] = cl_index(int(wp.floor(p[0] * inv_width)), int(wp.floor(p[1] * inv_width)),
+                           int(wp.floor(p[2] * inv_width)), dims)
         order[i] = i
 
     @wp.kernel
@@ -400,13 +404,11 @@ def gel_kernels(real):
         juw = mat()
         jw = mat()
         ei = real(0.0)
-        x0, nx = cl_span(xi[0] - search, xi[0] + search, inv_width, dims[0])
-        y0, ny = cl_span(xi[1] - search, xi[1] + search, inv_width, dims[1])
-        z0, nz = cl_span(xi[2] - search, xi[2] + search, inv_width, dims[2])
+        x0, nx, y0, ny, z0, nz = cl_box(xi, search, inv_width, dims)
         for cz in range(z0, z0 + nz):
             for cy in range(y0, y0 + ny):
                 for cx in range(x0, x0 + nx):
-                    c = (cl_wrap(cz, dims[2]) * dims[1] + cl_wrap(cy, dims[1])) * dims[0] + cl_wrap(cx, dims[0])
+                    c = cl_index(cx, cy, cz, dims)
                     for q in range(cl_start[c], cl_end[c]):
                         j = cl_order[q]
                         u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,
@@ -462,13 +464,11 @@ def gel_kernels(real):
         h = real(0.5) * length[i]
         r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
         acc = mat()
-        x0, nx = cl_span(xi[0] - search, xi[0] + search, inv_width, dims[0])
-        y0, ny = cl_span(xi[1] - search, xi[1] + search, inv_width, dims[1])
-        z0, nz = cl_span(xi[2] - search, xi[2] + search, inv_width, dims[2])
+        x0, nx, y0, ny, z0, nz = cl_box(xi, search, inv_width, dims)
         for cz in range(z0, z0 + nz):
             for cy in range(y0, y0 + ny):
                 for cx in range(x0, x0 + nx):
-                    c = (cl_wrap(cz, dims[2]) * dims[1] + cl_wrap(cy, dims[1])) * dims[0] + cl_wrap(cx, dims[0])
+                    c = cl_index(cx, cy, cz, dims)
                     for q in range(cl_start[c], cl_end[c]):
                         j = cl_order[q]
                         u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,

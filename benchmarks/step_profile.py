@@ -4,7 +4,7 @@
 
 Builds the scene, takes 10 steps, then replays every operation of the step (hash-grid
 builds, term launches, integration, growth, division) ``--repeat`` times and prints its mean
-time. Also times a bare HashGrid rebuild of the cell grid.
+time.
 """
 import argparse
 import sys
@@ -48,13 +48,6 @@ def main():
         total += ms
         print(f"  {name_of(op):40s} {ms:9.3f} ms")
     print(f"  {'sum':40s} {total:9.3f} ms")
-    if sim.solver.terms and hasattr(sim.solver.terms[0], "grid"):
-        g = sim.solver.terms[0].grid
-        t0 = time.perf_counter()
-        for _ in range(200):
-            g.build(sim.state.x, model.search_radius)
-        wp.synchronize_device(model.device)
-        print(f"  bare cell HashGrid rebuild ({sim.capacity} slots): {(time.perf_counter() - t0) / 200 * 1e6:.1f} us")
 
 
 if __name__ == "__main__":

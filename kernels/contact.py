@@ -80,7 +80,11 @@ def contact_kernels(real):
     @wp.kernel
     def cell_contact(
         # Model:
-        grid: wp.uint64,
+        inv_width: real,
+        dims: wp.vec3i,
+        cl_start: wp.array(dtype=wp.int32),
+        cl_end: wp.array(dtype=wp.int32),
+        cl_order: wp.array(dtype=wp.int32),
         search_radius: real,
         radius: real,
         e0: real,
@@ -105,7 +109,7 @@ def contact_kernels(real):
         energy: wp.array(dtype=real),
         max_overlap: wp.array(dtype=real),
     ):
-        """Hash-grid pair loop. ``energy`` (capacity,) may be empty (shape 0) to skip it;
+        """Cell-list pair loop (``terms.CellList``). ``energy`` (capacity,) may be empty (shape 0) to skip it;
         each cell gets half of each pair energy [pN·µm]. ``max_overlap[0]`` ← max δ [µm].
         With ``stiff_dt`` = Δt > 0 each cell's own contact stiffness Δt·max(k, k_floor) g gᵀ
         is added to its implicit blocks ``jac_*`` (linearly implicit step; the floor keeps the
@@ -118,8 +122,6 @@ def contact_kernels(real):
         hi = real(0.5) * length[i]
         sqrt_r = wp.sqrt(radius)
         two_r = real(2.0) * radius
-        query = wp.hash_grid_query(grid, xi, search_radius)
-        j = int(0)
         fi_sum = vec(real(0.0), real(0.0), real(0.0))
         mi_sum = vec(real(0.0), real(0.0), real(0.0))
         ui_sum = real(0.0)
@@ -128,38 +130,45 @@ def contact_kernels(real):
         juw = mat()
         jw = mat()
         nlive = count[0]
-        while wp.hash_grid_query_next(query, j):
-            if j <= i or j >= nlive:
-                continue
-            hj = real(0.5) * length[j]
-            xj = x[j]
-            if wp.length(xj - xi) >= hi + hj + two_r:
-                continue
-            u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
-                xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
-                radius, sqrt_r, e0, ec, delta_c, par_tol, line,
-            )
-            if delta > real(0.0):
-                fi_sum += fij
-                mi_sum += mi
-                ui_sum += u
-                dmax = wp.max(dmax, delta)
-                wp.atomic_add(f, j, -fij)
-                wp.atomic_add(m, j, mj)
-                if energy.shape[0] > 0:
-                    wp.atomic_add(energy, j, real(0.5) * u)
-                if stiff_dt > real(0.0):
-                    kdt = wp.max(kc, k_floor) * stiff_dt
-                    ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ri)
-                    eye = wp.identity(n=3, dtype=real)
-                    jw += (eye - wp.outer(ni, ni)) * (krot * stiff_dt)
-                    z = mat()
-                    bu, buw, bw = g.add_rank1(z, z, z, kdt, e, rj)
-                    nj = n[j]
-                    bw += (eye - wp.outer(nj, nj)) * (krot * stiff_dt)
-                    wp.atomic_add(jac_uu, j, bu)
-                    wp.atomic_add(jac_uw, j, buw)
-                    wp.atomic_add(jac_ww, j, bw)
+        cells, ncells = g.cl_cells(xi, search_radius, inv_width, dims)
+        for t in range(ncells):
+            c = cells[t]
+            q = cl_start[c]
+            q_end = cl_end[c]
+            while q < q_end:
+                j = cl_order[q]
+                q += 1
+                if j <= i or j >= nlive:
+                    continue
+                hj = real(0.5) * length[j]
+                xj = x[j]
+                if wp.length(xj - xi) >= hi + hj + two_r:
+                    continue
+                u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
+                    xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
+                    radius, sqrt_r, e0, ec, delta_c, par_tol, line,
+                )
+                if delta > real(0.0):
+                    fi_sum += fij
+                    mi_sum += mi
+                    ui_sum += u
+                    dmax = wp.max(dmax, delta)
+                    wp.atomic_add(f, j, -fij)
+                    wp.atomic_add(m, j, mj)
+                    if energy.shape[0] > 0:
+                        wp.atomic_add(energy, j, real(0.5) * u)
+                    if stiff_dt > real(0.0):
+                        kdt = wp.max(kc, k_floor) * stiff_dt
+                        ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ri)
+                        eye = wp.identity(n=3, dtype=real)
+                        jw += (eye - wp.outer(ni, ni)) * (krot * stiff_dt)
+                        z = mat()
+                        bu, buw, bw = g.add_rank1(z, z, z, kdt, e, rj)
+                        nj = n[j]
+                        bw += (eye - wp.outer(nj, nj)) * (krot * stiff_dt)
+                        wp.atomic_add(jac_uu, j, bu)
+                        wp.atomic_add(jac_uw, j, buw)
+                        wp.atomic_add(jac_ww, j, bw)
         wp.atomic_add(f, i, fi_sum)
         wp.atomic_add(m, i, mi_sum)
         if stiff_dt > real(0.0):
@@ -174,7 +183,11 @@ def contact_kernels(real):
     @wp.kernel
     def cell_virial(
         # Model:
-        grid: wp.uint64,
+        inv_width: real,
+        dims: wp.vec3i,
+        cl_start: wp.array(dtype=wp.int32),
+        cl_end: wp.array(dtype=wp.int32),
+        cl_order: wp.array(dtype=wp.int32),
         search_radius: real,
         radius: real,
         e0: real,
@@ -202,23 +215,28 @@ def contact_kernels(real):
         hi = real(0.5) * length[i]
         sqrt_r = wp.sqrt(radius)
         two_r = real(2.0) * radius
-        query = wp.hash_grid_query(grid, xi, search_radius)
-        j = int(0)
         acc = mat()
         nlive = count[0]
-        while wp.hash_grid_query_next(query, j):
-            if j == i or j >= nlive:
-                continue
-            hj = real(0.5) * length[j]
-            xj = x[j]
-            if wp.length(xj - xi) >= hi + hj + two_r:
-                continue
-            u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
-                xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
-                radius, sqrt_r, e0, ec, delta_c, par_tol, line,
-            )
-            if delta > real(0.0):
-                acc += wp.outer(ri + e * (radius - real(0.5) * delta), fij)
+        cells, ncells = g.cl_cells(xi, search_radius, inv_width, dims)
+        for t in range(ncells):
+            c = cells[t]
+            q = cl_start[c]
+            q_end = cl_end[c]
+            while q < q_end:
+                j = cl_order[q]
+                q += 1
+                if j == i or j >= nlive:
+                    continue
+                hj = real(0.5) * length[j]
+                xj = x[j]
+                if wp.length(xj - xi) >= hi + hj + two_r:
+                    continue
+                u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
+                    xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
+                    radius, sqrt_r, e0, ec, delta_c, par_tol, line,
+                )
+                if delta > real(0.0):
+                    acc += wp.outer(ri + e * (radius - real(0.5) * delta), fij)
         w[i] = w[i] + acc
 
     @wp.kernel

@@ -363,6 +363,50 @@ def dynamics_kernels(real):
         ell = length[i] + real(2.0) * radius
         w_vis[i] = w_vis[i] - wp.outer(ni, wp.cross(omega[i], ni)) * (eta0 * ell * ell / real(12.0))
 
+    @wp.kernel
+    def cell_list_keys(
+        # Model:
+        inv_width: real,
+        dims: wp.vec3i,
+        # State in:
+        x: wp.array(dtype=vec),
+        # Out:
+        keys: wp.array(dtype=wp.int32),
+        order: wp.array(dtype=wp.int32),
+    ):
+        """keys[i] = linear cell index of point i, order[i] = i (then sorted by key)."""
+        i = wp.tid()
+        keys[i] = g.cl_point(x[i], inv_width, dims)
+        order[i] = i
+
+    @wp.kernel
+    def cell_list_ranges(
+        m: int,
+        keys: wp.array(dtype=wp.int32),
+        # Out:
+        start: wp.array(dtype=wp.int32),
+        end: wp.array(dtype=wp.int32),
+    ):
+        """[start[c], end[c]) = the sorted entries of cell c (binary searches, no clearing)."""
+        c = wp.tid()
+        lo = int(0)
+        hi = m
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if keys[mid] < c:
+                lo = mid + 1
+            else:
+                hi = mid
+        start[c] = lo
+        hi = m
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if keys[mid] <= c:
+                lo = mid + 1
+            else:
+                hi = mid
+        end[c] = lo
+
     class K:
         pass
 
@@ -373,6 +417,7 @@ def dynamics_kernels(real):
     k.grow = grow
     k.divide = divide
     k.finish_division = finish_division
+    k.cell_list_keys, k.cell_list_ranges = cell_list_keys, cell_list_ranges
     k.init_growth_rates = init_growth_rates
     k.drag_virial = drag_virial
     return k

@@ -278,83 +278,6 @@ def gel_kernels(real):
             k = wp.max(k - real(math.pi) * gamma_cg * r_eq, real(0.0))
         return u, e * fm, s, delta, k, e
 
-    # -- cell list over the gel particles (the cell–gel neighbour search). Our own kernels, not
-    # wp.HashGrid: Warp 1.19 uploads each CUDA HashGrid's descriptor from one static host buffer
-    # per dtype, so two HashGrids rebuilt inside one captured CUDA graph (this and the cells')
-    # corrupt each other at replay. Cells of width w, coordinates floor(p/w) wrapped into dims.
-    @wp.func
-    def cl_span(lo: real, hi: real, inv: real, d: int):
-        """First cell coordinate (unwrapped) and count of cells covering [lo, hi], at most d."""
-        a = int(wp.floor(lo * inv))
-        b = int(wp.floor(hi * inv))
-        return a, wp.min(b - a + 1, d)
-
-    @wp.func
-    def cl_wrap(c: int, d: int) -> int:
-        r = c % d
-        if r < 0:
-            r += d
-        return r
-
-    @wp.func
-    def cl_box(p: vec, r: real, inv: real, dims: wp.vec3i):
-        """Cells covering the cube p ± r: first (unwrapped) coordinate and count per axis."""
-        x0, nx = cl_span(p[0] - r, p[0] + r, inv, dims[0])
-        y0, ny = cl_span(p[1] - r, p[1] + r, inv, dims[1])
-        z0, nz = cl_span(p[2] - r, p[2] + r, inv, dims[2])
-        return x0, nx, y0, ny, z0, nz
-
-    @wp.func
-    def cl_index(cx: int, cy: int, cz: int, dims: wp.vec3i) -> int:
-        """Linear index of the (wrapped) cell (cx, cy, cz)."""
-        return (cl_wrap(cz, dims[2]) * dims[1] + cl_wrap(cy, dims[1])) * dims[0] + cl_wrap(cx, dims[0])
-
-    @wp.kernel
-    def cell_list_keys(
-        # Model:
-        inv_width: real,
-        dims: wp.vec3i,
-        # State in:
-        x: wp.array(dtype=vec),
-        # Out:
-        keys: wp.array(dtype=wp.int32),
-        order: wp.array(dtype=wp.int32),
-    ):
-        """keys[i] = linear cell index of particle i, order[i] = i (then sorted by key)."""
-        i = wp.tid()
-        p = x[i]
-        keys[i] = cl_index(int(wp.floor(p[0] * inv_width)), int(wp.floor(p[1] * inv_width)),
-                           int(wp.floor(p[2] * inv_width)), dims)
-        order[i] = i
-
-    @wp.kernel
-    def cell_list_ranges(
-        m: int,
-        keys: wp.array(dtype=wp.int32),
-        # Out:
-        start: wp.array(dtype=wp.int32),
-        end: wp.array(dtype=wp.int32),
-    ):
-        """[start[c], end[c]) = the sorted entries of cell c (binary searches, no clearing)."""
-        c = wp.tid()
-        lo = int(0)
-        hi = m
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if keys[mid] < c:
-                lo = mid + 1
-            else:
-                hi = mid
-        start[c] = lo
-        hi = m
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if keys[mid] <= c:
-                lo = mid + 1
-            else:
-                hi = mid
-        end[c] = lo
-
     @wp.kernel
     def cell_gel(
         # Model:
@@ -388,7 +311,7 @@ def gel_kernels(real):
         jacg: wp.array(dtype=mat),
         energy: wp.array(dtype=real),
     ):
-        """Each cell queries the gel hash grid (radius L_max/2 + R + R_gel) and interacts with
+        """Each cell queries the gel cell list (radius L_max/2 + R + R_gel) and interacts with
         every gel particle within R + R_gel of its centre line; equal and opposite forces on the
         particle, moment s n̂ × F on the cell; own stiffness blocks Δt·max(k, k_floor) for both."""
         i = wp.tid()
@@ -404,24 +327,25 @@ def gel_kernels(real):
         juw = mat()
         jw = mat()
         ei = real(0.0)
-        x0, nx, y0, ny, z0, nz = cl_box(xi, search, inv_width, dims)
-        for cz in range(z0, z0 + nz):
-            for cy in range(y0, y0 + ny):
-                for cx in range(x0, x0 + nx):
-                    c = cl_index(cx, cy, cz, dims)
-                    for q in range(cl_start[c], cl_end[c]):
-                        j = cl_order[q]
-                        u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,
-                                                                delta_c, gamma_cg)
-                        if delta > real(0.0):
-                            fi -= fgel
-                            mi += wp.cross(ni * s, -fgel)
-                            ei += u
-                            wp.atomic_add(fg, j, fgel)
-                            if stiff_dt > real(0.0):
-                                kdt = wp.max(k, k_floor) * stiff_dt
-                                ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
-                                wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
+        cells, ncells = g.cl_cells(xi, search, inv_width, dims)
+        for t in range(ncells):
+            c = cells[t]
+            q = cl_start[c]
+            q_end = cl_end[c]
+            while q < q_end:
+                j = cl_order[q]
+                q += 1
+                u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,
+                                                        delta_c, gamma_cg)
+                if delta > real(0.0):
+                    fi -= fgel
+                    mi += wp.cross(ni * s, -fgel)
+                    ei += u
+                    wp.atomic_add(fg, j, fgel)
+                    if stiff_dt > real(0.0):
+                        kdt = wp.max(k, k_floor) * stiff_dt
+                        ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
+                        wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
         f[i] = f[i] + fi
         m[i] = m[i] + mi
         jac_uu[i] = jac_uu[i] + ju
@@ -464,17 +388,18 @@ def gel_kernels(real):
         h = real(0.5) * length[i]
         r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
         acc = mat()
-        x0, nx, y0, ny, z0, nz = cl_box(xi, search, inv_width, dims)
-        for cz in range(z0, z0 + nz):
-            for cy in range(y0, y0 + ny):
-                for cx in range(x0, x0 + nx):
-                    c = cl_index(cx, cy, cz, dims)
-                    for q in range(cl_start[c], cl_end[c]):
-                        j = cl_order[q]
-                        u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,
-                                                                delta_c, gamma_cg)
-                        if delta > real(0.0):
-                            acc += wp.outer(ni * s + e * (radius - real(0.5) * delta), -fgel)
+        cells, ncells = g.cl_cells(xi, search, inv_width, dims)
+        for t in range(ncells):
+            c = cells[t]
+            q = cl_start[c]
+            q_end = cl_end[c]
+            while q < q_end:
+                j = cl_order[q]
+                q += 1
+                u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,
+                                                        delta_c, gamma_cg)
+                if delta > real(0.0):
+                    acc += wp.outer(ni * s + e * (radius - real(0.5) * delta), -fgel)
         w[i] = w[i] + acc
 
     @wp.kernel
@@ -589,6 +514,6 @@ def gel_kernels(real):
 
     k = K()
     for name in ("pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
-                 "cell_gel_pair", "cell_list_keys", "cell_list_ranges", "cell_gel", "cell_gel_virial", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
+                 "cell_gel_pair", "cell_gel", "cell_gel_virial", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

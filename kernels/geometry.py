@@ -181,6 +181,67 @@ def geometry(real):
         q = wp.cross(r, e)
         return ju + wp.outer(e, e) * kdt, juw + wp.outer(e, q) * kdt, jw + wp.outer(q, q) * kdt
 
+    # -- cell lists (warpfilm's spatial hash: cells of width w, coordinates floor(p/w) wrapped
+    # into dims, as wp.HashGrid does; built by kernels.dynamics cell_list_keys/ranges)
+    @wp.func
+    def cl_wrap(c: int, d: int) -> int:
+        r = c % d
+        if r < 0:
+            r += d
+        return r
+
+    @wp.func
+    def cl_span(lo: real, hi: real, inv: real, d: int):
+        """First cell coordinate (unwrapped) and count of cells covering [lo, hi], at most d."""
+        a = int(wp.floor(lo * inv))
+        b = int(wp.floor(hi * inv))
+        return a, wp.min(b - a + 1, d)
+
+    cl_vec = wp.types.vector(length=27, dtype=wp.int32)
+
+    @wp.func
+    def cl_step(c: int, d: int) -> int:
+        c += 1
+        if c == d:
+            c = 0
+        return c
+
+    @wp.func
+    def cl_cells(p: vec, r: real, inv: real, dims: wp.vec3i):
+        """The (at most 27) distinct cells covering the cube p ± r, for a cell width ≥ r:
+        (linear indices, count). Wrapped coordinates stepped, not divided, per cell."""
+        x0, nx = cl_span(p[0] - r, p[0] + r, inv, dims[0])
+        y0, ny = cl_span(p[1] - r, p[1] + r, inv, dims[1])
+        z0, nz = cl_span(p[2] - r, p[2] + r, inv, dims[2])
+        nx = wp.min(nx, 3)
+        ny = wp.min(ny, 3)
+        nz = wp.min(nz, 3)
+        cells = cl_vec()
+        k = int(0)
+        wz = cl_wrap(z0, dims[2])
+        for a in range(nz):
+            wy = cl_wrap(y0, dims[1])
+            for b in range(ny):
+                base = (wz * dims[1] + wy) * dims[0]
+                wx = cl_wrap(x0, dims[0])
+                for c in range(nx):
+                    cells[k] = base + wx
+                    k += 1
+                    wx = cl_step(wx, dims[0])
+                wy = cl_step(wy, dims[1])
+            wz = cl_step(wz, dims[2])
+        return cells, k
+
+    @wp.func
+    def cl_index(cx: int, cy: int, cz: int, dims: wp.vec3i) -> int:
+        """Linear index of the (wrapped) cell (cx, cy, cz)."""
+        return (cl_wrap(cz, dims[2]) * dims[1] + cl_wrap(cy, dims[1])) * dims[0] + cl_wrap(cx, dims[0])
+
+    @wp.func
+    def cl_point(p: vec, inv: real, dims: wp.vec3i) -> int:
+        """Linear cell index of the point p."""
+        return cl_index(int(wp.floor(p[0] * inv)), int(wp.floor(p[1] * inv)), int(wp.floor(p[2] * inv)), dims)
+
     class G:
         pass
 
@@ -193,4 +254,5 @@ def geometry(real):
     g.cross_matrix = cross_matrix
     g.rotate = rotate
     g.add_rank1 = add_rank1
+    g.cl_cells, g.cl_point = cl_cells, cl_point
     return g

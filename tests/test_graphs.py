@@ -31,28 +31,16 @@ def test_graph_replay_is_bit_identical(name, overrides, duration):
         assert sa.capacity > 4 and a["id"].shape[0] >= 8  # grew, divided
 
 
-def test_pre_replay_grid_build_changes_nothing():
-    """On CUDA the cell grid is built once on the host before each replay (so Warp's static
-    descriptor buffer holds it); forced on here on the CPU, the states stay bit-identical."""
-    ov = ["run.stop_count=100000"]
-    a, _ = _run("colony", ov, "on", 3 * 3600)
-    _, sim = load_scene("colony", [*ov, 'numerics.graph="on"']).build(device="cpu")
-    sim._cuda = True
-    sim.run(3 * 3600)
-    b = sim.state.to_numpy()
-    for k in b:
-        assert np.array_equal(a[k], b[k]), k
-
-
-def test_at_most_one_hash_grid_rebuilt_per_step():
+def test_no_hash_grid_rebuilt_in_a_step():
     """Warp 1.19 uploads each CUDA HashGrid's descriptor from one static host buffer per
-    dtype, so two HashGrids rebuilt inside one captured graph corrupt each other at replay
-    (seen on an H200 as an illegal memory access in every cells+gel scene). The gel side of
-    the cell–gel search is therefore our own cell list; keep it that way."""
+    dtype and a captured graph replays the upload from that address, so two HashGrids rebuilt
+    in one graph get the same descriptor (seen on an H200: an illegal memory access in every
+    cells+gel scene). The steps use warpfilm's own cell lists instead; keep it that way."""
     for name in ("g2-small", "lateral-compression-small", "colony"):
         model, sim = load_scene(name, []).build(device="cpu")
         ops = sim.launches_per_step()
-        assert sum(o.startswith("hash_grid_build") for o in ops) <= 1, (name, ops)
+        assert not any("hash_grid" in o for o in ops), (name, ops)
+        assert sum(o.startswith("radix_sort") for o in ops) == (2 if model.has("cell_gel") else 1), ops
 
 
 def test_gel_cell_list_finds_every_neighbour():
@@ -60,7 +48,7 @@ def test_gel_cell_list_finds_every_neighbour():
     particles, random query points, wrap-around included), against brute force."""
     import warpfilm as wf
     from warpfilm.gel import Gel
-    from warpfilm.terms import GelCellList
+    from warpfilm.terms import gel_cell_list
 
     p = wf.Parameters(gel=wf.GelParams(void_radius=2.0))
     m = wf.Model(p, effects=["gel"], box=wf.Box((-5, -4, 0), (5, 4, 6)), device="cpu")
@@ -68,8 +56,8 @@ def test_gel_cell_list_finds_every_neighbour():
     rng = np.random.default_rng(0)
     xg = gel.x.numpy().astype(np.float64)
     r = 3.4
-    cl = GelCellList(m, gel, r)
-    cl.build(m)
+    cl = gel_cell_list(m, gel, r)
+    cl.build(m, gel.x)
     inv, dims = cl.inv, [int(d) for d in cl.dims]
     start, end, order = cl.start.numpy(), cl.end.numpy(), cl.order.numpy()[:gel.count]
     assert sorted(order.tolist()) == list(range(gel.count))

@@ -45,9 +45,6 @@ class Simulation:
         #: replay the steps between host checks as one captured graph (CUDA graph on a GPU)
         self.use_graphs = g in ("on", "auto")
         self._graphs = {}
-        import warp as wp
-
-        self._cuda = wp.get_device(model.device).is_cuda
 
     @property
     def state(self) -> State:
@@ -176,14 +173,6 @@ class Simulation:
             if len(self._graphs) > 16:
                 self._graphs.clear()
             self._graphs[key] = graph
-        if self._cuda:
-            # A replayed HashGrid build uploads the descriptor from Warp's one static host buffer
-            # per dtype, i.e. that of the last grid built on the host in this process (Warp 1.19).
-            # Build ours once here so that is this step's cell grid, whatever was built since.
-            st = self.states[self._cur]
-            for op in self.solver.program(st, self.states[1 - self._cur], self.acc, dt):
-                if getattr(op, "op_name", "").startswith("hash_grid_build"):
-                    op()
         wp.capture_launch(graph)
         self._cur = (self._cur + k) % 2
 

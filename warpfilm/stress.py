@@ -30,9 +30,9 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
     w_vis = wp.zeros(st.capacity, dtype=m.mat, device=dev)
     t = _term(sim, "cell_contact")
     if t is not None:
-        t.grid.build(st.x, m.search_radius)
+        t.cells.build(m, st.x)
         wp.launch(t.k.cell_virial, dim=st.capacity,
-                  inputs=[t.grid.id, m.search_radius, c.radius, c.shell_modulus, c.core_modulus,
+                  inputs=t.cells.args() + [m.search_radius, c.radius, c.shell_modulus, c.core_modulus,
                           c.radius - c.core_radius, p.numerics.parallel_tolerance, m.line_contact, st.count, st.x, st.n, st.length,
                           st.cell_id], outputs=[w_int], device=dev)
     t = _term(sim, "substrate")
@@ -46,7 +46,7 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
     if t is not None:
         gl, gp = sim.gel, p.gel
         gamma = gp.cell_adhesion if m.has("cell_gel_adhesion") else 0.0
-        t.cells.build(m)
+        t.cells.build(m, gl.x)
         wp.launch(gl.k.cell_gel_virial, dim=st.capacity,
                   inputs=t.cells.args() + [t.search, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
                           c.radius - c.core_radius, gamma, st.count, st.x, st.n, st.length, gl.x],

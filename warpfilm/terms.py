@@ -56,33 +56,30 @@ class Accumulators:
 
 
 class CellContact:
-    """Cell–cell Hertz contact, MODEL.md eqs. (1)–(2), over a ``wp.HashGrid`` of centres.
+    """Cell–cell Hertz contact, MODEL.md eqs. (1)–(2), over a cell list of the centres.
 
-    The grid is rebuilt from the current centres at every evaluation (cost: one radix sort
-    of the centres, small beside the pair loop; docs/numerics.md), and queried with the
-    radius L_max + 2R that bounds the centre distance of any touching pair, so no contact
-    can be missed.
+    The list is rebuilt from the current centres at every evaluation (a key per slot, a radix
+    sort over the key bits, per-cell ranges: ``CellList``), with cell width and query radius
+    L_max + 2R, the largest centre distance of any touching pair, so no contact can be missed.
     """
 
     name = "cell_contact"
 
     def __init__(self, model, capacity: int, gel=None):
         self.k = contact_kernels(model.real)
-        self.grid = wp.HashGrid(*model.grid_dims, device=model.device, dtype=model.real)
-        self.grid.reserve(capacity)
+        self.cells = CellList(model, capacity, model.search_radius, model.grid_dims)
 
     def resize(self, model, capacity: int):
-        self.grid.reserve(capacity)
+        self.cells = CellList(model, capacity, model.search_radius, model.grid_dims)
 
     def ops(self, model, state, acc, dt: float = 0.0):
         c, n = model.params.cell, model.params.numerics
-        grid, x, r = self.grid, state.x, model.search_radius
-        return [
-            named("hash_grid_build(cells)", lambda: grid.build(x, r)),
+        return self.cells.ops(model, state.x, "cells") + [
             launch(model, self.k.cell_contact, state.capacity,
-                   [grid.id, r, c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
-                    n.parallel_tolerance, model.line_contact, model.stiff_factor * dt, model.k_floor_cell,
-                    state.count, state.x, state.n, state.length, state.cell_id],
+                   self.cells.args() + [model.search_radius, c.radius, c.shell_modulus, c.core_modulus,
+                                        c.radius - c.core_radius, n.parallel_tolerance, model.line_contact,
+                                        model.stiff_factor * dt, model.k_floor_cell,
+                                        state.count, state.x, state.n, state.length, state.cell_id],
                    [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap]),
         ]
 
@@ -207,51 +204,59 @@ class GelSubstrate:
                         model.stiff_factor * dt, gl.x], [gl.f, gl.jac, gl.energy])]
 
 
-class GelCellList:
-    """Cell list over the gel particles, rebuilt each step by three recorded operations (cell
-    keys, a radix sort of (key, index) limited to the key bits, per-cell ranges by binary
-    search): capturable in a CUDA graph beside the cells' ``wp.HashGrid``. Cells of width
-    ``width`` [µm] (≥ the query radius, so a query visits at most 2-3 cells per axis),
-    coordinates wrapped into ``dims``."""
+class CellList:
+    """warpfilm's spatial hash over ``npoints`` points: cells of width ``width`` [µm],
+    coordinates floor(p/w) wrapped into ``dims`` (as ``wp.HashGrid`` does). Rebuilt by three
+    recorded operations — a key per point, ``radix_sort_pairs`` of (key, index) over the key
+    bits only, each cell's range by binary search — all capturable in a CUDA graph. Not
+    ``wp.HashGrid``: Warp 1.19 uploads each CUDA HashGrid descriptor from one static host
+    buffer per dtype and a captured graph replays that upload from its address, so two grids
+    rebuilt in one graph (cells and gel) get the same descriptor at replay — the illegal
+    memory access seen on an H200 (docs/numerics.md)."""
 
-    def __init__(self, model, gel, width: float):
-        box, m = model.box, gel.count
+    def __init__(self, model, npoints: int, width: float, dims):
         self.width = float(width)
         self.inv = 1.0 / self.width
-        self.dims = wp.vec3i(*[max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / self.width)) + 2))
-                               for a in range(3)])
-        ncell = int(self.dims[0] * self.dims[1] * self.dims[2])
-        self.ncell = ncell
-        self.bits = max(1, int(ncell - 1).bit_length())
+        self.dims = wp.vec3i(*[int(d) for d in dims])
+        self.ncell = int(self.dims[0] * self.dims[1] * self.dims[2])
+        self.bits = max(1, int(self.ncell - 1).bit_length())
+        self.npoints = int(npoints)
         dev = model.device
-        self.keys = wp.zeros(2 * m, dtype=wp.int32, device=dev)
-        self.order = wp.zeros(2 * m, dtype=wp.int32, device=dev)
-        self.start = wp.zeros(ncell, dtype=wp.int32, device=dev)
-        self.end = wp.zeros(ncell, dtype=wp.int32, device=dev)
-        self.gel = gel
+        self.keys = wp.zeros(2 * self.npoints, dtype=wp.int32, device=dev)
+        self.order = wp.zeros(2 * self.npoints, dtype=wp.int32, device=dev)
+        self.start = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
+        self.end = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
 
     def args(self) -> list:
         """The kernel arguments of a query: inv_width, dims, start, end, order."""
         return [self.inv, self.dims, self.start, self.end, self.order]
 
-    def ops(self, model) -> list:
-        gl, keys, order, m, bits = self.gel, self.keys, self.order, self.gel.count, self.bits
+    def ops(self, model, x, what: str) -> list:
+        """Recorded operations rebuilding the list from the points ``x`` (npoints,)."""
+        k, keys, order, m, bits = model.kernels, self.keys, self.order, self.npoints, self.bits
         return [
-            launch(model, gl.k.cell_list_keys, m, [self.inv, self.dims, gl.x], [keys, order]),
-            named("radix_sort(gel cell list)", lambda: wp.utils.radix_sort_pairs(keys, order, m, 0, bits)),
-            launch(model, gl.k.cell_list_ranges, self.ncell, [m, keys], [self.start, self.end]),
+            launch(model, k.cell_list_keys, m, [self.inv, self.dims, x], [keys, order]),
+            named(f"radix_sort({what})", lambda: wp.utils.radix_sort_pairs(keys, order, m, 0, bits)),
+            launch(model, k.cell_list_ranges, self.ncell, [m, keys], [self.start, self.end]),
         ]
 
-    def build(self, model):
+    def build(self, model, x, what: str = "points"):
         """Eager rebuild (outside the step program: virials at frames)."""
-        for op in self.ops(model):
+        for op in self.ops(model, x, what):
             op()
+
+
+def gel_cell_list(model, gel, width: float) -> CellList:
+    """A cell list over the gel particles covering the box (+2 cells per axis, ≤ 256)."""
+    box = model.box
+    dims = [max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / width)) + 2)) for a in range(3)]
+    return CellList(model, gel.count, width, dims)
 
 
 class CellGel:
     """Cell–gel Hertz repulsion with R_eq and the hard core (3, 5) plus, when the scene
     declares ``cell_gel_adhesion``, the JKR-type adhesion π a² γ_cg (4, 6). Each cell queries
-    a cell list over the gel particles (``GelCellList``, rebuilt every step) within
+    a cell list over the gel particles (``CellList``, rebuilt every step) within
     L_div/2 + R + R_gel of its centre."""
 
     name = "cell_gel"
@@ -260,7 +265,7 @@ class CellGel:
         self.gel = gel
         w = model.params.cell.division_length / 2 + model.params.cell.radius + model.params.gel.particle_radius
         self.search = w
-        self.cells = GelCellList(model, gel, w)
+        self.cells = gel_cell_list(model, gel, w)
 
     def resize(self, model, capacity: int):
         pass
@@ -268,7 +273,7 @@ class CellGel:
     def ops(self, model, state, acc, dt: float = 0.0):
         gl, c, gp = self.gel, model.params.cell, model.params.gel
         gamma = gp.cell_adhesion if model.has("cell_gel_adhesion") else 0.0
-        return self.cells.ops(model) + [
+        return self.cells.ops(model, gl.x, "gel") + [
             launch(model, gl.k.cell_gel, state.capacity,
                    self.cells.args() + [self.search, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
                                         c.radius - c.core_radius, gamma, model.stiff_factor * dt, model.k_floor_gel,

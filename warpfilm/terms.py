@@ -212,7 +212,8 @@ class CellList:
     ``wp.HashGrid``: Warp 1.19 uploads each CUDA HashGrid descriptor from one static host
     buffer per dtype and a captured graph replays that upload from its address, so two grids
     rebuilt in one graph (cells and gel) get the same descriptor at replay — the illegal
-    memory access seen on an H200 (docs/numerics.md)."""
+    memory access seen on an H200 (docs/numerics.md). A query radius must not exceed the
+    width (``cl_cells`` visits at most 3 cells per axis)."""
 
     def __init__(self, model, npoints: int, width: float, dims):
         self.width = float(width)
@@ -265,7 +266,7 @@ class CellGel:
         self.gel = gel
         w = model.params.cell.division_length / 2 + model.params.cell.radius + model.params.gel.particle_radius
         self.search = w
-        self.cells = gel_cell_list(model, gel, w)
+        self.cells = gel_cell_list(model, gel, w)  # queries visit ≤ 3 cells per axis: radius ≤ width
 
     def resize(self, model, capacity: int):
         pass

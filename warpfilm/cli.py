@@ -132,6 +132,34 @@ def _cmd_analyze(args):
     return 0
 
 
+def _cmd_study(args):
+    from .study import format_status, open_workspace, run_study
+
+    if args.status:
+        print(format_status(*open_workspace(args.out or args.study)))
+        return 0
+    res = run_study(args.study, args.out, workers=args.workers, scheduler=args.scheduler, device=args.device,
+                    runs_per_gpu=args.runs_per_gpu, retry_failed=args.retry_failed)
+    return 0 if res.left == 0 and res.failed == 0 else 1
+
+
+def _cmd_studies(args):
+    from .study import builtin_studies, load_study
+
+    for name in builtin_studies():
+        st = load_study(name)
+        print(f"{name:26s} {len(st.points):3d} runs  {st.description}")
+    return 0
+
+
+def _cmd_study_report(args):
+    from .study import report
+
+    files = report(args.workspace, args.output)
+    print(f"wrote {len(files)} files to {files[0].parent}: " + ", ".join(f.name for f in files))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="warpfilm", description="Biofilms growing in hydrogels, on Warp kernels.")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -177,6 +205,22 @@ def main(argv=None) -> int:
     s.set_defaults(func=_cmd_scenes)
     p = sub.add_parser("params", help="list parameters with units, defaults and ranges")
     p.set_defaults(func=_cmd_params)
+    st = sub.add_parser("study", help="run a parameter study / ensemble on Dask (docs/studies.md)")
+    st.add_argument("study", help="study file (TOML), built-in study name, or a study workspace DIR")
+    st.add_argument("--out", default=None, help="workspace directory (needed for a study file)")
+    st.add_argument("--status", action="store_true", help="list the workspace's points: done/running/failed/left")
+    st.add_argument("--workers", type=int, default=None, help="LocalCluster: CPU workers (default: one per core)")
+    st.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a running Dask scheduler (shared workspace)")
+    st.add_argument("--device", default=None, help="cpu, or cuda (each worker's own GPU); default: cuda if present")
+    st.add_argument("--runs-per-gpu", type=int, default=1, help="runs sharing one GPU (default 1)")
+    st.add_argument("--retry-failed", action="store_true", help="run failed points again")
+    st.set_defaults(func=_cmd_study)
+    sl = sub.add_parser("studies", help="list built-in studies")
+    sl.set_defaults(func=_cmd_studies)
+    sr = sub.add_parser("study-report", help="figures of each observable against each axis (mean, 95% CI)")
+    sr.add_argument("workspace", help="study workspace directory")
+    sr.add_argument("-o", "--output", default=None, help="output directory (default WORKSPACE/report)")
+    sr.set_defaults(func=_cmd_study_report)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

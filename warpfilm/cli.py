@@ -1,17 +1,93 @@
 """Command line: ``warpfilm run SCENE --out RUN.h5``, ``resume RUN.h5``, ``render RUN.h5 -o PIC.png``,
 ``export-vtk RUN.h5 DIR``, ``scenes``, ``params``. Bad input gives one line naming the field and
-what is allowed (exit status 2), never a traceback."""
+what is allowed (exit status 2), never a traceback.
+
+Exit status: 0 finished; 2 bad input (arguments, scene, run file, device, a file another
+process writes); 3 a run stopped by a guard; 75 (``runner.EXIT_WALL_LIMIT``) stopped at
+``--wall-limit`` with a checkpoint; 128 + N stopped by signal N with a checkpoint (SIGTERM
+143, Ctrl-C 130); 1 an unexpected internal error (one line; ``WARPFILM_TRACEBACK=1`` shows the
+traceback)."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from .params import ParameterError
 
+_CUDA_DRIVER_MISSING = "Could not find or load the NVIDIA CUDA driver"
+_warp_notes = {}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one ``warpfilm:`` line (exit status 2)."""
+
+    def error(self, message):
+        sub = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        where = f"{sub}: " if sub else ""
+        self.exit(2, f"warpfilm: {where}{message} (see warpfilm {sub + ' ' if sub else ''}--help)\n")
+
+
+def _init_warp():
+    """Initialise Warp with the native library's "no CUDA driver" warning filtered out of
+    stderr (a CPU-only machine is no error; ``--device cuda:0`` there is reported by
+    ``_device``); any other native output is passed on."""
+    import tempfile
+
+    import warp as wp
+
+    if _warp_notes.get("done"):
+        return wp
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(2)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        text = tmp.read().decode(errors="replace")
+    for line in text.splitlines():
+        if _CUDA_DRIVER_MISSING in line:
+            _warp_notes["no_driver"] = True
+        elif line.strip():
+            print(line, file=sys.stderr)
+    _warp_notes["done"] = True
+    return wp
+
+
+def _device(name):
+    """``--device`` checked against the devices present (None: the default)."""
+    wp = _init_warp()
+    if name is None:
+        return None
+    present = [d.alias for d in wp.get_devices()]
+    ok = set(present) | ({"cuda"} if wp.is_cuda_available() else set())
+    if name in ok:
+        return name
+    why = ""
+    if not wp.is_cuda_available():
+        why = (" (no CUDA GPU: the NVIDIA driver could not be loaded)" if _warp_notes.get("no_driver")
+               else " (no CUDA GPU found)")
+    raise ParameterError(f"--device {name!r} is not a device of this machine{why}: devices present: "
+                         f"{', '.join(present)}")
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warpfilm: warning: {message}", file=sys.stderr)
+
 
 def _cmd_scenes(args):
-    from .scene import builtin_scenes, load_scene
+    from .scene import builtin_scenes, load_scene, scene_text
 
+    if args.show:
+        text = scene_text(args.show)
+        print(f"# scene {args.show!r} as a template: save it (warpfilm scenes --show {args.show} > my.toml), edit,\n"
+              f"# then: warpfilm run my.toml --out my.h5   (every field: warpfilm params; format: docs/scenes.md)")
+        print(text, end="" if text.endswith("\n") else "\n")
+        return 0
     for name in builtin_scenes():
         print(f"{name:26s} {load_scene(name).description}")
     return 0
@@ -19,7 +95,13 @@ def _cmd_scenes(args):
 
 def _cmd_params(args):
     from .params import CellParams, CompressionParams, DynamicsParams, GelParams, NumericsParams, SubstrateParams
+    from .scene import describe_fields
 
+    print(f"{'field':36s} {'default':>10} {'unit':12s} {'allowed':24s} meaning")
+    print("# scene fields (top level, [run], [seed], [box], effects)")
+    for name, default, unit, rng, doc in describe_fields():
+        print(f"{name:36s} {default:>10} {unit:12s} {rng:24s} {doc}")
+    print("# parameters ([cell], [substrate], [gel], [compression], [dynamics], [numerics]; --set section.key=value)")
     for cls in (CellParams, SubstrateParams, GelParams, CompressionParams, DynamicsParams, NumericsParams):
         for name, default, unit, rng, doc in cls.describe():
             print(f"{name:36s} {default!r:>10} {unit:12s} {rng:24s} {doc}")
@@ -27,27 +109,30 @@ def _cmd_params(args):
 
 
 def _cmd_run(args):
-    from .runner import start
+    from .runner import exit_status, start
     from .scene import load_scene
     from .simulation import SimulationError
 
+    device = _device(args.device)
     scene = load_scene(args.scene, args.set)
+    settings = scene.settings(args.duration)
     if args.check:
-        return _check_scene(scene, args.device)
+        return _check_scene(scene, device, settings)
     try:
-        stats = start(scene, args.out, device=args.device, duration=args.duration, overwrite=args.overwrite,
-                      progress=not args.quiet, wall_limit=_wall_limit(args))
-    except FileExistsError as e:
-        print(f"warpfilm: {e}", file=sys.stderr)
-        return 2
+        stats = start(scene, args.out, device=device, duration=args.duration, overwrite=args.overwrite,
+                      progress=not args.quiet, wall_limit=_wall_limit(args), progress_interval=_interval(args))
     except SimulationError as e:
         print(f"\nwarpfilm: {e}\n(frames and the checkpoint written before the stop are kept in {args.out})",
               file=sys.stderr)
         return 3
     except KeyboardInterrupt:
-        print(f"\nwarpfilm: interrupted; continue with: warpfilm resume {args.out}", file=sys.stderr)
+        print(f"\nwarpfilm: interrupted; continue with: {_resume_command(args.out, args.device)}", file=sys.stderr)
         return 130
-    return 128 + stats["signal"] if stats.get("signal") else 0
+    return exit_status(stats)
+
+
+def _resume_command(path, device):
+    return f"warpfilm resume {path}" + (f" --device {device}" if device else "")
 
 
 def _wall_limit(args):
@@ -57,54 +142,82 @@ def _wall_limit(args):
     return w
 
 
-def _check_scene(scene, device):
-    """Validate and size a scene without running it (full-size scenes on a small machine)."""
+def _interval(args):
+    v = getattr(args, "progress_every", None)
+    if v is not None and not v > 0:
+        raise ParameterError(f"--progress-every = {v}: must be > 0 seconds")
+    return v
+
+
+def _check_scene(scene, device, settings):
+    """Validate and size a scene without running it (full-size scenes on a small machine),
+    with its estimated wall time per device from the measured rates."""
+    import warp as wp
+
     from .gel import estimate_particles
     from .model import Model
+    from .runner import RATES_SOURCE, estimate_wall, format_duration
 
     model = Model(scene.params, scene.effects, scene.box, device=device or "cpu")
     print(f"scene {scene.name}: valid. {model.describe()}")
     if model.has("gel"):
         m = estimate_particles(model)
         print(f"gel: about {m:.3g} particles, about {m * 548 / 1e9:.2f} GB of device memory (548 B/particle)")
+    est = estimate_wall(scene, settings)
+    print(f"estimated wall time for {est['steps']} steps of {est['dt']:.3g} s ({est['steps'] * est['dt'] / 3600:.3g} h "
+          f"simulated, about {est['cells_end']:.0f} cells at the end):")
+    for kind in ("cpu", "cuda"):
+        e = est[kind]
+        print(f"  {kind:5s} {format_duration(e['total_s']):>10s}   ({e['what']}: build/start-up "
+              f"{format_duration(e['build_s'])}, {e['step_s'] * 1e3:.3g} ms per step)")
+    here = [d.alias for d in wp.get_devices()]
+    print(f"  estimates from measured rates in {RATES_SOURCE}; devices here: {', '.join(here)}")
     return 0
 
 
 def _cmd_resume(args):
-    from .runner import resume
+    from .runner import exit_status, resume
     from .simulation import SimulationError
 
+    device = _device(args.device)
     try:
-        stats = resume(args.run, device=args.device, duration=args.duration, progress=not args.quiet,
-                       wall_limit=_wall_limit(args))
-    except (ValueError, FileNotFoundError) as e:
-        print(f"warpfilm: {e}", file=sys.stderr)
-        return 2
+        stats = resume(args.run, device=device, duration=args.duration, progress=not args.quiet,
+                       wall_limit=_wall_limit(args), progress_interval=_interval(args))
     except SimulationError as e:
         print(f"\nwarpfilm: {e}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
-        print(f"\nwarpfilm: interrupted; continue with: warpfilm resume {args.run}", file=sys.stderr)
+        print(f"\nwarpfilm: interrupted; continue with: {_resume_command(args.run, args.device)}", file=sys.stderr)
         return 130
-    return 128 + stats["signal"] if stats.get("signal") else 0
+    return exit_status(stats)
 
 
 def _open(path):
-    from pathlib import Path
-
     from .io import open_run
 
-    if not Path(path).exists():
-        raise ParameterError(f"{path}: no such run file")
+    return open_run(path)
+
+
+def _output_folder(path, what):
+    """Create an output folder, or fail in one line naming it."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ParameterError(f"{what} {path} is a file, not a folder")
     try:
-        return open_run(path)
-    except ValueError as e:
-        raise ParameterError(str(e)) from None
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ParameterError(f"{what} {path}: cannot create the folder ({e.strerror or e})") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise ParameterError(f"{what} {path}: the folder is not writable")
 
 
 def _cmd_render(args):
     from .render import render_frame, render_movie
+    from .runner import check_output_path
 
+    check_output_path(args.output, "-o")
     with _open(args.run) as run:
         if args.movie:
             out = render_movie(run, args.output, args.color, args.view, not args.no_gel)
@@ -117,6 +230,7 @@ def _cmd_render(args):
 def _cmd_export_vtk(args):
     from .render import export_vtk
 
+    _output_folder(args.dir, "export-vtk: DIR")
     with _open(args.run) as run:
         files = export_vtk(run, args.dir)
     print(f"wrote {len(files)} files to {args.dir} (open {args.dir}/run.pvd in ParaView)")
@@ -126,6 +240,7 @@ def _cmd_export_vtk(args):
 def _cmd_analyze(args):
     from .report import analyze
 
+    _output_folder(args.output, "-o")
     with _open(args.run) as run:
         files = analyze(run, args.output)
     print(f"wrote {len(files)} files to {args.output}: " + ", ".join(f.name for f in files))
@@ -161,7 +276,12 @@ def _cmd_study_report(args):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="warpfilm", description="Biofilms growing in hydrogels, on Warp kernels.")
+    from . import __version__
+
+    ap = _Parser(prog="warpfilm", description="Biofilms growing in hydrogels, on Warp kernels.",
+                 epilog="exit status: 0 finished, 2 bad input, 3 stopped by a guard, 75 stopped at --wall-limit, "
+                        "128+N stopped by signal N (143 SIGTERM, 130 Ctrl-C); docs/output.md")
+    ap.add_argument("--version", action="version", version=f"warpfilm {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene and write an HDF5 run file")
     r.add_argument("scene", nargs="?", default="colony", help="built-in scene name or TOML file (default: colony)")
@@ -173,7 +293,9 @@ def main(argv=None) -> int:
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.add_argument("--check", action="store_true", help="validate the scene and print its size, run nothing")
     r.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
-                   help="stop after this much stepping wall time at a checkpoint (continue with resume)")
+                   help="stop after this much stepping wall time at a checkpoint (continue with resume; exit 75)")
+    r.add_argument("--progress-every", type=float, default=None, metavar="SECONDS",
+                   help="progress as one line every SECONDS (default: a redrawn bar on a terminal, else every 30 s)")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("resume", help="continue a run file from its last checkpoint")
     c.add_argument("run", help="run file (HDF5)")
@@ -181,7 +303,9 @@ def main(argv=None) -> int:
     c.add_argument("--duration", type=float, default=None, help="new total simulated time [s] from t = 0")
     c.add_argument("--quiet", action="store_true", help="no progress line")
     c.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
-                   help="stop after this much stepping wall time at a checkpoint (resume again)")
+                   help="stop after this much stepping wall time at a checkpoint (resume again; exit 75)")
+    c.add_argument("--progress-every", type=float, default=None, metavar="SECONDS",
+                   help="progress as one line every SECONDS (default: a redrawn bar on a terminal, else every 30 s)")
     c.set_defaults(func=_cmd_resume)
     d = sub.add_parser("render", help="picture (PNG) or movie (GIF) of a run")
     d.add_argument("run", help="run file (HDF5)")
@@ -201,9 +325,10 @@ def main(argv=None) -> int:
     a.add_argument("run", help="run file (HDF5)")
     a.add_argument("-o", "--output", default="analysis", help="output directory (default ./analysis)")
     a.set_defaults(func=_cmd_analyze)
-    s = sub.add_parser("scenes", help="list built-in scenes")
+    s = sub.add_parser("scenes", help="list built-in scenes (--show NAME prints one as a template)")
+    s.add_argument("--show", metavar="NAME", default=None, help="print scene NAME (built-in or file) as TOML")
     s.set_defaults(func=_cmd_scenes)
-    p = sub.add_parser("params", help="list parameters with units, defaults and ranges")
+    p = sub.add_parser("params", help="list every scene field and parameter with unit, default and range")
     p.set_defaults(func=_cmd_params)
     st = sub.add_parser("study", help="run a parameter study / ensemble on Dask (docs/studies.md)")
     st.add_argument("study", help="study file (TOML), built-in study name, or a study workspace DIR")
@@ -222,11 +347,33 @@ def main(argv=None) -> int:
     sr.add_argument("-o", "--output", default=None, help="output directory (default WORKSPACE/report)")
     sr.set_defaults(func=_cmd_study_report)
     args = ap.parse_args(argv)
+    import warnings
+
+    warnings.showwarning = _show_warning
+    from .io import RunFileError
+
     try:
         return args.func(args)
-    except ParameterError as e:
-        print(f"warpfilm: {e}", file=sys.stderr)
+    except (ParameterError, RunFileError, FileExistsError) as e:
+        print(f"warpfilm: {_one_line(e)}", file=sys.stderr)
         return 2
+    except OSError as e:  # a file or folder that cannot be read or written
+        what = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"warpfilm: {what}{e.strerror or _one_line(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\nwarpfilm: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # a bug: one line, the traceback on request
+        if os.environ.get("WARPFILM_TRACEBACK"):
+            raise
+        print(f"warpfilm: internal error: {type(e).__name__}: {_one_line(e)} (WARPFILM_TRACEBACK=1 shows the "
+              "traceback; please report it)", file=sys.stderr)
+        return 1
+
+
+def _one_line(e) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
 
 
 if __name__ == "__main__":

@@ -17,6 +17,9 @@ from __future__ import annotations
 
 import json
 import os
+import socket
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +28,197 @@ from . import __version__
 
 FORMAT = "warpfilm-run"
 FORMAT_VERSION = 2
+
+
+class RunFileError(ValueError):
+    """A path that is not a complete, readable warpfilm run file; the message is one line
+    naming the path and what is wrong with it."""
+
+
+class RunLocked(RunFileError):
+    """Another live process writes the run file (its ``RUN.h5.lock`` names host and pid)."""
+
+
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+#: metadata read attempts of a SWMR reader: HDF5 retries a failed checksum with exponential
+#: back-off (1 ns doubling, capped at an hour; its default of 100 attempts is hours on a
+#: damaged file). 28 attempts wait ~0.27 s in all, far longer than a writer's flush.
+_SWMR_READ_ATTEMPTS = 28
+
+
+def _check_file(path) -> int:
+    """Fail in one line, before HDF5 sees it, on a path that cannot be a complete run file:
+    missing, a folder, no HDF5 signature, or shorter than its superblock's end-of-file
+    address (a truncated copy: HDF5's SWMR reader skips that check and can then wait
+    forever). Returns the superblock version."""
+    p = Path(path)
+    if not p.exists():
+        raise RunFileError(f"{path}: no such run file")
+    if p.is_dir():
+        raise RunFileError(f"{path} is a folder, not a run file")
+    size = p.stat().st_size
+    with open(p, "rb") as fh:
+        base, off = None, 0
+        while off + 8 <= size:  # the superblock sits at 0, 512, 1024, 2048, ... (after a user block)
+            fh.seek(off)
+            if fh.read(8) == _SIGNATURE:
+                base = off
+                break
+            off = 512 if off == 0 else 2 * off
+        if base is None:
+            raise RunFileError(f"{path} is not a run file: not an HDF5 file ({size} bytes, no HDF5 signature)")
+        head = fh.read(48)
+    if not head:
+        raise RunFileError(f"{path} is truncated: it ends inside the HDF5 superblock ({size} bytes)")
+    version = head[0]
+    if version >= 2:  # superblock v2/v3: version, offset size, length size, flags, base, ext, EOF, root, checksum
+        so = head[1]
+        if so not in (2, 4, 8) or len(head) < 4 + 3 * so:
+            raise RunFileError(f"{path} is truncated or damaged: its HDF5 superblock is incomplete ({size} bytes)")
+        base_addr = int.from_bytes(head[4:4 + so], "little")
+        eof = int.from_bytes(head[4 + 2 * so:4 + 3 * so], "little")
+        if base_addr + eof > size:
+            raise RunFileError(f"{path} is truncated: {size} bytes on disk, its HDF5 superblock says "
+                               f"{base_addr + eof} (an interrupted copy or download?)")
+    return version
+
+
+def _hdf5_library():
+    """The HDF5 shared library h5py uses (for the one property h5py does not expose), or None."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = {ln.split()[-1] for ln in fh if "libhdf5" in ln and "libhdf5_hl" not in ln and "/" in ln}
+        for p in paths:
+            lib = ctypes.CDLL(p)
+            if hasattr(lib, "H5Pset_metadata_read_attempts"):
+                return lib
+    except OSError:
+        pass
+    return None
+
+
+def _open_swmr_read(path):
+    """``h5py.File(path, "r", libver="latest", swmr=True)`` with few metadata read attempts,
+    so a damaged file fails in well under a second instead of retrying for hours."""
+    import ctypes
+
+    h5py = _h5()
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+    fapl.set_fclose_degree(h5py.h5f.CLOSE_STRONG)
+    lib = _hdf5_library()
+    if lib is not None:
+        lib.H5Pset_metadata_read_attempts(ctypes.c_int64(fapl.id), ctypes.c_uint(_SWMR_READ_ATTEMPTS))
+    fid = h5py.h5f.open(os.fsencode(str(path)), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=fapl)
+    return h5py.File(fid)
+
+
+def _proc_start(pid: int):
+    """Start time of process ``pid`` (clock ticks since boot, Linux), or None when unknown."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return int(stat.rsplit(")", 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def lock_path(path) -> Path:
+    """The writer lock beside a run file: ``RUN.h5.lock``."""
+    path = Path(path)
+    return path.with_name(path.name + ".lock")
+
+
+class WriterLock:
+    """``RUN.h5.lock`` beside a run file while a process writes it (``run``, ``resume``): JSON
+    with host, pid, the process's start time, since when and the command. Taking it refuses a
+    file that another live process writes, naming that process; a lock whose process no longer
+    runs on this host (a killed writer) is stale and is replaced, with a note. A lock from
+    another host cannot be checked: delete the ``.lock`` file once that writer is gone."""
+
+    def __init__(self, path):
+        self.run_path = Path(path)
+        self.path = lock_path(path)
+        self.held = False
+        self.note = None
+
+    def _mine(self) -> dict:
+        return {"host": socket.gethostname(), "pid": os.getpid(), "start": _proc_start(os.getpid()),
+                "since": time.strftime("%Y-%m-%d %H:%M:%S"), "command": " ".join(sys.argv)}
+
+    def _read(self):
+        try:
+            return json.loads(self.path.read_text())
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError):
+            return {}
+
+    def _stale(self, other: dict) -> str | None:
+        """Why the lock ``other`` is stale, or None while its writer may still run."""
+        if not other:  # unreadable: being written this instant, or left damaged long ago
+            age = time.time() - self.path.stat().st_mtime if self.path.exists() else 0.0
+            return "an unreadable lock file older than 10 s" if age > 10.0 else None
+        if other.get("host") != socket.gethostname():
+            return None
+        pid = int(other.get("pid", -1))
+        if pid == os.getpid():
+            return None
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return f"pid {pid} on {other['host']} no longer runs (a killed or crashed writer)"
+        except PermissionError:
+            pass
+        start = other.get("start")
+        now = _proc_start(pid)
+        if start is not None and now is not None and now != start:
+            return f"pid {pid} on {other['host']} is now another process (the writer is gone)"
+        return None
+
+    def acquire(self):
+        for _ in range(5):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                other = self._read()
+                if other is None:
+                    continue  # released meanwhile
+                why = self._stale(other)
+                if why is None:
+                    who = (f"pid {other.get('pid')} on host {other.get('host')} (since {other.get('since')}: "
+                           f"{other.get('command', '?')})" if other else "a process that is creating its lock now")
+                    raise RunLocked(f"{self.run_path} is being written by {who}; wait for it to finish, stop it "
+                                    f"(SIGTERM writes a checkpoint), or, if that process is gone, delete {self.path}")
+                self.note = f"removed the stale writer lock {self.path}: {why}"
+                try:
+                    self.path.unlink()
+                except FileNotFoundError:
+                    pass
+                continue
+            with os.fdopen(fd, "w") as fh:
+                json.dump(self._mine(), fh)
+            self.held = True
+            return self
+        raise RunLocked(f"{self.run_path}: could not take the writer lock {self.path} (other writers keep taking it)")
+
+    def release(self):
+        if not self.held:
+            return
+        self.held = False
+        other = self._read()
+        if other and other.get("pid") == os.getpid() and other.get("host") == socket.gethostname():
+            try:
+                self.path.unlink()
+            except FileNotFoundError:
+                pass
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
 
 #: per-cell frame fields: name → (dtype, trailing shape, unit)
 CELL_FIELDS = {
@@ -283,18 +477,35 @@ class Run:
     def __init__(self, path):
         h5py = _h5()
         self.path = Path(path)
+        self.f = None
+        version = _check_file(path)
         try:
-            self.f = h5py.File(path, "r", libver="latest", swmr=True)
-        except OSError as e:
-            raise ValueError(f"{path} cannot be opened as a run file: {e}") from None
-        if self.f.attrs.get("format") != FORMAT:
-            self.f.close()
-            raise ValueError(f"{path} is not a warpfilm run file")
-        if int(self.f.attrs["format_version"]) != FORMAT_VERSION:
-            v = int(self.f.attrs["format_version"])
-            self.f.close()
-            raise ValueError(f"{path} has run-file format {v}; this warpfilm reads format {FORMAT_VERSION}")
-        self._load_index()
+            # a run file always has a v3 superblock (libver latest, SWMR); older ones are another
+            # program's, opened plainly so HDF5's own truncation check applies
+            self.f = _open_swmr_read(path) if version >= 2 else h5py.File(path, "r")
+        except (OSError, RuntimeError, ValueError) as e:
+            raise RunFileError(f"{path} cannot be read as a run file: {_one_line(e)}") from None
+        try:
+            fmt = self.f.attrs.get("format")
+            if isinstance(fmt, bytes):
+                fmt = fmt.decode(errors="replace")
+            if fmt != FORMAT:
+                raise RunFileError(f"{path} is not a warpfilm run file: an HDF5 file without the attribute "
+                                   f"format = {FORMAT!r} (written by another program?)")
+            v = int(self.f.attrs.get("format_version", -1))
+            if v > FORMAT_VERSION:
+                sw = self.f.attrs.get("software_version", "?")
+                raise RunFileError(f"{path} has run-file format {v} (written by warpfilm {sw}); this warpfilm "
+                                   f"{__version__} reads format {FORMAT_VERSION}: upgrade warpfilm to read it")
+            if v != FORMAT_VERSION:
+                raise RunFileError(f"{path} has run-file format {v}; this warpfilm reads format {FORMAT_VERSION}")
+            self._load_index()
+        except RunFileError:
+            self.close()
+            raise
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
+            self.close()
+            raise RunFileError(f"{path} is damaged or incomplete: {_one_line(e)}") from None
 
     def _load_index(self):
         fr = self.f["frames"]
@@ -389,6 +600,10 @@ class Run:
         self.close()
 
 
+def _one_line(e) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
+
+
 def open_run(path) -> Run:
     """Open a run file for reading: ``warpfilm.open_run("run.h5").frames[-1].cells["position"]``."""
     return Run(path)
@@ -431,7 +646,7 @@ def prepare_resume(path, frames: int):
         f = h5py.File(path, "r+", libver="latest")
     except OSError:
         tmp = path.with_name(path.name + ".repair")
-        with h5py.File(path, "r", libver="latest", swmr=True) as src, h5py.File(tmp, "w", libver="latest") as dst:
+        with _open_swmr_read(path) as src, h5py.File(tmp, "w", libver="latest") as dst:
             for k, v in src.attrs.items():
                 dst.attrs[k] = v
             for name in src:

@@ -1,14 +1,61 @@
-"""Starting and resuming runs: a scene, a device, a run file (what ``warpfilm run/resume`` do)."""
+"""Starting and resuming runs: a scene, a device, a run file (what ``warpfilm run/resume`` do).
+
+A run holds the writer lock ``RUN.h5.lock`` (``io.WriterLock``) from before the scene is built
+until the file is closed, so a second ``run``/``resume`` on a file that a live process writes
+is refused. ``estimate_wall`` gives a scene's expected wall time per device from the measured
+rates of ``benchmarks/RESULTS.md``; a scene whose CPU estimate exceeds ``CPU_CONFIRM_S`` runs on
+a machine without a GPU only with an explicit ``device="cpu"``.
+"""
 from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import sys
 import threading
 import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
 
 from .params import ParameterError
+
+#: exit status of a run stopped at its ``--wall-limit`` (checkpoint written; resume continues);
+#: 75 is EX_TEMPFAIL of sysexits.h, "try again later". A signal N gives 128 + N.
+EXIT_WALL_LIMIT = 75
+#: a scene estimated to take longer than this on the CPU needs ``--device cpu`` spelt out
+CPU_CONFIRM_S = 3600.0
+#: seconds between progress lines when the progress stream is not a terminal
+PROGRESS_INTERVAL = 30.0
+
+#: measured rates behind ``estimate_wall``, each with its place in benchmarks/RESULTS.md
+RATES = {
+    "cpu": {
+        "what": "Warp's CPU device, one thread of the 2-core Xeon development machine",
+        # gel step: particle-steps/s, §Gel step throughput (2.21/2.20/2.12·10⁶ at 10⁴/10⁵/10⁶ particles;
+        # the full-size G-II on the CPU measured ~3 s per step for 6.26·10⁶, §Full-size G-II started on the CPU)
+        "gel_rate": 2.12e6,
+        # cell model: cell-steps/s averaged over the default colony's growth (1 → 256 cells, cell lists), §Cell model
+        "cell_rate": 5.2e5,
+        # gel build [particles, s]: §Gel step throughput (build column) and §Full-size G-II started on the CPU (~19 min)
+        "build": ((9236, 0.34), (96456, 3.89), (983549, 69.3), (6262334, 1140.0)),
+    },
+    "cuda": {
+        "what": "one NVIDIA H100, captured CUDA graphs",
+        # full-size G-II: 11.3 ms per step with 6 262 334 particles and 1-10 cells, §Full-size G-II on one GPU
+        "gel_rate": 6262334 / 11.3e-3,
+        # smallest gel step: g2-small (40 021 particles), sum of the operations, §Time per operation of a step
+        "gel_floor": 0.553e-3,
+        # cell model step [cells, s] on the H100, §The cell-list code on an H100
+        "cells": ((100, 0.120e-3), (1000, 0.297e-3), (10000, 1.36e-3), (100000, 10.7e-3)),
+        # start-up, gel build, first frame and final checkpoint of the full-size G-II: 50.6 s
+        "startup_per_particle": 50.6 / 6262334,
+    },
+}
+RATES_SOURCE = ("benchmarks/RESULTS.md (CPU: 2-core Xeon, Warp CPU device, one thread; GPU: one NVIDIA H100, "
+                "full-size G-II 11.3 ms/step); frames, checkpoints and first-use kernel compilation not included")
 
 
 def default_device():
@@ -17,40 +64,195 @@ def default_device():
     return "cuda:0" if wp.is_cuda_available() else "cpu"
 
 
-def _report(stream, sim, stats, out, writer, t0):
+def _loglog(table, x):
+    """Piecewise power law through (x, y) points, extrapolated with the end slopes."""
+    xs = np.log([p[0] for p in table])
+    ys = np.log([p[1] for p in table])
+    lx = math.log(max(x, 1e-30))
+    if lx <= xs[0]:
+        k = 0
+    elif lx >= xs[-1]:
+        k = len(xs) - 2
+    else:
+        k = int(np.searchsorted(xs, lx)) - 1
+    s = (ys[k + 1] - ys[k]) / (xs[k + 1] - xs[k])
+    return float(math.exp(ys[k] + s * (lx - xs[k])))
+
+
+def estimate_wall(scene, settings: dict | None = None) -> dict:
+    """Expected wall time of ``scene`` per device kind, from the measured rates in ``RATES``
+    (benchmarks/RESULTS.md). The colony grows as n₀·2^(t/t_double) up to ``stop_count``; the
+    gel particle count is ``gel.estimate_particles``. Returns {"steps", "particles", "cells_end",
+    "cpu": {...}, "cuda": {...}} with per device "build_s", "step_s" (mean), "total_s"."""
+    from .gel import estimate_particles
+    from .model import stability_estimate
+
+    settings = settings or scene.settings()
+    params = scene.params
+    dt = stability_estimate(params, frozenset(scene.effects)).dt
+    td = params.cell.doubling_time
+    n0 = max(1, int(np.asarray(scene.seeds["position"]).reshape(-1, 3).shape[0]))
+    stop = settings.get("stop_count") or 0
+    t_end = float(settings["duration"])
+    if "growth" in scene.effects and stop and stop > n0:
+        t_end = min(t_end, td * math.log2(stop / n0))
+    steps = int(math.ceil(t_end / dt - 1e-9))
+    shim = SimpleNamespace(params=params, box=scene.box, has=lambda e: e in scene.effects)
+    m = estimate_particles(shim) if "gel" in scene.effects else 0.0
+    # cells along the run, sampled in time
+    t = np.linspace(0.0, t_end, 257)
+    n = n0 * np.exp2(t / td) if "growth" in scene.effects else np.full_like(t, n0)
+    if stop:
+        n = np.minimum(n, stop)
+    out = {"steps": steps, "particles": m, "cells_end": float(n[-1]), "dt": dt}
+    c = RATES["cpu"]
+    cpu_step = np.mean(n / c["cell_rate"] + m / c["gel_rate"])
+    cpu_build = _loglog(c["build"], m) if m else 0.0
+    out["cpu"] = {"build_s": cpu_build, "step_s": float(cpu_step), "total_s": cpu_build + steps * float(cpu_step),
+                  "what": c["what"]}
+    g = RATES["cuda"]
+    cells = np.array([_loglog(g["cells"], max(v, g["cells"][0][0])) for v in n])
+    gel = max(g["gel_floor"], m / g["gel_rate"]) if m else 0.0
+    gpu_step = float(np.mean(cells + gel)) if m else float(np.mean(cells))
+    gpu_build = g["startup_per_particle"] * m
+    out["cuda"] = {"build_s": gpu_build, "step_s": gpu_step, "total_s": gpu_build + steps * gpu_step, "what": g["what"]}
+    return out
+
+
+def format_duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    if s < 3 * 86400:
+        return f"{s / 3600:.1f} h"
+    return f"{s / 86400:.1f} days"
+
+
+def pick_device(device, scene, settings, what="run"):
+    """``device`` as given, else the default (cuda:0 when present); a scene estimated to take
+    longer than ``CPU_CONFIRM_S`` on the CPU is refused on a machine without a GPU unless the
+    CPU was asked for by name."""
+    if device is not None:
+        return device
+    device = default_device()
+    if device == "cpu":
+        est = estimate_wall(scene, settings)
+        if est["cpu"]["total_s"] > CPU_CONFIRM_S:
+            raise ParameterError(
+                f"scene {scene.name} would take about {format_duration(est['cpu']['total_s'])} on this machine's CPU "
+                f"(no CUDA GPU found; estimate from {RATES_SOURCE.split(' (')[0]}, "
+                f"one GPU: about {format_duration(est['cuda']['total_s'])}): pass --device cpu to {what} it on the "
+                f"CPU anyway, or run it on a machine with a GPU")
+    return device
+
+
+class LineProgress:
+    """A stream for the progress bar when it does not go to a terminal: the bar's ``\\r``
+    redraws become one line every ``interval`` seconds (and the last one at the end);
+    everything else passes through."""
+
+    def __init__(self, stream, interval: float = PROGRESS_INTERVAL):
+        self.stream, self.interval = stream, float(interval)
+        self._pending = None
+        self._last = -math.inf
+
+    def write(self, s: str):
+        if s.startswith("\r"):
+            line = s[1:].rstrip()
+            now = time.monotonic()
+            if now - self._last >= self.interval:
+                self._last = now
+                self.stream.write(line + "\n")
+                self._pending = None
+            else:
+                self._pending = line
+            return
+        if s == "\n":  # the bar's end: its final state
+            if self._pending is not None:
+                self.stream.write(self._pending + "\n")
+                self._pending = None
+            return
+        if self._pending is not None and s.startswith("\n"):
+            self.stream.write(self._pending + "\n")
+            self._pending = None
+        self.stream.write(s)
+
+    def flush(self):
+        self.stream.flush()
+
+    def isatty(self):
+        return False
+
+
+def _progress_stream(stream, interval):
+    tty = getattr(stream, "isatty", None)
+    if interval is None and tty is not None and tty():
+        return stream
+    return LineProgress(stream, PROGRESS_INTERVAL if interval is None else interval)
+
+
+def _resume_hint(out, device):
+    return f"warpfilm resume {out}" + (f" --device {device}" if device else "")
+
+
+def _report(stream, sim, stats, out, writer, t0, device=None):
     total = time.perf_counter() - t0
     if stats.get("wall_limited"):
         why = signal.Signals(stats["signal"]).name if stats.get("signal") else "wall limit"
         stream.write(f"{why}: stopped at t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
                      f"{stats['cells']} cells) after {stats['wall_s']:.1f} s stepping, checkpoint written; "
-                     f"continue with: warpfilm resume {out}\n")
+                     f"continue with: {_resume_hint(out, device)}\n")
         return
     stream.write(f"done: {stats['cells']} cells at t = {sim.state.time / 3600:.3f} h after {stats['steps']} steps; "
                  f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s), {total:.1f} s in all; "
                  f"{writer.nframes} frames in {out}\n")
 
 
+def exit_status(stats: dict) -> int:
+    """0 finished; 128 + N stopped by signal N; ``EXIT_WALL_LIMIT`` stopped at the wall limit."""
+    if stats.get("signal"):
+        return 128 + int(stats["signal"])
+    return EXIT_WALL_LIMIT if stats.get("wall_limited") else 0
+
+
+def check_output_path(out, what="--out"):
+    """The folder of an output file must exist and be writable (one line otherwise)."""
+    out = Path(out)
+    parent = out.parent if str(out.parent) else Path(".")
+    if out.is_dir():
+        raise ParameterError(f"{what} {out} is a folder: give a file name, e.g. {out / 'run.h5'}")
+    if not parent.is_dir():
+        raise ParameterError(f"{what} {out}: the folder {parent} does not exist (create it first)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ParameterError(f"{what} {out}: the folder {parent} is not writable")
+
+
 def start(scene, out, device=None, duration=None, overwrite=False, progress=True, stream=sys.stderr,
-          wall_limit=None) -> dict:
+          wall_limit=None, progress_interval=None) -> dict:
     """Build ``scene`` on ``device`` and run it into the run file ``out`` (frames + checkpoints);
-    with ``wall_limit`` [s] of stepping, stop there at a checkpoint (continue with ``resume``)."""
-    from .io import RunWriter
+    with ``wall_limit`` [s] of stepping, stop there at a checkpoint (continue with ``resume``).
+    ``progress_interval`` [s]: progress as one line per interval (default: a redrawn bar on a
+    terminal, a line every ``PROGRESS_INTERVAL`` s otherwise)."""
+    from .io import RunWriter, WriterLock
 
     t0 = time.perf_counter()
-    device = device or default_device()
     settings = scene.settings(duration)
-    if not overwrite:
-        from pathlib import Path
-
-        if Path(out).exists():
+    check_output_path(out)
+    dev = pick_device(device, scene, settings)
+    with WriterLock(out) as lock:
+        if lock.note:
+            stream.write(f"warpfilm: {lock.note}\n")
+        if not overwrite and Path(out).exists():
             raise FileExistsError(f"{out} exists: choose another --out or pass --overwrite")
-    model, sim = scene.build(device=device, progress=stream if progress else None)
-    stream.write(f"warpfilm run {scene.name}: {model.describe()}\n")
-    if sim.gel is not None:
-        stream.write(sim.gel.describe() + "\n")
-    with RunWriter(out, sim, scene, settings, overwrite=overwrite) as writer:
-        stats = _go(sim, writer, settings, None, progress, stream, wall_limit)
-    _report(stream, sim, stats, out, writer, t0)
+        model, sim = scene.build(device=dev, progress=stream if progress else None)
+        stream.write(f"warpfilm run {scene.name}: {model.describe()}\n")
+        if sim.gel is not None:
+            stream.write(sim.gel.describe() + "\n")
+        pstream = _progress_stream(stream, progress_interval) if progress else stream
+        with RunWriter(out, sim, scene, settings, overwrite=overwrite) as writer:
+            stats = _go(sim, writer, settings, None, progress, pstream, wall_limit)
+        _report(stream, sim, stats, out, writer, t0, device)
     return stats
 
 
@@ -80,34 +282,47 @@ def _go(sim, writer, settings, end_step, progress, stream, wall_limit=None):
     return stats
 
 
-def resume(path, device=None, duration=None, progress=True, stream=sys.stderr, wall_limit=None) -> dict:
+def resume(path, device=None, duration=None, progress=True, stream=sys.stderr, wall_limit=None,
+           progress_interval=None) -> dict:
     """Continue the run in ``path`` from its newest checkpoint, to the scene's duration (or to a
     new total ``duration`` [s] from t = 0). Frames after that checkpoint are dropped and
     recomputed; on the same device the continuation is bit-identical on the CPU."""
-    from .io import RunWriter, open_run, prepare_resume, restore
+    from .io import RunWriter, WriterLock, open_run, prepare_resume, restore
 
     t0 = time.perf_counter()
-    with open_run(path) as run:
-        ck = run.checkpoint()
-        if ck is None:
-            raise ParameterError(f"{path}: holds no checkpoint (killed before its first frame); start it again")
-        scene = run.scene
-        settings = run.settings
-        network = run.gel_network()
-        dt_file = float(run.attrs["time_step"])
-    if duration is not None:
-        settings["duration"] = float(duration)
-    device = device or default_device()
-    model, sim = scene.build(device=device, gel_network=network)
-    if model.dt != dt_file:
-        raise ParameterError(f"{path}: time step {dt_file} s in the file, {model.dt} s rebuilt: not the same model")
-    restore(sim, ck)
-    end_step = int(math.ceil(settings["duration"] / model.dt - 1e-9))
-    stream.write(f"warpfilm resume {scene.name}: from t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
-                 f"{sim.count} cells, frame {ck['frame']}) to t = {settings['duration'] / 3600:.3f} h on {model.device}\n")
-    f = prepare_resume(path, ck["frame"])
-    f.attrs["run_settings"] = json.dumps(settings)
-    with RunWriter(path, sim, settings=settings, _file=f) as writer:
-        stats = _go(sim, writer, settings, end_step, progress, stream, wall_limit)
-    _report(stream, sim, stats, path, writer, t0)
+    with open_run(path) as run:  # a file that is not a whole run file fails here, before the lock
+        pass
+    with WriterLock(path) as lock:
+        if lock.note:
+            stream.write(f"warpfilm: {lock.note}\n")
+        with open_run(path) as run:
+            ck = run.checkpoint()
+            if ck is None:
+                raise ParameterError(f"{path}: holds no checkpoint (killed before its first frame); start it again")
+            scene = run.scene
+            settings = run.settings
+            network = run.gel_network()
+            dt_file = float(run.attrs["time_step"])
+        t_ck = float(ck["clock"][0])
+        if duration is not None:
+            if not duration > 0:
+                raise ParameterError(f"--duration = {duration}: must be > 0 s (the new total simulated time)")
+            if duration <= t_ck:
+                raise ParameterError(f"--duration = {duration} s is not after the checkpoint at t = {t_ck:.6g} s: "
+                                     f"give the new total simulated time from t = 0, > {t_ck:.6g} s")
+            settings["duration"] = float(duration)
+        dev = pick_device(device, scene, settings, what="resume")
+        model, sim = scene.build(device=dev, gel_network=network)
+        if model.dt != dt_file:
+            raise ParameterError(f"{path}: time step {dt_file} s in the file, {model.dt} s rebuilt: not the same model")
+        restore(sim, ck)
+        end_step = int(math.ceil(settings["duration"] / model.dt - 1e-9))
+        stream.write(f"warpfilm resume {scene.name}: from t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
+                     f"{sim.count} cells, frame {ck['frame']}) to t = {settings['duration'] / 3600:.3f} h on {model.device}\n")
+        f = prepare_resume(path, ck["frame"])
+        f.attrs["run_settings"] = json.dumps(settings)
+        pstream = _progress_stream(stream, progress_interval) if progress else stream
+        with RunWriter(path, sim, settings=settings, _file=f) as writer:
+            stats = _go(sim, writer, settings, end_step, progress, pstream, wall_limit)
+        _report(stream, sim, stats, path, writer, t0, device)
     return stats

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,9 +24,36 @@ from .params import SECTIONS, ParameterError, Parameters
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 _TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
-_RUN = {"duration": (float, "s", 0.0), "frame_interval": (float, "s", 0.0), "stop_count": (int, "cells", 1),
-        "capacity": (int, "cells", 2), "checkpoint_every": (int, "frames", 0), "gel_every": (int, "frames", 0)}
-_SEED = {"position": list, "director": list, "length": float, "on_substrate": bool}
+#: run fields: name → (type, unit, smallest allowed, default, meaning)
+_RUN = {
+    "duration": (float, "s", 0.0, 3600.0, "simulated time (> 0); --duration overrides it"),
+    "frame_interval": (float, "s", 0.0, 0.0, "simulated time between frames; 0 = first and last frame only"),
+    "stop_count": (int, "cells", 1, 0, "stop once this many cells exist (unset = no limit)"),
+    "capacity": (int, "cells", 2, 64, "initial cell slots (grown x2 when half full)"),
+    "checkpoint_every": (int, "frames", 0, 1, "checkpoint after every n-th frame (0 = never)"),
+    "gel_every": (int, "frames", 0, 1, "gel positions with every n-th frame (0 = never)"),
+}
+#: seed fields: name → (type, default, meaning)
+_SEED = {
+    "position": (list, "[0.0, 0.0, 0.0]", "um, seed cell centres: [x, y, z] or a list of them"),
+    "director": (list, "[1.0, 0.0, 0.0]", "unit axis of the seed cells (one for all, or one each)"),
+    "length": (float, "cell.newborn_length", "um, cylinder length L of the seeds, in [0, cell.division_length]"),
+    "on_substrate": (bool, "true", "with a substrate: put the seeds at the flat adhesive equilibrium height"),
+}
+#: what each effect builds (docs/scenes.md; docs/model.md §Effects has the physics)
+EFFECT_DOCS = {
+    "cell_contact": "Hertz hard-core/soft-shell contacts between cells",
+    "growth": "cells grow at rate γ and divide at cell.division_length",
+    "substrate": "the glass at z = 0: contact, adhesion and friction along each cell's axis",
+    "noise": "random forces and moments (dynamics section)",
+    "gel": "the elastic particle network filling the box (gel section)",
+    "gel_substrate": "gel particles rest and adhere on the glass",
+    "cell_gel": "contact forces between cells and gel particles",
+    "cell_gel_adhesion": "JKR-type cell-gel adhesion",
+    "lateral_compression": "the gel's lateral boundaries move in (compression section)",
+    "patterned_stiffness": "a softer vertical cylinder in the gel (gel.soft_cylinder_radius, gel.soft_factor)",
+    "stress": "per-cell and per-gel-particle virial stress in every frame (what analyze reports)",
+}
 
 
 @dataclass
@@ -60,11 +88,27 @@ class Scene:
 
     def settings(self, duration: float | None = None) -> dict:
         """The run cadence as run: duration [s], frame_interval [s], stop_count, checkpoint_every."""
-        r = {"duration": 3600.0, "frame_interval": 0.0, "stop_count": 0, "checkpoint_every": 1, "gel_every": 1}
+        r = {k: v[3] for k, v in _RUN.items() if k != "capacity"}
         r.update({k: v for k, v in self.run.items() if k != "capacity"})
         if duration is not None:
+            if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0:
+                raise ParameterError(f"--duration = {duration!r} is not allowed: expected a simulated time > 0 s")
             r["duration"] = float(duration)
+        if not r["duration"] > 0:
+            raise ParameterError(f"run.duration = {r['duration']!r} is not allowed: expected a simulated time > 0 s")
         return r
+
+    def warnings(self) -> list[str]:
+        """Effects a scene probably meant to declare: a gel that never touches the cells or the glass."""
+        out = []
+        e = set(self.effects)
+        if "gel" in e and "cell_gel" not in e:
+            out.append(f"scene {self.name} declares 'gel' but not 'cell_gel': the cells and the gel do not interact "
+                       "(cells pass through it); add 'cell_gel' to effects unless that is intended")
+        if "gel" in e and "substrate" in e and "gel_substrate" not in e:
+            out.append(f"scene {self.name} declares 'gel' and 'substrate' but not 'gel_substrate': the gel does not "
+                       "touch the glass; add 'gel_substrate' to effects unless that is intended")
+        return out
 
 
 def builtin_scenes() -> dict[str, Path]:
@@ -108,7 +152,46 @@ def load_scene(name_or_path: str, overrides=None) -> Scene:
     except tomllib.TOMLDecodeError as e:
         raise ParameterError(f"scene file {path}: {e}") from None
     data = apply_overrides(data, overrides)
-    return scene_from_dict(data, text)
+    scene = scene_from_dict(data, text)
+    for w in scene.warnings():
+        warnings.warn(w, SceneWarning, stacklevel=2)
+    return scene
+
+
+class SceneWarning(UserWarning):
+    """A valid scene that probably lacks an effect (the CLI prints it as one ``warpfilm: warning:`` line)."""
+
+
+def scene_text(name_or_path: str) -> str:
+    """The TOML text of a built-in scene (or a scene file), to copy and edit."""
+    scenes = builtin_scenes()
+    path = scenes.get(name_or_path)
+    if path is None:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ParameterError(f"scene {name_or_path!r} is neither a built-in scene ({', '.join(scenes)}) nor a file")
+    return path.read_text()
+
+
+def describe_fields() -> list[tuple[str, str, str, str, str]]:
+    """(name, default, unit, allowed, meaning) of every scene field outside the parameter
+    sections: top level, run, seed, box and effects."""
+    rows = [("name", '"scene"', "", "text", "scene name (shown by warpfilm and stored in run files)"),
+            ("description", '""', "", "text", "one line shown by warpfilm scenes")]
+    for k, (typ, unit, lo, default, doc) in _RUN.items():
+        dflt = "unset" if k == "stop_count" else repr(typ(default))
+        rows.append((f"run.{k}", dflt, unit, f"{typ.__name__} {'>' if k == 'duration' else '>='} {lo}", doc))
+    for k, (typ, default, doc) in _SEED.items():
+        unit, _, doc = doc.partition(", ") if doc.startswith("um") else ("", "", doc)
+        rows.append((f"seed.{k}", default, unit, typ.__name__, doc))
+    rows.append(("box.lo", repr(list(Box.lo)), "um", "[x, y, z]", "lower corner of the simulation box"))
+    rows.append(("box.hi", repr(list(Box.hi)), "um", "[x, y, z] > lo", "upper corner of the simulation box"))
+    rows.append(("effects", repr(list(DEFAULT_EFFECTS)), "", "list of names", "the physics built; only these are "
+                 "allocated and launched"))
+    for e in KNOWN_EFFECTS:
+        need = EFFECT_REQUIRES.get(e, ())
+        rows.append((f"effects: {e}", "", "", ("needs " + ", ".join(need)) if need else "", EFFECT_DOCS.get(e, "")))
+    return rows
 
 
 def scene_from_dict(data: dict, text: str = "") -> Scene:
@@ -143,7 +226,7 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
     for k, v in data.get("run", {}).items():
         if k not in _RUN:
             raise ParameterError(f"run.{k} is not a run field: expected one of {', '.join(_RUN)}")
-        typ, unit, lo = _RUN[k]
+        typ, unit, lo = _RUN[k][:3]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or (typ is int and not isinstance(v, int)):
             raise ParameterError(f"run.{k} = {v!r} is not allowed: expected a {typ.__name__} >= {lo} {unit}")
         if v < lo:

@@ -516,6 +516,7 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
                         has_ck = r.checkpoint() is not None
                 except (ValueError, OSError, KeyError):
                     has_ck = False
+            _break_foreign_lock(out, old, log)
             if has_ck:
                 status["resumed"] = True
                 stats = resume(out, device=dev, progress=False, stream=log)
@@ -537,6 +538,33 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
         status.pop("heartbeat", None)
         _write_json(pdir / "status.json", status)
         return {"id": pdir.name, "state": "failed", "error": msg, "wall_s": status["wall_s"], "rows": []}
+
+
+def _break_foreign_lock(out: Path, old: dict, log):
+    """The writer lock of this point's previous attempt on another host: Dask rescheduled the
+    point because that worker died, but the lock (``warpfilm.io.WriterLock``) can only check
+    writers on its own host. Once the previous attempt's heartbeat is older than STALE_S, its
+    writer is gone: remove the lock (a lock of any other writer is left alone)."""
+    from .io import lock_path
+
+    lock = lock_path(out)
+    try:
+        other = json.loads(lock.read_text())
+    except (OSError, ValueError):
+        return
+    if other.get("host") == socket.gethostname() or old.get("state") != "running":
+        return  # the same host: WriterLock itself tells a dead writer from a live one
+    if (other.get("host"), other.get("pid")) != (old.get("host"), old.get("pid")):
+        return
+    wait = STALE_S - (time.time() - float(old.get("heartbeat", 0.0)))
+    if wait > 0:
+        log.write(f"waiting {wait:.0f} s for the heartbeat of the previous attempt (pid {other.get('pid')} on "
+                  f"{other.get('host')}) to go stale before taking over its run file\n")
+        log.flush()
+        time.sleep(wait)
+    log.write(f"removed the writer lock of the previous attempt (pid {other.get('pid')} on {other.get('host')}, "
+              f"no heartbeat for {STALE_S:.0f} s)\n")
+    lock.unlink(missing_ok=True)
 
 
 def _worker_name():

@@ -1,28 +1,35 @@
-"""Accuracy–cost study: for each numerical knob, error of the observables against a fine
-reference, and wall time (issue: what accuracy costs).
+"""Accuracy–cost study with ensembles, on the study layer (warpfilm/study.py, docs/studies.md).
 
-Cells: the default colony on glass (with stress output) grown for ``--hours`` (default 7 h,
-about 100 cells), frames every 15 min. Knobs: time step (numerics.steps_per_doubling),
-mass scaling (numerics.density, reported as the quasi-static ratio relaxation/doubling time),
-substrate quadrature points, float32 vs float64, adhesion regularisation δ_reg, point vs line
-contact for near-parallel cells (the line variant against the point law). Gel: a
-16 × 16 × 8 µm³ G-II block grown for 4 h, knob the gel spacing (gel.lattice_constant).
+Cells: the default colony on glass (with stress output) grown ``--hours`` (7 h, about 100
+cells), a frame every 15 min. Knobs: time step (numerics.steps_per_doubling), mass scaling
+(numerics.density, reported with its quasi-static ratio relaxation/doubling time), substrate
+quadrature points, float32 vs float64, adhesion regularisation δ_reg, point vs line contact
+for near-parallel cells. Gel: a 16 × 16 × 8 µm³ G-II block grown ``--gel-hours`` (4 h), knob the
+gel spacing (gel.lattice_constant). Every setting is an ensemble of ``--seeds`` (8) seeds:
+one study per scene, a *variant* axis holding the settings, the seeds as replicas.
 
-Observables: cell count, biofilm radius and height [µm], S, mean pressure [Pa], fraction of
-vertical cells, verticalisation onset (first frame with ≥ 10% vertical cells) [h]; for the gel,
-cell count, radius, height and the gel displacement next to the void [µm]. Errors are relative
-(|x − x_ref|/|x_ref|) except for S and the vertical fraction (absolute, both lie in [0, 1]) and
-the onset (absolute, in h). Growth, noise and contacts make the colony
-chaotic, so any change of a knob decorrelates the run from the reference; the same reference
-run with other seeds gives the *seed floor* (the spread that no knob can go below), and each
-error is reported next to it.
+Observables at the end: count, radius and height [µm], S, mean pressure [Pa], vertical
+fraction; the verticalisation onset (first frame with ≥ 10% vertical cells) [h]; for the gel
+count, radius, height and the mean displacement of the gel next to the void [µm].
 
-    python benchmarks/accuracy_cost.py [--hours 7] [--seeds 3] [--quick]
+Statistics: each setting's *error* is the difference of its ensemble mean from the
+reference's, with the 95% Welch t interval of that difference (relative to the reference
+mean for count, radius, height, pressure and gel displacement; absolute for S, the vertical
+fraction and the onset). The *chaos floor* is the reference ensemble's spread (one standard
+deviation across seeds, same units). A setting is "biased" in an observable only when the
+interval excludes zero. Cost: mean stepping wall time per run [s] (runs share the machine
+with the other worker, so compare settings with each other, not with single-run timings).
 
-Writes benchmarks/results/accuracy_cost.json and docs/img/accuracy_cost.png.
+    python benchmarks/accuracy_cost.py [--hours 7] [--gel-hours 4] [--seeds 8] [--workers 2] [--quick]
+
+Writes benchmarks/results/accuracy_cost.json and docs/img/accuracy_cost.png, prints a table
+(``--quick``: 3 seeds, 2 h, a few settings, its JSON and figure written into the workspace
+only). ``--workspace DIR`` keeps the study workspaces there (re-running
+the same command then only runs what is missing); by default a fresh temporary one.
 """
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -32,184 +39,324 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-import warpfilm as wf  # noqa: E402
-from warpfilm.analysis import Nematic, Shape, StressInvariants  # noqa: E402
-from warpfilm.runner import start  # noqa: E402
-from warpfilm.scene import load_scene  # noqa: E402
+from warpfilm.study import diff_ci, read_table, run_study  # noqa: E402
 
-OBS = ("count", "radius", "height", "S", "pressure", "vertical", "onset_h")
-GEL_OBS = ("count", "radius", "height", "gel_disp")
+OBS = ("count", "radius_um", "height_um", "S", "mean_pressure_Pa", "vertical_fraction", "onset_h")
+GEL_OBS = ("count", "radius_um", "height_um", "gel_displacement_um")
+RELATIVE = {"count", "radius_um", "height_um", "mean_pressure_Pa", "gel_displacement_um"}
+SHORT = {"count": "count", "radius_um": "radius", "height_um": "height", "S": "S", "mean_pressure_Pa": "pressure",
+         "vertical_fraction": "vertical", "onset_h": "onset", "gel_displacement_um": "gel disp"}
 
-
-def colony_run(overrides, hours, seed, tmp):
-    ov = ["run.stop_count=100000", "run.frame_interval=900.0", f"dynamics.seed={seed}", *overrides]
-    scene = load_scene("colony", ov)
-    out = Path(tmp) / "r.h5"
-    t0 = time.perf_counter()
-    start(scene, out, device="cpu", duration=hours * 3600.0, overwrite=True, progress=False, stream=open("/dev/null", "w"))
-    wall = time.perf_counter() - t0
-    with wf.open_run(out) as run:
-        frames = run.frames
-        last = frames[-1]
-        sh = Shape().compute(last)
-        onset = next((f.time / 3600 for f in frames if Shape().compute(f).vertical_fraction >= 0.1), float("nan"))
-        obs = {"count": sh.count, "radius": sh.radius, "height": sh.height, "S": Nematic().compute(last).order,
-               "pressure": float(StressInvariants().compute(last).pressure.mean()), "vertical": sh.vertical_fraction,
-               "onset_h": onset}
-        ratio = wf.Model(scene.params, scene.effects, scene.box, device="cpu").stability.relaxation_ratio
-    return obs, wall, ratio
-
-
-def gel_run(overrides, hours, seed, tmp):
-    ov = ["box.lo=[-8.0, -8.0, 0.0]", "box.hi=[8.0, 8.0, 8.0]", "run.stop_count=100000", "run.frame_interval=3600.0",
-          f"dynamics.seed={seed}", *overrides]
-    scene = load_scene("g2-small", ov)
-    t0 = time.perf_counter()
-    model, sim = scene.build(device="cpu")
-    x0 = sim.gel.x.numpy().astype(np.float64)
-    sim.run(hours * 3600.0)
-    wall = time.perf_counter() - t0
-    x = sim.gel.x.numpy().astype(np.float64)
-    near = np.linalg.norm(x0 - [0, 0, 1.0], axis=1) < 5.0
-    fr = wf.analysis.as_frame({**sim.state.to_numpy(), "radius": np.full(sim.count, 0.8)})
-    sh = Shape().compute(fr)
-    obs = {"count": sh.count, "radius": sh.radius, "height": sh.height,
-           "gel_disp": float(np.linalg.norm(x - x0, axis=1)[near].mean())}
-    return obs, wall, sim.gel.count
+# knob: [(variant label, overrides, is_default)], reference label
+COLONY_KNOBS = {
+    "time step": ([("dt 3.6 s", ["numerics.steps_per_doubling=1000.0"], False),
+                   ("dt 1.2 s", ["numerics.steps_per_doubling=3000.0"], False),
+                   ("dt 0.36 s", [], True)],
+                  ("dt 0.09 s", ["numerics.steps_per_doubling=40000.0"])),
+    "mass density": ([("rho 1e2", ["numerics.density=100.0"], False),
+                      ("rho 1e4", ["numerics.density=10000.0"], False)],
+                     ("rho 0", [])),
+    "quadrature points": ([("2 points", ["substrate.quadrature_points=2"], False),
+                           ("4 points", ["substrate.quadrature_points=4"], False),
+                           ("8 points", [], True)],
+                          ("32 points", ["substrate.quadrature_points=32"])),
+    "precision": ([("float32", [], True)], ("float64", ['numerics.precision="float64"'])),
+    "contact law": ([("line", ['numerics.contact_law="line"'], False)], ("point", [])),
+    "adhesion regularisation": ([("reg 0.05 um", ["substrate.adhesion_regularization=0.05"], False),
+                                 ("reg 0.01 um", [], True)],
+                                ("reg 0.001 um", ["substrate.adhesion_regularization=0.001"])),
+}
+GEL_KNOB = ([("a 1.4 um", ["gel.lattice_constant=1.4"], False), ("a 1.15 um", [], True)],
+            ("a 0.95 um", ["gel.lattice_constant=0.95"]))
+QUICK_COLONY = {"time step": ([("dt 1.2 s", ["numerics.steps_per_doubling=3000.0"], False),
+                               ("dt 0.36 s", [], True)], ("dt 0.09 s", ["numerics.steps_per_doubling=40000.0"])),
+                "precision": ([("float32", [], True)], ("float64", ['numerics.precision="float64"']))}
+QUICK_GEL = ([("a 1.4 um", ["gel.lattice_constant=1.4"], False)], ("a 1.15 um", []))
 
 
-def err(a, b, key):
-    """Relative error; absolute for the bounded S and vertical fraction and for the onset [h]."""
-    if key == "onset_h":
-        return abs(a - b) if np.isfinite(a) and np.isfinite(b) else float("nan")
-    if key in ("S", "vertical"):
-        return abs(a - b)
-    return abs(a - b) / max(abs(b), 1e-12)
+def _toml_str(s):
+    return json.dumps(s)
+
+
+def study_text(name, scene, sets, variants, seeds, quantities, times):
+    """A study file: one variant axis over the settings, the seeds as replicas."""
+    lines = [f'name = "{name}"', f'scene = "{scene}"', "set = [" + ", ".join(_toml_str(x) for x in sets) + "]",
+             f"replicas = {seeds}", "", "[[axis]]", 'field = "variant"', "values = ["]
+    for label, ov in variants.items():
+        lines.append(f"  {{ label = {_toml_str(label)}, set = [" + ", ".join(_toml_str(x) for x in ov) + "] },")
+    lines += ["]", "", "[observe]", "quantities = [" + ", ".join(f'"{q}"' for q in quantities) + "]",
+              f'times = "{times}"', ""]
+    return "\n".join(lines)
+
+
+def variants_of(knobs):
+    """The study's variants (label → overrides; every default setting is the one variant
+    "default", run once and shared by the knobs) and each setting's variant label."""
+    out, alias = {}, {}
+    for settings, ref in knobs:
+        for label, ov in [(lbl, o) for lbl, o, _ in settings] + [ref]:
+            alias[label] = "default" if not ov else label
+            out.setdefault(alias[label], ov)
+    return out, alias
+
+
+def _warm(prec=("float32", "float64")):
+    """Load every kernel a setting uses in this worker, so no timing includes compilation."""
+    import os
+    import tempfile as tf
+
+    from warpfilm.runner import start
+    from warpfilm.scene import load_scene
+
+    d = tf.mkdtemp()
+    for p in prec:
+        for scene, ov in (("colony", []), ("colony", ['numerics.contact_law="line"']),
+                          ("g2-small", ["box.lo=[-4.0, -4.0, 0.0]", "box.hi=[4.0, 4.0, 4.0]"])):
+            sc = load_scene(scene, [f'numerics.precision="{p}"', "run.frame_interval=60.0", *ov])
+            start(sc, os.path.join(d, "w.h5"), device="cpu", duration=120.0, overwrite=True, progress=False,
+                  stream=open(os.devnull, "w"))
+    return True
+
+
+def per_run(tab, variant_col="variant"):
+    """{variant: {seed: {column: value at the end, onset_h}}} from a study table."""
+    out = {}
+    ok = tab["status"] == "done"
+    for rid in sorted(set(tab["run_id"][ok])):
+        sel = np.flatnonzero(tab["run_id"] == rid)
+        t = np.array(tab["time_h"][sel], float)
+        order = sel[np.argsort(t)]
+        last = order[-1]
+        row = {c: float(tab[c][last]) for c in tab if c not in ("study", "run_id", "status", "error", "device",
+                                                                 variant_col) and _num(tab[c][last])}
+        if "vertical_fraction" in tab:
+            vf = np.array(tab["vertical_fraction"][order], float)
+            tt = np.array(tab["time_h"][order], float)
+            hit = np.flatnonzero(vf >= 0.1)
+            row["onset_h"] = float(tt[hit[0]]) if len(hit) else float("nan")
+        out.setdefault(tab[variant_col][last], {})[int(tab["seed"][last])] = row
+    return out
+
+
+def _num(v):
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def compare(runs, settings, ref_label, obs, alias):
+    """Rows for each setting: ensemble means, Δ ± 95% CI (relative where RELATIVE), floor, verdict."""
+    ref = runs.get(alias[ref_label], {})
+    rows = []
+    floor = {}
+    for k in obs:
+        r = np.array([v[k] for v in ref.values()], float)
+        r = r[np.isfinite(r)]
+        m = r.mean() if len(r) else float("nan")
+        sd = r.std(ddof=1) if len(r) > 1 else float("nan")
+        floor[k] = sd / abs(m) if k in RELATIVE and m else sd
+    for label, _, default in settings:
+        if alias[label] == alias[ref_label]:
+            continue
+        cur = runs.get(alias[label], {})
+        err, ci, means, biased = {}, {}, {}, []
+        for k in obs:
+            a = [v[k] for v in cur.values()]
+            b = [v[k] for v in ref.values()]
+            d, h = diff_ci(a, b)
+            mb = np.nanmean(b) if b else float("nan")
+            scale = abs(mb) if k in RELATIVE and mb else 1.0
+            err[k], ci[k] = d / scale, h / scale
+            means[k] = float(np.nanmean(a)) if a else float("nan")
+            if np.isfinite(h) and abs(d) > h:
+                biased.append(k)
+        wall = [v["stepping_s"] for v in cur.values()]
+        rows.append({"setting": label, "default": default, "n": len(cur), "n_reference": len(ref), "means": means,
+                     "error": err, "ci95": ci, "biased": biased,
+                     "wall_s": float(np.mean(wall)) if wall else float("nan"),
+                     "wall_sd_s": float(np.std(wall, ddof=1)) if len(wall) > 1 else float("nan")})
+    rwall = [v["stepping_s"] for v in ref.values()]
+    reference = {"setting": ref_label, "n": len(ref), "wall_s": float(np.mean(rwall)) if rwall else float("nan"),
+                 "means": {k: float(np.nanmean([v[k] for v in ref.values()])) for k in obs} if ref else {}}
+    return rows, floor, reference
+
+
+def fmt(k, v):
+    if not np.isfinite(v):
+        return "nan"
+    if k in RELATIVE:
+        return f"{100 * v:+.1f}%"
+    return f"{v:+.3f}" if k != "onset_h" else f"{v:+.2f} h"
+
+
+def verdict(row):
+    if not row["biased"]:
+        return "no bias detected (every 95% CI holds 0)"
+    return "biased: " + ", ".join(f"{SHORT[k]} {fmt(k, row['error'][k])} ± {fmt(k, row['ci95'][k]).lstrip('+')}"
+                                  for k in row["biased"])
 
 
 def main():
+    import warnings
+
+    warnings.filterwarnings("ignore", "Mean of empty slice", RuntimeWarning)
     ap = argparse.ArgumentParser()
     ap.add_argument("--hours", type=float, default=7.0)
     ap.add_argument("--gel-hours", type=float, default=4.0)
-    ap.add_argument("--seeds", type=int, default=3, help="seeds of the reference (seed floor)")
-    ap.add_argument("--quick", action="store_true", help="fewer settings (smoke run)")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--workspace", default=None)
+    ap.add_argument("--quick", action="store_true", help="3 seeds, 2 h colony / 1 h gel, a few settings (smoke run)")
     a = ap.parse_args()
-    knobs = {  # name: (list of (label, overrides, is_default), reference overrides)
-        "time step (steps per doubling)": (
-            [("1e3 (3.6 s)", ["numerics.steps_per_doubling=1000.0"], False),
-             ("3e3 (1.2 s)", ["numerics.steps_per_doubling=3000.0"], False),
-             ("1e4 (0.36 s)", [], True)],
-            ["numerics.steps_per_doubling=40000.0"]),
-        "mass density (quasi-static ratio)": (
-            [("0 (overdamped)", [], True), ("1e2", ["numerics.density=100.0"], False),
-             ("1e4", ["numerics.density=10000.0"], False)],
-            []),
-        "substrate quadrature points": (
-            [("2", ["substrate.quadrature_points=2"], False), ("4", ["substrate.quadrature_points=4"], False),
-             ("8", [], True)],
-            ["substrate.quadrature_points=32"]),
-        "precision": ([("float32", [], True)], ['numerics.precision="float64"']),
-        "contact law, near-parallel pairs": (
-            [("point", [], True), ("line", ['numerics.contact_law="line"'], False)],
-            []),
-        "adhesion regularisation": (
-            [("0.05 um", ["substrate.adhesion_regularization=0.05"], False), ("0.01 um", [], True)],
-            ["substrate.adhesion_regularization=0.001"]),
-    }
     if a.quick:
-        knobs = {k: (v[0][-1:], v[1]) for k, v in list(knobs.items())[:2]}
-    rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        # warm the kernel cache for every precision, so no wall time below includes compilation
-        for prec in ("float32", "float64"):
-            colony_run([f'numerics.precision="{prec}"'], 0.05, 1, tmp)
-            gel_run([f'numerics.precision="{prec}"'], 0.02, 1, tmp)
-        # seed floor: the default reference run with other seeds
-        base, bwall, bratio = colony_run([], a.hours, 1, tmp)
-        floor = {k: [] for k in OBS}
-        for s in range(2, 1 + a.seeds):
-            o, _, _ = colony_run([], a.hours, s, tmp)
-            for k in OBS:
-                floor[k].append(err(o[k], base[k], k))
-        floor = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in floor.items()}
-        print(f"colony {a.hours} h on the CPU; default run: {base['count']} cells in {bwall:.1f} s")
-        print("seed floor (default settings, seeds 2.. vs 1): " + ", ".join(f"{k} {v:.3g}" for k, v in floor.items()))
-        for knob, (settings, ref_ov) in knobs.items():
-            ref, rwall, rratio = colony_run(ref_ov, a.hours, 1, tmp) if ref_ov else (base, bwall, bratio)
-            ref_label = " ".join(ref_ov) or "default"
-            print(f"\n{knob}: reference {ref_label} ({rwall:.1f} s)")
-            print(f"  {'setting':>16} {'wall s':>7} {'q-s ratio':>9} " + " ".join(f"{k:>9}" for k in OBS))
-            for label, ov, default in settings:
-                if not ov and not ref_ov:
-                    o, w, r = base, bwall, bratio
-                else:
-                    o, w, r = colony_run(ov, a.hours, 1, tmp)
-                e = {k: err(o[k], ref[k], k) for k in OBS}
-                rows.append({"knob": knob, "setting": label, "default": default, "wall_s": w, "quasi_static_ratio": r,
-                             "observables": o, "errors": e, "reference": ref_label, "reference_wall_s": rwall})
-                mark = "*" if default else " "
-                print(f" {mark}{label:>16} {w:7.1f} {r:9.2e} " + " ".join(f"{e[k]:9.3g}" for k in OBS))
-        # gel spacing
-        gref, gwall, gm = gel_run(["gel.lattice_constant=0.95"], a.gel_hours, 1, tmp)
-        g1, _, _ = gel_run([], a.gel_hours, 1, tmp)
-        g2, _, _ = gel_run([], a.gel_hours, 2, tmp)
-        gel_floor = {k: err(g2[k], g1[k], k) for k in GEL_OBS}
-        print(f"\ngel spacing: reference lattice constant 0.95 um ({gm} particles, {gwall:.1f} s); seed floor "
-              + ", ".join(f"{k} {v:.3g}" for k, v in gel_floor.items()))
-        for lc in ((1.15,) if a.quick else (1.4, 1.15)):
-            o, w, m = gel_run([f"gel.lattice_constant={lc}"], a.gel_hours, 1, tmp)
-            e = {k: err(o[k], gref[k], k) for k in GEL_OBS}
-            rows.append({"knob": "gel spacing (lattice constant)", "setting": f"{lc} um ({m} particles)",
-                         "default": lc == 1.15, "wall_s": w, "observables": o, "errors": e,
-                         "reference": "gel.lattice_constant=0.95", "reference_wall_s": gwall})
-            print(f" {'*' if lc == 1.15 else ' '}{lc:>6} um {m:7d} particles {w:7.1f} s " +
-                  " ".join(f"{k} {e[k]:.3g}" for k in GEL_OBS))
-    res = {"hours": a.hours, "gel_hours": a.gel_hours, "seed_floor": floor, "gel_seed_floor": gel_floor, "rows": rows,
-           "date": time.strftime("%Y-%m-%d"), "device": "cpu",
-           "note": "contact law: the line variant of MODEL.md §3 against the point law (the model's default)"}
-    out = ROOT / "benchmarks/results/accuracy_cost.json"
-    out.write_text(json.dumps(res, indent=1))
-    plot(res, ROOT / "docs/img/accuracy_cost.png")
-    print(f"\nwrote {out} and docs/img/accuracy_cost.png")
+        a.hours, a.gel_hours, a.seeds = min(a.hours, 2.0), min(a.gel_hours, 1.0), min(a.seeds, 3)
+    colony_knobs = QUICK_COLONY if a.quick else COLONY_KNOBS
+    gel_knob = QUICK_GEL if a.quick else GEL_KNOB
+    ws = Path(a.workspace) if a.workspace else Path(tempfile.mkdtemp(prefix="accuracy-cost-"))
+    ws.mkdir(parents=True, exist_ok=True)
+    cvar, calias = variants_of(colony_knobs.values())
+    gvar, galias = variants_of([gel_knob])
+    hours_s, gel_s = a.hours * 3600.0, a.gel_hours * 3600.0
+    (ws / "colony.toml").write_text(study_text(
+        "accuracy-colony", "colony", ["run.stop_count=100000", "run.frame_interval=900.0", f"run.duration={hours_s}"],
+        cvar, a.seeds, ["count", "radius", "height", "S", "pressure", "vertical_fraction"], "every_frame"))
+    (ws / "gel.toml").write_text(study_text(
+        "accuracy-gel", "g2-small", ["box.lo=[-8.0, -8.0, 0.0]", "box.hi=[8.0, 8.0, 8.0]", "run.stop_count=100000",
+                                     "run.frame_interval=3600.0", f"run.duration={gel_s}"],
+        gvar, a.seeds, ["count", "radius", "height", "gel_displacement"], "last"))
+    from distributed import Client
+
+    from warpfilm.study import local_cluster
+
+    t0 = time.time()
+    if a.scheduler:
+        client, cluster = Client(a.scheduler), None
+    else:
+        cluster, _ = local_cluster(workers=a.workers, device="cpu", dashboard_address=":0")
+        client = Client(cluster)
+    try:
+        client.run(_warm)
+        print(f"workspace {ws}; kernels loaded on {len(client.scheduler_info()['workers'])} workers "
+              f"({time.time() - t0:.0f} s)", flush=True)
+        for name in ("colony", "gel"):
+            run_study(ws / f"{name}.toml", ws / name, client=client, device="cpu", progress_interval=60.0)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    total = time.time() - t0
+    ctab, _ = read_table(ws / "colony")
+    gtab, _ = read_table(ws / "gel")
+    cruns, gruns = per_run(ctab), per_run(gtab)
+    failed = [r for r, s in zip(ctab["run_id"], ctab["status"]) if s != "done"] + \
+             [r for r, s in zip(gtab["run_id"], gtab["status"]) if s != "done"]
+    res = {"date": time.strftime("%Y-%m-%d"), "device": "cpu", "hours": a.hours, "gel_hours": a.gel_hours,
+           "seeds": a.seeds, "workers": a.workers, "wall_total_s": total, "failed_runs": sorted(set(failed)),
+           "command": "python benchmarks/accuracy_cost.py" + (" --quick" if a.quick else ""), "knobs": []}
+    software = json.loads((ws / "colony" / "points" / ctab["run_id"][0] / "status.json").read_text()).get("software")
+    res["software"] = software
+    print(f"\ncolony {a.hours:g} h, gel block {a.gel_hours:g} h; {a.seeds} seeds per setting; {total:.0f} s in all "
+          f"({software})")
+    print("error = setting mean - reference mean ± 95% CI (relative for count/radius/height/pressure/gel disp); "
+          "floor = reference ensemble SD")
+    for knob, (settings, (rlabel, _)) in [*colony_knobs.items(), ("gel spacing", gel_knob)]:
+        gel = knob == "gel spacing"
+        obs = GEL_OBS if gel else OBS
+        alias = galias if gel else calias
+        rows, floor, ref = compare(gruns if gel else cruns, settings, rlabel, obs, alias)
+        if not gel:
+            for r in rows + [ref]:
+                r["quasi_static_ratio"] = _ratio(cvar[alias[r["setting"]]])
+        else:
+            for r in rows + [ref]:
+                r["gel_particles"] = _particles(ws / "gel", gtab, alias[r["setting"]])
+        res["knobs"].append({"knob": knob, "reference": ref, "floor": floor, "rows": rows})
+        print(f"\n{knob}: reference {rlabel} (n = {ref['n']}, {ref['wall_s']:.1f} s per run); floor "
+              + ", ".join(f"{SHORT[k]} {fmt(k, v).lstrip('+')}" for k, v in floor.items()))
+        print(f"  {'setting':>14} {'wall s':>7} " + " ".join(f"{SHORT[k]:>16}" for k in obs))
+        for r in rows:
+            cells = " ".join(f"{fmt(k, r['error'][k]) + ' ±' + fmt(k, r['ci95'][k]).lstrip('+'):>16}" for k in obs)
+            print(f" {'*' if r['default'] else ' '}{r['setting']:>14} {r['wall_s']:7.1f} {cells}")
+            print(f"  {'':>14} -> {verdict(r)}")
+    out = ws / "accuracy_cost_quick.json" if a.quick else ROOT / "benchmarks/results/accuracy_cost.json"
+    out.write_text(json.dumps(res, indent=1, default=float))
+    fig = ws / "accuracy_cost_quick.png" if a.quick else ROOT / "docs/img/accuracy_cost.png"
+    plot(res, fig)
+    print(f"\nwrote {out} and {fig}")
+
+
+def _ratio(overrides):
+    """Quasi-static ratio (relaxation time / doubling time) of a colony setting."""
+    import warpfilm as wf
+    from warpfilm.scene import load_scene
+
+    sc = load_scene("colony", overrides)
+    return float(wf.Model(sc.params, sc.effects, sc.box, device="cpu").stability.relaxation_ratio)
+
+
+def _particles(ws, tab, label):
+    import h5py
+
+    rid = next((r for r, v, s in zip(tab["run_id"], tab["variant"], tab["status"]) if v == label and s == "done"), None)
+    if rid is None:
+        return -1
+    with h5py.File(ws / "points" / rid / "run.h5", "r", swmr=True) as f:
+        return int(f["gel/network/x_ref"].shape[0])
 
 
 def plot(res, path):
-    """Per knob: each observable's error in units of the seed floor against wall time; the
-    default setting is marked, values above 1 are a bias the chaos does not explain."""
+    """Per knob: each observable's error ± 95% CI in units of the chaos floor, against the
+    mean wall time per run; the band |error| < floor is grey, the default is starred."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker  # noqa: F401
 
-    knobs = list(dict.fromkeys(r["knob"] for r in res["rows"]))
-    ncol = 3
-    nrow = (len(knobs) + ncol - 1) // ncol
-    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
+    knobs = res["knobs"]
+    ncol = 4 if len(knobs) > 3 else len(knobs)
+    nrow = math.ceil(len(knobs) / ncol)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(4.0 * ncol, 3.3 * nrow), squeeze=False)
     for ax in axs.flat[len(knobs):]:
         ax.axis("off")
-    for ax, knob in zip(axs.flat, knobs):
-        rows = [r for r in res["rows"] if r["knob"] == knob]
-        floor = res["gel_seed_floor"] if "gel" in knob else res["seed_floor"]
-        wall = [r["wall_s"] for r in rows]
-        for k in rows[0]["errors"]:
-            f = floor.get(k, float("nan"))
+    for ax, kn in zip(axs.flat, knobs):
+        rows = kn["rows"]
+        keys = list(kn["floor"])
+        w = np.array([r["wall_s"] for r in rows])
+        lim = 6.0
+        for j, k in enumerate(keys):
+            f = kn["floor"][k]
             if not (f and np.isfinite(f)):
                 continue
-            ax.plot(wall, [max(r["errors"][k] / f, 1e-2) if np.isfinite(r["errors"][k]) else np.nan for r in rows],
-                    "o-", label=k, ms=4)
+            x = w * (1.0 + 0.025 * (j - len(keys) / 2))
+            y = np.array([r["error"][k] / f for r in rows])
+            e = np.array([r["ci95"][k] / f for r in rows])
+            e = np.where(np.isfinite(e), e, 0.0)
+            lo, hi = np.clip(y - e, -lim, lim), np.clip(y + e, -lim, lim)
+            yc = np.clip(y, -lim, lim)
+            h = ax.errorbar(x, yc, yerr=[yc - lo, hi - yc], fmt="o", ms=3, capsize=2, label=SHORT[k])
+            out = np.abs(y) > lim
+            if out.any():
+                ax.plot(x[out], yc[out], "^" if y[out][0] > 0 else "v", color=h[0].get_color(), ms=6)
+        ax.axhspan(-1, 1, color="0.9", zorder=0)
+        ax.axhline(0, color="grey", lw=0.8)
+        ax.set_ylim(-lim * 1.05, lim * 1.05)
+        ax.set_xscale("log")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.tick_params(axis="x", which="both", labelsize=6)
         for r in rows:
-            ax.annotate(r["setting"].split(" (")[0] + (" *" if r["default"] else ""), (r["wall_s"], 1e-2),
-                        textcoords="offset points", xytext=(0, 4), ha="center", fontsize=7, rotation=90)
-        ax.axhline(1.0, color="grey", ls="--", lw=1)
-        ax.set_yscale("log")
-        ax.set_ylim(5e-3, 50)
-        ax.set(xlabel="wall time per run [s]", ylabel="error / seed floor", title=knob)
-        ax.title.set_fontsize(9)
-    axs.flat[0].legend(fontsize=7, ncol=2)
-    fig.suptitle(f"accuracy vs cost (CPU, colony {res['hours']} h; gel {res['gel_hours']} h); * = default, "
-                 "dashed = seed-to-seed spread", fontsize=10)
+            ax.annotate(r["setting"] + (" *" if r["default"] else ""), (r["wall_s"], -lim),
+                        textcoords="offset points", xytext=(2, 2), fontsize=6, rotation=90)
+        ax.set(xlabel="wall time per run [s]", ylabel="error / chaos floor",
+               title=f"{kn['knob']} (ref {kn['reference']['setting']})")
+        ax.title.set_fontsize(8)
+    axs.flat[0].legend(fontsize=6, ncol=2)
+    fig.suptitle(f"accuracy vs cost, {res['seeds']} seeds per setting (CPU, colony {res['hours']:g} h, gel "
+                 f"{res['gel_hours']:g} h): difference of ensemble means ± 95% CI; grey = within one SD of the reference; clipped at ±6",
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

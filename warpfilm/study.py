@@ -84,10 +84,11 @@ def builtin_studies() -> dict:
 # -------------------------------------------------------------------------------------------- study files
 @dataclass
 class Axis:
-    field: str
-    values: list
+    field: str  # a scene field ("gel.modulus"), or "variant": named sets of overrides
+    values: list  # the values; for a variant axis its labels
     label: str
     log: bool = False
+    variants: dict | None = None  # variant label → ["section.key=value", ...]
 
 
 @dataclass
@@ -144,12 +145,33 @@ def _field_kind(key: str, src: str):
         if parts[1] not in _RUN:
             raise ParameterError(f"{_where(src)}: axis field {key!r} is not a run field: expected run.{', run.'.join(_RUN)}")
         return _RUN[parts[1]][0]
+    if len(parts) == 2 and parts[0] == "box" and parts[1] in ("lo", "hi"):
+        return list
     if len(parts) == 2 and parts[0] == "seed" and parts[1] in _SEED:
         return _SEED[parts[1]]
     if key == "effects":
         return list
     raise ParameterError(f"{_where(src)}: axis field {key!r} is not allowed: expected section.name of a parameter "
                          f"({', '.join(SECTIONS)}), run.<field>, seed.<field> or effects (see warpfilm params)")
+
+
+def _variants(vals, where: str, src: str) -> dict:
+    """A variant axis: tables {label = "...", set = ["section.key=value", ...]} (unique labels)."""
+    out = {}
+    for j, v in enumerate(vals):
+        if not isinstance(v, dict) or set(v) - {"label", "set"} or not isinstance(v.get("label"), str):
+            raise ParameterError(f"{where}.values[{j}] = {v!r} is not allowed: expected "
+                                 f"{{label = \"...\", set = [\"section.key=value\", ...]}}")
+        ov = v.get("set", [])
+        if not isinstance(ov, list) or not all(isinstance(x, str) and "=" in x for x in ov):
+            raise ParameterError(f"{where}.values[{j}].set = {ov!r} is not allowed: expected a list of "
+                                 f"\"section.key=value\" strings")
+        for x in ov:
+            _field_kind(x.split("=", 1)[0].strip(), src)
+        if v["label"] in out:
+            raise ParameterError(f"{where}.values[{j}].label = {v['label']!r} is given twice")
+        out[v["label"]] = list(ov)
+    return out
 
 
 def _range(spec, kind: str, where: str) -> list:
@@ -247,7 +269,7 @@ def load_study(name_or_path, base_dir=None) -> Study:
         if not isinstance(a.get("field"), str):
             raise ParameterError(f"{where}.field = {a.get('field')!r} is not allowed: expected a scene field such as "
                                  f"\"gel.modulus\"")
-        kind = _field_kind(a["field"], src)
+        kind = None if a["field"] == "variant" else _field_kind(a["field"], src)
         given = [k for k in ("values", "linear", "log") if k in a]
         if len(given) != 1:
             raise ParameterError(f"{where} ({a['field']}): give exactly one of values = [...], linear = {{...}}, "
@@ -256,6 +278,11 @@ def load_study(name_or_path, base_dir=None) -> Study:
             vals = a["values"]
             if not isinstance(vals, list) or not vals:
                 raise ParameterError(f"{where}.values = {vals!r} is not allowed: expected a non-empty list")
+            if a["field"] == "variant":
+                variants = _variants(vals, where, src)
+                vals = list(variants)
+        elif a["field"] == "variant":
+            raise ParameterError(f"{where}: a variant axis takes values = [{{label = ..., set = [...]}}, ...]")
         else:
             vals = _range(a[given[0]], given[0], where)
             if kind is int:
@@ -266,7 +293,8 @@ def load_study(name_or_path, base_dir=None) -> Study:
             raise ParameterError(f"{where}.field = 'dynamics.seed' is not allowed: use replicas or seeds")
         pos = [v for v in vals if isinstance(v, (int, float)) and not isinstance(v, bool)]
         is_log = "log" in a or (len(pos) == len(vals) and min(pos) > 0 and max(pos) / min(pos) >= 100)
-        axes.append(Axis(a["field"], vals, str(a.get("label", a["field"])), is_log))
+        axes.append(Axis(a["field"], vals, str(a.get("label", a["field"])), is_log,
+                         variants if a["field"] == "variant" else None))
     combine = d.get("combine", "product")
     if combine not in ("product", "zip"):
         raise ParameterError(f"{_where(src)}: combine = {combine!r} is not allowed: expected 'product' or 'zip'")
@@ -334,7 +362,10 @@ def load_study(name_or_path, base_dir=None) -> Study:
             data = copy.deepcopy(base)
             values = {}
             for a, v in zip(axes, combo):
-                _set_field(data, a.field, v)
+                if a.variants is not None:
+                    data = apply_overrides(data, a.variants[v])
+                else:
+                    _set_field(data, a.field, v)
                 values[a.field] = v
             _set_field(data, "dynamics.seed", seed)
             pid = point_id(data)
@@ -495,7 +526,7 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
     dev = device if device not in (None, "auto", "cuda") else ("cuda:0" if device == "cuda" else default_device())
     status = {"state": "running", "id": pdir.name, "host": socket.gethostname(), "pid": os.getpid(),
               "device": dev, "started": time.time(), "heartbeat": time.time(),
-              "attempt": int(old.get("attempt", 0)) + 1, "resumed": False}
+              "attempt": int(old.get("attempt", 0)) + 1, "resumed": False, "software": _software()}
     worker = _worker_name()
     if worker is not None:
         status["worker"] = str(worker)
@@ -565,6 +596,22 @@ def _break_foreign_lock(out: Path, old: dict, log):
     log.write(f"removed the writer lock of the previous attempt (pid {other.get('pid')} on {other.get('host')}, "
               f"no heartbeat for {STALE_S:.0f} s)\n")
     lock.unlink(missing_ok=True)
+
+
+def _software() -> str:
+    """warpfilm's version and, in a git checkout, its commit (+dirty): points are named by
+    their scene, not by the code, so the status says which code ran them."""
+    import subprocess
+
+    from . import __version__
+
+    try:
+        here = Path(__file__).resolve().parent
+        rev = subprocess.run(["git", "-C", str(here), "describe", "--always", "--dirty"], capture_output=True,
+                             text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev = ""
+    return f"warpfilm {__version__}" + (f" ({rev})" if rev else "")
 
 
 def _worker_name():
@@ -818,6 +865,7 @@ def table_rows(ws: Path, st: Study) -> list:
         head = {"study": st.name, "point": p.index, "run_id": p.id, "replica": p.replica, "seed": p.seed,
                 **{a.field: p.values[a.field] for a in st.axes}, "status": state, "error": s.get("error", "")}
         tail = {"wall_s": s.get("wall_s", float("nan")) if state == "done" else float("nan"),
+                "stepping_s": s.get("stepping_s", float("nan")) if state == "done" else float("nan"),
                 "steps": s.get("steps", -1), "device": s.get("device", "")}
         obs = []
         if state == "done":

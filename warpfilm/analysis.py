@@ -384,10 +384,19 @@ class Fields(_Result):
     rotation_speed = property(lambda self: (self._need(), _ro(self._rotation))[1], doc="(nr, nz) rad/h")
 
 
+#: fewest cells for which a shape or order quantity describes a biofilm rather than a few
+#: cells: S of 2 cells is 1 whatever their order, and the spherical cap through a monolayer of
+#: a few cells gives an arbitrary contact angle. ``TimeSeries.small_n`` flags frames below it
+#: (S_b and its boundary layer are not computed below 20 cells at all).
+MIN_CELLS = {"S": 20, "S_b": 20, "boundary_layer_um": 20, "aspect_ratio": 20, "contact_angle_deg": 20,
+             "vertical_fraction": 20}
+
+
 class TimeSeries:
     """Scalars of every frame of a run: time [h], count, S, S_b, boundary layer [µm], radius,
     height, aspect ratio, contact angle [deg], vertical fraction, and for stress runs the mean
-    pressure and τ_eq [Pa] and the mean alignment |n̂₁·n̂_c| over all cells."""
+    pressure and τ_eq [Pa] and the mean alignment |n̂₁·n̂_c| over all cells. ``small_n`` (n,)
+    bool marks frames with fewer cells than ``MIN_CELLS`` for the shape and order quantities."""
 
     COLUMNS = ("time_h", "count", "S", "S_b", "boundary_layer_um", "radius_um", "height_um", "aspect_ratio",
                "contact_angle_deg", "vertical_fraction", "mean_pressure_Pa", "mean_tau_eq_Pa", "mean_alignment")
@@ -416,7 +425,13 @@ class TimeSeries:
                            mean_alignment=float(si.alignment.mean()))
             rows.append(row)
         self._data = {k: np.array([r[k] for r in rows], dtype=np.float64) for k in self.COLUMNS}
+        self._small = self._data["count"] < min(MIN_CELLS.values())
         return self
+
+    @property
+    def small_n(self) -> np.ndarray:
+        """(frames,) True where the shape and order quantities come from fewer than ``MIN_CELLS`` cells."""
+        return _ro(self._small)
 
     @property
     def data(self) -> dict:

@@ -573,6 +573,24 @@ class Run:
         out["ints"] = dict(zip(_CK_INTS + ("capacity",), (int(v) for v in out["ints"])))
         return out
 
+    def lineage(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ids, parent ids) of every cell stored in the committed frames, each id once."""
+        if not len(self._count):
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        rows = int(self._offset[-1] + self._count[-1])
+        ids = self.f["cells/id"][:rows].astype(np.int64)
+        par = self.f["cells/parent_id"][:rows].astype(np.int64)
+        ids, first = np.unique(ids, return_index=True)
+        return ids, par[first]
+
+    def gel_reference(self) -> dict | None:
+        """The gel's reference (stress-free, as built) positions ``x_ref`` (m, 3) [µm], local
+        modulus factor ``ymod`` (m,) and ``anchor`` bit mask (m,), or None without a gel."""
+        if "gel" not in self.f:
+            return None
+        net = self.f["gel/network"]
+        return {k: net[k][()] for k in ("x_ref", "ymod", "anchor")}
+
     def gel_network(self) -> dict | None:
         """The gel network as built (ELL arrays unpacked to their slot layout), or None."""
         if "gel" not in self.f:

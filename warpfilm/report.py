@@ -6,15 +6,25 @@ Files: ``timeseries.csv`` (one row per frame, ``TimeSeries.COLUMNS``), ``profile
 ``count_order.png``, ``radial_stress.png``, ``rz_maps.png``, ``bipolar.png``, ``contact_angle.png``, and
 for lateral-compression runs ``compression.png`` (mean τ_eq and alignment against (t − t₀)/T_double,
 MODEL.md §12).
+
+Small colonies: S, S_b, the boundary layer, aspect ratio, contact angle and vertical fraction
+mean little below ``analysis.MIN_CELLS`` cells (S of 2 cells is 1, the cap through a few flat
+cells gives any angle). Such frames are marked in ``timeseries.csv`` (column ``small_n``) and
+drawn as open symbols, and ``analyze`` warns once naming the quantities, frames and counts.
 """
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .analysis import Fields, Nematic, StressInvariants, TimeSeries, _axis_coords, bin_rz
+from .analysis import MIN_CELLS, Fields, Nematic, StressInvariants, TimeSeries, _axis_coords, bin_rz
+
+
+class AnalysisWarning(UserWarning):
+    """A result computed from too few cells to mean much (the CLI prints it as one line)."""
 
 
 def _plt():
@@ -35,14 +45,23 @@ def analyze(run, outdir) -> list[Path]:
         from .params import ParameterError
 
         raise ParameterError(f"{run.path}: holds no complete frame yet")
-    ts = TimeSeries(on_substrate=on_sub).compute(run).data
+    tso = TimeSeries(on_substrate=on_sub).compute(run)
+    ts, small = tso.data, tso.small_n
+    nmin = min(MIN_CELLS.values())
+    if small.any():
+        k = np.flatnonzero(small)
+        cnt = ts["count"][k]
+        which = "all frames" if small.all() else f"frames {k[0]}..{k[-1]} (t <= {ts['time_h'][k[-1]]:.2f} h)"
+        warnings.warn(f"{run.path}: {which} have fewer than {nmin} cells ({int(cnt.min())}..{int(cnt.max())}): "
+                      f"their S, aspect ratio, contact angle and vertical fraction describe a few cells, not a "
+                      f"biofilm (small_n in timeseries.csv, open symbols in the figures)", AnalysisWarning, stacklevel=2)
     out = []
     p = outdir / "timeseries.csv"
     with open(p, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(TimeSeries.COLUMNS)
+        w.writerow(TimeSeries.COLUMNS + ("small_n",))
         for k in range(len(ts["time_h"])):
-            w.writerow([f"{ts[c][k]:.6g}" for c in TimeSeries.COLUMNS])
+            w.writerow([f"{ts[c][k]:.6g}" for c in TimeSeries.COLUMNS] + [int(small[k])])
     out.append(p)
     last = frames[-1]
     c = last.cells
@@ -83,8 +102,8 @@ def analyze(run, outdir) -> list[Path]:
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
     ax[0].semilogy(t, ts["count"], "o-")
     ax[0].set(xlabel="t [h]", ylabel="cells", title="cell count")
-    ax[1].plot(t, ts["S"], "o-", label="S (whole biofilm)")
-    ax[1].plot(t, ts["vertical_fraction"], "s--", label="vertical fraction")
+    _flagged(ax[1], t, ts["S"], small, "o-", label="S (whole biofilm)")
+    _flagged(ax[1], t, ts["vertical_fraction"], small, "s--", label="vertical fraction")
     ax[1].set(xlabel="t [h]", ylabel="order", ylim=(0, 1), title="nematic order")
     ax[1].legend()
     out.append(_save(fig, outdir / "count_order.png"))
@@ -108,7 +127,8 @@ def analyze(run, outdir) -> list[Path]:
                       vmin=None if clim is None else clim[0], vmax=None if clim is None else clim[1])
         a.set(xlabel="r [µm]", ylabel="z [µm]", title=label)
         fig.colorbar(im, ax=a, shrink=0.8)
-    fig.suptitle(f"r–z maps, t = {last.time / 3600:.1f} h, {last.count} cells")
+    fig.suptitle(f"r–z maps, t = {last.time / 3600:.1f} h, {last.count} cells"
+                 + (f" (fewer than {nmin}: a few cells, not a biofilm)" if last.count < nmin else ""))
     out.append(_save(fig, outdir / "rz_maps.png"))
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
     ax[0].plot(t, ts["S_b"], "o-")
@@ -117,8 +137,10 @@ def analyze(run, outdir) -> list[Path]:
     ax[1].set(xlabel="t [h]", ylabel="thickness [µm]", title="bipolar boundary layer")
     out.append(_save(fig, outdir / "bipolar.png"))
     fig, ax = plt.subplots(figsize=(5, 3.6))
-    ax.plot(t, ts["contact_angle_deg"], "o-")
+    _flagged(ax, t, ts["contact_angle_deg"], small, "o-")
     ax.set(xlabel="t [h]", ylabel="contact angle [deg]", title="contact angle at the substrate")
+    if small.any():
+        ax.text(0.02, 0.02, f"open symbols: fewer than {nmin} cells", transform=ax.transAxes, fontsize=8)
     out.append(_save(fig, outdir / "contact_angle.png"))
     if stress and "lateral_compression" in run.effects:
         prm = run.parameters
@@ -134,6 +156,14 @@ def analyze(run, outdir) -> list[Path]:
             a.axvspan(0.0, prm["compression"]["ramp"] / td, color="grey", alpha=0.15)
         out.append(_save(fig, outdir / "compression.png"))
     return out
+
+
+def _flagged(ax, t, y, small, fmt, **kw):
+    """A line with filled symbols where the colony is large enough and open ones where it is not."""
+    (line,) = ax.plot(t, y, fmt, **kw)
+    if small.any():
+        line.set_markevery(list(np.flatnonzero(~small)))
+        ax.plot(t[small], y[small], fmt[0], mfc="none", color=line.get_color())
 
 
 def _save(fig, path):

@@ -228,3 +228,24 @@ def test_foreign_lock_of_a_dead_attempt(tmp_path):
         lock.write_text(json.dumps(other))
         study._break_foreign_lock(run, old, io.StringIO())
         assert lock.exists() == kept
+
+
+def test_cli_lists_builtin_studies_and_names_bad_input(tmp_path, capsys):
+    from warpfilm.cli import main
+    from warpfilm.study import builtin_studies
+
+    names = set(builtin_studies())
+    for full in ("gel-modulus", "shell-modulus", "adhesion", "substrate-friction"):
+        assert {full, full + "-small"} <= names
+    assert main(["studies"]) == 0
+    out = capsys.readouterr().out
+    assert all(n in out for n in names)
+    for n in names:  # every built-in study is valid, and its small variant is a small scene
+        st = load_study(n)
+        assert len(st.seeds) >= 3 and len(st.points) >= 9
+        if n.endswith("-small"):
+            assert st.points[0].data["name"] in ("colony", "g1-small", "g2-small")
+    assert main(["study", "gel-modulus-small"]) == 2  # no --out
+    assert "--out" in capsys.readouterr().err
+    assert main(["study", str(tmp_path), "--status"]) == 2
+    assert "not a study workspace" in capsys.readouterr().err

@@ -39,7 +39,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from warpfilm.study import diff_ci, read_table, run_study  # noqa: E402
+from warpfilm.study import diff_ci, read_table, run_study
 
 OBS = ("count", "radius_um", "height_um", "S", "mean_pressure_Pa", "vertical_fraction", "onset_h")
 GEL_OBS = ("count", "radius_um", "height_um", "gel_displacement_um")
@@ -310,7 +310,7 @@ def plot(res, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker  # noqa: F401
+    import matplotlib.ticker
 
     knobs = res["knobs"]
     ncol = 4 if len(knobs) > 3 else len(knobs)

@@ -8,18 +8,26 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 
 pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 
-from warpfilm.params import ParameterError  # noqa: E402
-from warpfilm.study import (  # noqa: E402
-    diff_ci, load_study, mean_ci, read_status, read_table, report, run_study, scene_toml, t_quantile)
+from warpfilm.params import ParameterError
+from warpfilm.study import (
+    diff_ci,
+    load_study,
+    mean_ci,
+    read_status,
+    read_table,
+    report,
+    run_study,
+    scene_toml,
+    t_quantile,
+)
 
 # very short colony runs: 4 cells (~2 h), Δt = 1.8 s, a frame (and checkpoint) every 20 min
 FAST = ["run.stop_count=4", "numerics.steps_per_doubling=2000.0", "run.frame_interval=1200.0"]
@@ -84,8 +92,9 @@ def test_study_file_errors(tmp_path):
 
 @pytest.fixture(scope="module")
 def client():
-    from warpfilm.study import local_cluster
     from distributed import Client
+
+    from warpfilm.study import local_cluster
 
     cluster, _ = local_cluster(workers=2, device="cpu", dashboard_address=":0")
     c = Client(cluster)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["OnGlass", "GelDisplacement"]
+__all__ = ["GelDisplacement", "OnGlass"]
 
 
 class OnGlass:

@@ -128,8 +128,7 @@ def _where(src):
 
 def _field_kind(key: str, src: str):
     """Python type of the scene field ``key`` (a dotted name) or a ParameterError naming it."""
-    from .params import (CellParams, CompressionParams, DynamicsParams, GelParams, NumericsParams,
-                         SubstrateParams)
+    from .params import CellParams, CompressionParams, DynamicsParams, GelParams, NumericsParams, SubstrateParams
     from .scene import _RUN, _SEED
 
     classes = dict(zip(SECTIONS, (CellParams, SubstrateParams, GelParams, CompressionParams, DynamicsParams,
@@ -286,7 +285,7 @@ def load_study(name_or_path, base_dir=None) -> Study:
         else:
             vals = _range(a[given[0]], given[0], where)
             if kind is int:
-                vals = [int(round(v)) for v in vals]
+                vals = [round(v) for v in vals]
         if any(a2.field == a["field"] for a2 in axes):
             raise ParameterError(f"{where}.field = {a['field']!r} is given twice")
         if a["field"] == "dynamics.seed":
@@ -850,7 +849,7 @@ def _label(p: Point) -> str:
 
 
 def _hms(s: float) -> str:
-    s = int(round(s))
+    s = round(float(s))
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
 
 
@@ -1029,7 +1028,7 @@ def report(ws, out=None) -> list:
     ok = tab["status"] == "done"
     times = sorted({round(float(t), 6) for t in tab["time_h"][ok] if np.isfinite(float(t))})
     if len(times) > 4:
-        times = [times[int(round(k))] for k in np.linspace(0, len(times) - 1, 4)]
+        times = [times[round(k)] for k in np.linspace(0, len(times) - 1, 4)]
     tkey = np.array([round(float(t), 6) if np.isfinite(float(t)) else np.nan for t in tab["time_h"]])
     summary = []
     files = []

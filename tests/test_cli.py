@@ -34,3 +34,174 @@ def test_bad_override_is_one_line_without_traceback(tmp_path):
 def test_scenes_lists_colony():
     r = run_cli("scenes")
     assert r.returncode == 0 and "colony" in r.stdout
+
+
+# --- issue 18: one-line errors, exit codes, devices, estimates, templates ---------------------------
+
+import os  # noqa: E402
+import tomllib  # noqa: E402
+
+import pytest  # noqa: E402
+
+FAST = ["--set", "run.stop_count=2"]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A colony run of 2 cells (a few seconds), written through the command line."""
+    out = tmp_path_factory.mktemp("cli") / "tiny.h5"
+    r = run_cli("run", "colony", "--out", str(out), "--device", "cpu", "--quiet", *FAST)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _one_line_error(r, *expect):
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and len(lines) == 1 and lines[0].startswith("warpfilm: "), r.stderr
+    for e in expect:
+        assert e in lines[0], (e, lines[0])
+    return lines[0]
+
+
+def test_version():
+    import warpfilm as wf
+
+    r = run_cli("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"warpfilm {wf.__version__}"
+
+
+@pytest.mark.parametrize("args, expect", [
+    (["run", "colony", "--device", "gpu"], ["--device 'gpu'", "devices present: cpu"]),
+    (["run", "colony", "--device", "cuda:7"], ["--device 'cuda:7'", "devices present: cpu"]),
+    (["run", "colony", "--device", "cpu", "--duration", "-5"], ["--duration = -5.0", "> 0 s"]),
+    (["run", "colony", "--device", "cpu", "--duration", "0"], ["--duration = 0.0", "> 0 s"]),
+    (["run", "colony", "--device", "cpu", "--set", "run.duration=0.0"], ["run.duration = 0.0", "> 0 s"]),
+    (["run", "colony", "--device", "cpu", "--out", "nodir/a.h5"], ["--out nodir/a.h5", "folder nodir does not exist"]),
+    (["run", "colony", "--device", "cpu", "--wall-limit", "0"], ["--wall-limit = 0.0"]),
+    (["run", "colony", "--bogus"], ["unrecognized arguments: --bogus"]),
+    (["frob"], ["invalid choice: 'frob'"]),
+    (["resume", "none.h5", "--device", "cpu"], ["none.h5: no such run file"]),
+    (["scenes", "--show", "nosuch"], ["scene 'nosuch' is neither a built-in scene"]),
+])
+def test_bad_input_is_one_warpfilm_line_and_exit_2(args, expect, tmp_path):
+    if "cuda" in " ".join(args) or "gpu" in args:
+        import warp as wp
+
+        if wp.is_cuda_available():
+            pytest.skip("this machine has a GPU")
+    _one_line_error(subprocess.run([sys.executable, "-m", "warpfilm", *args], capture_output=True, text=True,
+                                   timeout=120, cwd=tmp_path), *expect)
+
+
+def test_outputs_into_folders_that_cannot_exist(tiny_run, tmp_path):
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("a file, so nothing can be created below it")
+    _one_line_error(run_cli("render", str(tiny_run), "-o", str(tmp_path / "nodir" / "x.png")), "does not exist")
+    _one_line_error(run_cli("render", str(tiny_run), "--movie", "-o", str(blocker / "m.gif")), "does not exist")
+    _one_line_error(run_cli("export-vtk", str(tiny_run), str(blocker / "vtk")), "cannot create the folder")
+    _one_line_error(run_cli("analyze", str(tiny_run), "-o", str(blocker / "an")), "cannot create the folder")
+    _one_line_error(run_cli("resume", str(tiny_run), "--device", "cpu", "--duration", "10"),
+                    "is not after the checkpoint")
+    assert not (tmp_path / "nodir").exists()
+
+
+def test_no_cuda_warning_on_device_cpu(tmp_path):
+    r = run_cli("run", "colony", "--out", str(tmp_path / "a.h5"), "--device", "cpu", "--quiet", *FAST)
+    assert r.returncode == 0, r.stderr
+    assert "CUDA" not in r.stderr and "cuda" not in r.stderr.replace("cuda_", ""), r.stderr
+
+
+def test_paper_size_gel_scene_on_a_cpu_needs_device_cpu(tmp_path):
+    import warp as wp
+
+    if wp.is_cuda_available():
+        pytest.skip("this machine has a GPU: the default device is cuda:0")
+    line = _one_line_error(run_cli("run", "g2", "--out", str(tmp_path / "g2.h5")), "pass --device cpu", "days")
+    assert "benchmarks/RESULTS.md" in line and not (tmp_path / "g2.h5").exists()
+
+
+def test_check_prints_wall_time_per_device_from_the_benchmarks():
+    r = run_cli("run", "g2", "--check")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    cpu = next(ln for ln in lines if ln.strip().startswith("cpu "))
+    gpu = next(ln for ln in lines if ln.strip().startswith("cuda "))
+    assert "days" in cpu and "min" in gpu and "benchmarks/RESULTS.md" in r.stdout
+
+
+def test_estimates_agree_with_the_measured_runs():
+    """The estimate reproduces the measurements it is built from (benchmarks/RESULTS.md): G-II
+    on an H100 ~24 min for 12 h, on the CPU ~3 s per step; g2-small 216.7 s and the colony's
+    7.2 s of stepping on the CPU."""
+    from warpfilm.runner import estimate_wall
+    from warpfilm.scene import load_scene
+
+    g2 = estimate_wall(load_scene("g2"))
+    assert g2["steps"] == 120000 and 5.5e6 < g2["particles"] < 7e6
+    assert 20 * 60 < g2["cuda"]["total_s"] < 30 * 60
+    assert 2.5 < g2["cpu"]["step_s"] < 3.5 and 15 * 60 < g2["cpu"]["build_s"] < 25 * 60
+    small = estimate_wall(load_scene("g2-small"))
+    assert 216.7 / 1.5 < small["cpu"]["total_s"] < 216.7 * 1.5
+    colony = estimate_wall(load_scene("colony"))
+    assert 7.2 / 1.5 < colony["cpu"]["total_s"] < 7.2 * 1.5
+
+
+def test_gel_scene_without_cell_gel_warns_naming_the_effect():
+    eff = 'effects=["cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate"]'
+    r = run_cli("run", "g2-small", "--check", "--set", eff)
+    assert r.returncode == 0, r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warpfilm: warning:")]
+    assert len(warn) == 1 and "'cell_gel'" in warn[0] and "do not interact" in warn[0]
+    r = run_cli("run", "g2-small", "--check")
+    assert "warning" not in r.stderr
+
+
+def test_scenes_show_prints_a_template_that_runs(tmp_path):
+    from warpfilm.scene import load_scene
+
+    r = run_cli("scenes", "--show", "g2-small")
+    assert r.returncode == 0, r.stderr
+    data = tomllib.loads(r.stdout)
+    assert data["name"] == "g2-small" and "cell_gel" in data["effects"]
+    (tmp_path / "my.toml").write_text(r.stdout)
+    mine, ref = load_scene(str(tmp_path / "my.toml")), load_scene("g2-small")
+    assert mine.params == ref.params and mine.effects == ref.effects and mine.box == ref.box
+    r = run_cli("run", str(tmp_path / "my.toml"), "--check")
+    assert r.returncode == 0 and "valid" in r.stdout, r.stderr
+
+
+def test_params_lists_every_field():
+    from warpfilm.model import KNOWN_EFFECTS
+    from warpfilm.params import SECTIONS, Parameters
+    from warpfilm.scene import _RUN, _SEED
+
+    r = run_cli("params")
+    assert r.returncode == 0, r.stderr
+    names = {ln.split()[0] for ln in r.stdout.splitlines() if ln and not ln.startswith("#")}
+    want = {f"run.{k}" for k in _RUN} | {f"seed.{k}" for k in _SEED} | {"box.lo", "box.hi", "effects", "name"}
+    want |= {f"{s}.{k}" for s, sec in Parameters().to_dict().items() if s in SECTIONS for k in sec}
+    assert want <= names, want - names
+    for e in KNOWN_EFFECTS:
+        assert f"effects: {e} " in r.stdout
+
+
+def test_wall_limit_exit_code_and_the_resume_command(tmp_path):
+    from warpfilm.runner import EXIT_WALL_LIMIT
+
+    out = tmp_path / "w.h5"
+    r = run_cli("run", "colony", "--out", str(out), "--device", "cpu", "--quiet", "--wall-limit", "1e-9",
+                "--set", "run.stop_count=8")
+    assert r.returncode == EXIT_WALL_LIMIT == 75, r.stderr
+    assert f"continue with: warpfilm resume {out} --device cpu" in r.stderr
+    r = run_cli("resume", str(out), "--device", "cpu", "--quiet")
+    assert r.returncode == 0, r.stderr
+
+
+def test_progress_to_a_pipe_is_periodic_lines(tmp_path):
+    r = run_cli("run", "colony", "--out", str(tmp_path / "p.h5"), "--device", "cpu", "--progress-every", "0.3",
+                "--set", "run.stop_count=48")
+    assert r.returncode == 0, r.stderr
+    assert "\r" not in r.stderr
+    bars = [ln for ln in r.stderr.splitlines() if "%  t =" in ln]
+    assert len(bars) >= 2 and bars[-1].lstrip().startswith("[") and "cells" in bars[-1], r.stderr

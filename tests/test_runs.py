@@ -159,3 +159,103 @@ def test_cli_resume_of_finished_run_and_of_missing_file(tmp_path):
         assert run.frames[-1].time == pytest.approx(1200.0, abs=0.5)
     r = run_cli("resume", str(tmp_path / "none.h5"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+# --- issue 18: files that are not whole run files, and the writer lock ----------------------------
+
+def _bad_files(tmp_path):
+    """A complete run file and the broken ones a user meets: truncated (first 4 KB, first half),
+    not HDF5, another program's HDF5, a newer format version."""
+    import h5py
+
+    good = tmp_path / "good.h5"
+    start(load_scene("colony", ["run.stop_count=2"]), good, device="cpu", progress=False)
+    data = good.read_bytes()
+    files = {"truncated-4k": data[:4096], "truncated-half": data[: len(data) // 2], "not-hdf5": b"hello\n" * 50}
+    for name, b in files.items():
+        (tmp_path / f"{name}.h5").write_bytes(b)
+    with h5py.File(tmp_path / "foreign.h5", "w", libver="latest") as f:
+        f["x"] = np.arange(3)
+    with h5py.File(tmp_path / "newer.h5", "w", libver="latest") as f:
+        f.attrs["format"] = "warpfilm-run"
+        f.attrs["format_version"] = 99
+        f.attrs["software_version"] = "9.9"
+    expect = {"truncated-4k": "is truncated: 4096 bytes on disk", "truncated-half": "is truncated",
+              "not-hdf5": "not an HDF5 file", "foreign": "is not a warpfilm run file",
+              "newer": "has run-file format 99"}
+    return good, {tmp_path / f"{k}.h5": v for k, v in expect.items()}
+
+
+def test_broken_run_files_fail_in_one_line_within_seconds(tmp_path):
+    """open_run, render, analyze, export-vtk and resume on each broken file: one line naming it,
+    within seconds (a subprocess timeout turns a hang, as the SWMR open of a truncated file
+    used to, into a failure)."""
+    good, bad = _bad_files(tmp_path)
+    code = ("import sys, time, warpfilm as wf\n"
+            "for p in sys.argv[1:]:\n"
+            "    t = time.time()\n"
+            "    try:\n"
+            "        wf.open_run(p); print('OPENED', p)\n"
+            "    except wf.io.RunFileError as e:\n"
+            "        print(f'{time.time() - t:.2f}', e)\n")
+    r = subprocess.run([sys.executable, "-c", code, *map(str, bad)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert len(lines) == len(bad)
+    for (path, expect), ln in zip(bad.items(), lines):
+        secs, msg = ln.split(" ", 1)
+        assert msg.startswith(str(path)) and expect in msg and float(secs) < 2.0, ln
+    from test_cli import run_cli
+
+    def one_line(args):
+        r = subprocess.run([sys.executable, "-m", "warpfilm", *args], capture_output=True, text=True, timeout=60,
+                           cwd=tmp_path)
+        lines = [x for x in r.stderr.splitlines() if x.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("warpfilm: "), (args, r.stderr)
+        return lines[0]
+
+    for path, expect in bad.items():
+        assert expect in one_line(["render", str(path), "-o", "x.png"])
+    t4k = next(iter(bad))
+    for args in (["analyze", str(t4k), "-o", "an"], ["export-vtk", str(t4k), "vtk"],
+                 ["resume", str(t4k), "--device", "cpu"]):
+        assert "is truncated" in one_line(args)
+    assert run_cli("render", str(good), "-o", str(tmp_path / "ok.png")).returncode == 0
+
+
+def test_writer_lock_refuses_a_second_writer_and_recognises_a_stale_one(tmp_path):
+    from test_cli import run_cli
+
+    from warpfilm.io import WriterLock, lock_path
+
+    out = tmp_path / "live.h5"
+    p = subprocess.Popen([sys.executable, "-m", "warpfilm", "run", "colony", "--out", str(out), "--device", "cpu",
+                          "--quiet", "--duration", "360000", "--set", "run.stop_count=100000"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_frames(out, 1, p)
+        assert json_pid(lock_path(out)) == p.pid
+        for args in (["resume", str(out), "--device", "cpu"],
+                     ["run", "colony", "--out", str(out), "--overwrite", "--device", "cpu"]):
+            r = run_cli(*args)
+            assert r.returncode == 2 and f"is being written by pid {p.pid} on host" in r.stderr, r.stderr
+            assert f"delete {lock_path(out)}" in r.stderr and "Traceback" not in r.stderr
+        with pytest.raises(wf.io.RunLocked, match=f"pid {p.pid}"):
+            WriterLock(out).acquire()
+        with wf.open_run(out) as run:  # readers are not locked out
+            assert len(run.frames) >= 1
+    finally:
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+    assert lock_path(out).exists()  # a killed writer leaves its lock ...
+    r = run_cli("resume", str(out), "--device", "cpu", "--quiet", "--wall-limit", "0.5")
+    assert r.returncode == 75, r.stderr  # ... which the next writer recognises as stale
+    assert f"removed the stale writer lock {lock_path(out)}: pid {p.pid}" in r.stderr and "no longer runs" in r.stderr
+    assert not lock_path(out).exists()  # released at the end
+    _consistent(out)
+
+
+def json_pid(path):
+    import json
+
+    return json.loads(path.read_text())["pid"]

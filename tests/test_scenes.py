@@ -158,3 +158,34 @@ def test_small_scenes_run_from_the_command_line(name, tmp_path):
         assert fr[-1].time == pytest.approx(900.0, abs=2.0) and fr[-1].count >= 1
         assert (fr[0].gel is not None) == ("gel" in run.effects)  # gel positions from frame 0 every gel_every
         assert run.scene.name == name
+
+
+@pytest.mark.parametrize("name", FULL)
+def test_paper_scenes_declare_stress(name):
+    """What a user analyses of the headline scenes (pressure, τ_eq) needs the stress effect."""
+    assert "stress" in load_scene(name).effects
+
+
+def test_durations_must_be_positive():
+    scene = load_scene("colony")
+    for bad in (0.0, -5.0):
+        with pytest.raises(ParameterError, match="--duration .* expected a simulated time > 0 s"):
+            scene.settings(bad)
+    with pytest.raises(ParameterError, match=r"run.duration = 0.0 is not allowed"):
+        load_scene("colony", ["run.duration=0.0"]).settings()
+    assert scene.settings(10.0)["duration"] == 10.0
+
+
+def test_gel_scene_without_cell_gel_or_gel_substrate_warns():
+    from warpfilm.scene import SceneWarning
+
+    with pytest.warns(SceneWarning, match="'cell_gel'"):
+        load_scene("g2-small", ['effects=["cell_contact", "growth", "substrate", "gel", "gel_substrate"]'])
+    with pytest.warns(SceneWarning, match="'gel_substrate'"):
+        load_scene("g2-small", ['effects=["cell_contact", "growth", "substrate", "gel", "cell_gel"]'])
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for name in SMALL + FULL:
+            load_scene(name)

@@ -159,6 +159,17 @@ def _frame(run, index):
     return frames, frames[index]
 
 
+def gel_of(run, frame):
+    """The gel shown with ``frame``: its own stored positions, else those of the latest frame
+    before it that has them (``run.gel_every`` > 1). Returns (gel dict or None, its time [s])."""
+    if frame.gel is not None:
+        return frame.gel, frame.time
+    for f in reversed(run.frames[:frame.index]):
+        if f.gel is not None:
+            return f.gel, f.time
+    return None, None
+
+
 def _gel_reference(run):
     ref = run.gel_reference()
     return None if ref is None else ref["x_ref"].astype(np.float64)
@@ -182,7 +193,7 @@ def scene_extent(run, frame, gel: bool) -> np.ndarray:
     if frame.count:
         half = 0.5 * c["length"][:, None] * np.abs(c["director"]) + c["radius"][:, None]
         boxes += [(c["position"] - half).min(0), (c["position"] + half).max(0)]
-    g = frame.gel if gel else None
+    g = gel_of(run, frame)[0] if gel else None
     if g is not None:
         x = g["position"].astype(np.float64)
         boxes += [x.min(0), x.max(0)]
@@ -206,7 +217,7 @@ def _scene_meshes(run, frame, color: str, gel: bool, extent=None, generation=Non
         vals, label = cell_field(cells, color, generation)
         mesh.point_data[label] = vals[owner]
         meshes.append(("cells", mesh, label))
-    g = frame.gel if gel else None
+    g = gel_of(run, frame)[0] if gel else None
     if g is not None:
         x = g["position"].astype(np.float64)
         x0 = _gel_reference(run)
@@ -282,7 +293,10 @@ def render_frame(run, out, index: int = -1, color: str = "director_z", view: str
             p.add_point_labels([[b[1] + 0.25 * (b[1] - b[0]), 0.5 * (b[2] + b[3]), b[5]]], [label.replace("um", "µm")],
                                font_size=16, text_color="black", show_points=False, shape=None, always_visible=True,
                                justification_horizontal="left")
-    p.add_text(f"{run.scene.name}   t = {frame.time / 3600:.2f} h   {frame.count} cells", color="black", font_size=12)
+    title = f"{run.scene.name}   t = {frame.time / 3600:.2f} h   {frame.count} cells"
+    if gel and frame.gel is None and gel_of(run, frame)[0] is not None:
+        title += f"   (gel as stored at t = {gel_of(run, frame)[1] / 3600:.2f} h)"
+    p.add_text(title, color="black", font_size=12)
     if camera is not None:
         p.camera_position = camera
     else:

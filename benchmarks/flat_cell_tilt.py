@@ -1,52 +1,51 @@
-"""Tilt stiffness of a flat cell at its adhesive equilibrium vs Σ₀ and L (model property).
+"""Tilt stiffness of a flat cell at its adhesive rest height, against Σ₀ and L (model property).
 
-With forces the gradient of energy (10) (MODEL.md §6 Decision), the πR n_z² H(δ) term lowers
-the energy of a slightly tilted cell that still lies along its whole length, so a flat cell
-is unstable to tilting when 2πRΣ₀L beats the stabilising terms. This prints d²E/dθ² (at the
-z that minimises E for each tilt) in pN·µm/rad²; negative = the flat state is unstable.
+With the lever-arm moments of MODEL.md §6 (Decision of 2026-12-15; docs/model.md §Substrate)
+a tilt by θ about a horizontal axis â = n̂ × ẑ gives the moment M·â = −k_θ θ + O(θ²), with
+k_θ = ∫ s² k(s) ds > 0 while the cell lies along its whole length (k the curvature of the
+integrands of (7) and (10)); this prints k_θ = −d(M·â)/dθ [pN·µm/rad] at θ = 0 by central
+differences of the simulation's own moment, and M·â/θ at θ = 0.2 rad (one end lifted for the
+short cells). Positive = the flat state turns back. The rest height is where the flat cell's
+elastic (8) and adhesion (11) forces balance, δ_eq = (Σ₀/(4E₀R^½))^{2/3} (δ_eq > δ_reg).
 
     python benchmarks/flat_cell_tilt.py
+
+Writes benchmarks/results/flat_cell_tilt.json.
 """
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import warpfilm as wf  # noqa: E402
-from warpfilm.model import flat_equilibrium_overlap  # noqa: E402
+import warpfilm as wf
+from warpfilm.model import flat_equilibrium_overlap
 
 R = 0.8
+LENGTHS = (1.0, 1.8, 3.6)
+SIGMAS = (10, 50, 100, 150, 300, 450)
 
 
-def energy(p, z, th, L):
+def moment(p, z, th, L):
     n = np.array([np.cos(th), 0, np.sin(th)])
-    return sum(wf.evaluate_substrate([[0, 0, z]], [n], [L], part=pt, params=p).energy[0] for pt in ("elastic", "adhesion"))
-
-
-def tilt_stiffness(p, L, h=1e-3):
-    zs = np.linspace(R - 0.5, R, 101)
-    z0 = zs[int(np.argmin([energy(p, z, 0, L) for z in zs]))]
-    zz = np.linspace(z0 - 0.01, z0 + 0.01, 201)
-    z0 = zz[int(np.argmin([energy(p, z, 0, L) for z in zz]))]
-
-    def emin(th):
-        return min(energy(p, z, th, L) for z in np.linspace(z0 - 0.005, z0 + 0.005, 101))
-
-    return (emin(h) - 2 * emin(0) + emin(-h)) / h**2
+    axis = np.cross(n, [0, 0, 1])
+    return sum(wf.evaluate_substrate([[0, 0, z]], [n], [L], part=pt, params=p).moment[0] @ axis
+               for pt in ("elastic", "adhesion"))
 
 
 def main():
     rows = []
-    print(f"{'Sigma0 [pN/um]':>15} {'delta_eq [um]':>14} {'L=1.0':>9} {'L=1.8':>9} {'L=3.6':>9}")
-    for sig in (2, 5, 10, 12, 15, 20):
-        p = wf.Parameters(substrate=wf.SubstrateParams(adhesion=float(sig), quadrature_points=16))
-        ks = [tilt_stiffness(p, L) for L in (1.0, 1.8, 3.6)]
-        rows.append({"adhesion": sig, "delta_eq": flat_equilibrium_overlap(p), "tilt_stiffness": ks})
-        print(f"{sig:15g} {flat_equilibrium_overlap(p):14.4f} " + " ".join(f"{k:9.1f}" for k in ks))
-    out = Path("benchmarks/results/flat_cell_tilt.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    print(f"{'Sigma0 [pN/um]':>15} {'delta_eq [um]':>14} " + " ".join(f"{'k L=' + str(L):>10}" for L in LENGTHS)
+          + " " + " ".join(f"{'M/th(.2) L=' + str(L):>14}" for L in LENGTHS))
+    for sig in SIGMAS:
+        p = wf.Parameters(substrate=wf.SubstrateParams(adhesion=float(sig), quadrature_points=8))
+        de = flat_equilibrium_overlap(p)
+        z = R - de
+        h = 1e-5
+        ks = [-(moment(p, z, h, L) - moment(p, z, -h, L)) / (2 * h) for L in LENGTHS]
+        big = [-moment(p, z, 0.2, L) / 0.2 for L in LENGTHS]
+        rows.append({"adhesion": sig, "delta_eq": de, "lengths": LENGTHS, "tilt_stiffness": ks, "moment_over_theta_0.2": big})
+        print(f"{sig:15g} {de:14.4f} " + " ".join(f"{k:10.1f}" for k in ks) + " " + " ".join(f"{b:14.1f}" for b in big))
+    out = Path(__file__).resolve().parent / "results" / "flat_cell_tilt.json"
     out.write_text(json.dumps(rows, indent=1))
 
 

@@ -2,12 +2,23 @@
 
 Along the centre line s ∈ [−L/2, L/2] the overlap δ(s) = R − z − s n_z is linear in s. The
 integrals of (7) and (10) run over the *contact interval* {s : δ(s) > 0}, which is found in
-closed form; Gauss–Legendre points (a user setting) are mapped onto it. The energy depends on
-the cell only through (z, n_z), so the force is F = −∂E/∂z ẑ and the moment
-M = −∂E/∂n_z (n̂ × ẑ). Both are the *exact* derivatives of the quadrature energy (nodes move
-with the interval ends and the chain rule includes that), so force is the gradient of the
-energy that is reported (MODEL.md §6 Decision), and the quadrature converges to the closed
-form as points are added.
+closed form; Gauss–Legendre points (a user setting) are placed on it in the variable √δ
+(``node``), in which the δ^{−1/2}, δ^{1/2}, δ^{3/2} and δ² integrands are polynomials: the
+singular end where the cell leaves the plane is integrated exactly.
+
+Forces and moments (MODEL.md §6, Decision of 2026-12-15): the force is the height gradient of
+the energies, F = −∂E/∂z ẑ, written as the integral of a force density f(s) ẑ along the centre
+line; the moment is the lever-arm integral of that density, M = ∫ (s n̂) × f(s) ẑ ds =
+(n̂ × ẑ) ∫ s f(s) ds (eqs. 9, 12). The orientation weights |n_∥|² = 1 − n_z², n_z² of (7) and (10)
+are shape factors and are *not* differentiated with respect to n̂. The Heaviside term of (10)
+acts only where the contact ends on the centre line (s₀ inside the cell): a point force
+−ẑ Σ₀πR|n_z| at s₀ with moment (s₀ n̂ × ẑ)(−Σ₀πR|n_z|) — the z-gradient of (10) (the printed
+(11) has n_z²).
+
+Hard core (Decision of 2026-12-15): where δ(s) > δ_c = R − R_c the integrand of (7) is continued
+with matching value and slope, plus the same form with E_c and δ(s) − δ_c. The integrand has a
+kink at δ(s) = δ_c; the contact interval is split there (s_c = (R_c − z)/n_z, closed form) and each
+part gets the full set of Gauss–Legendre points (in √(δ − δ_c) on the core part).
 
 Adhesion regularisation: √δ in (10) is replaced below δ_reg by the quadratic
 g(δ) = 3/2 δ/√δ_reg − 1/2 δ²/δ_reg^{3/2}, which matches √δ in value and slope at δ_reg, so
@@ -28,7 +39,6 @@ def substrate_kernels(real):
     g = geometry(real)
     vec, mat = g.vec, g.mat
     four_thirds = 4.0 / 3.0
-    eight_thirds = 8.0 / 3.0
 
     @wp.func
     def adhesion_g(delta: real, dreg: real):
@@ -48,90 +58,155 @@ def substrate_kernels(real):
         return val, der
 
     @wp.func
-    def contact_interval(z: real, c: real, h: real, radius: real):
-        """Contact interval [sa, sb] of the centre line and the derivatives of its ends
-        with respect to z and c = n_z. Returns (sa, sb, dsa_dz, dsa_dc, dsb_dz, dsb_dc)
-        with sb ≤ sa meaning no contact."""
+    def hertz_line(d: real, modulus: real, sqrt_r: real, p: real, q: real):
+        """The bracket of (7) per unit length, modulus·R^½[R^½ p δ² + 4/3 q δ^{3/2}] [pN], and its
+        slope in δ [pN/µm]; p = |n_∥|², q = n_z², d ≥ 0."""
+        sq = wp.sqrt(d)
+        e = modulus * sqrt_r * (sqrt_r * p * d * d + real(four_thirds) * q * d * sq)
+        f = modulus * sqrt_r * (real(2.0) * sqrt_r * p * d + real(2.0) * q * sq)
+        return e, f
+
+    @wp.func
+    def shell_core(d: real, dc: real, e0: real, ec: real, sqrt_r: real, p: real, q: real):
+        """Elastic integrand of (7) with the hard core: e(δ) [pN] and the force density
+        f = de/dδ [pN/µm]. Below δ_c the E₀ form; past δ_c that form continued with matching
+        value and slope plus the E_c form of δ − δ_c (as the contact law (1))."""
+        e, f = hertz_line(wp.min(d, dc), e0, sqrt_r, p, q)
+        if d > dc:
+            x = d - dc
+            e2, f2 = hertz_line(x, ec, sqrt_r, p, q)
+            e = e + f * x + e2
+            f = f + f2
+        return e, f
+
+    @wp.func
+    def shell_core_stiffness(d: real, dc: real, e0: real, ec: real, sqrt_r: real, p: real, q: real, dfloor: real):
+        """Curvature d²e/dδ² of the elastic integrand [pN/µm²], the δ^{−1/2} part evaluated
+        at max(δ or δ − δ_c, dfloor) so that it stays finite at the interval end and at δ_c."""
+        modulus = e0
+        x = d
+        if d > dc:
+            modulus = ec
+            x = d - dc
+        return modulus * sqrt_r * (real(2.0) * sqrt_r * p + q / wp.sqrt(wp.max(x, dfloor)))
+
+    @wp.func
+    def contact_segments(z: real, c: real, h: real, radius: real, dc: real):
+        """Contact interval [sa, sb] of the centre line ({s : δ(s) > 0}, sb ≤ sa: no contact),
+        split at sm where δ(sm) = δ_c (sm = sb when the core is not reached or c = n_z = 0).
+        Returns (sa, sm, sb)."""
         a0 = radius - z
         sa = -h
         sb = h
-        dsa_dz = real(0.0)
-        dsa_dc = real(0.0)
-        dsb_dz = real(0.0)
-        dsb_dc = real(0.0)
+        sm = h
         if wp.abs(c) < real(1.0e-12):
             if a0 <= real(0.0):
                 sb = -h
+            sm = sb
         else:
             s0 = a0 / c
             if c > real(0.0):
                 if s0 < h:
                     sb = s0
-                    dsb_dz = real(-1.0) / c
-                    dsb_dc = -s0 / c
             else:
                 if s0 > -h:
                     sa = s0
-                    dsa_dz = real(-1.0) / c
-                    dsa_dc = -s0 / c
-        return sa, sb, dsa_dz, dsa_dc, dsb_dz, dsb_dc
+            sm = sb
+            if sb > sa:
+                sm = wp.clamp((a0 - dc) / c, sa, sb)
+        return sa, sm, sb
 
     @wp.func
-    def substrate_energy(
-        z: real, c: real, h: real, radius: real, e0: real, sigma0: real, dreg: real,
+    def node(
+        sa: real, sm: real, sb: real, a0: real, c: real, dc: real, k: int,
         nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
     ):
-        """Quadrature energies (7) and (10) and their exact derivatives.
+        """Quadrature point k of the split contact interval: points 0..nq−1 on [sa, sm],
+        nq..2nq−1 on [sm, sb] (δ(s) = a0 − c s). On each part the integration variable is
+        w = √x, x = δ (soft part) or δ − δ_c (core part), x linear in s: the δ^{−1/2}, δ^{1/2},
+        δ^{3/2}, δ² integrands of (7)–(12) and their first moments are then polynomials in w,
+        so the Gauss–Legendre rule in w (nodes u on [0, 1]) is exact for them whatever the
+        interval. Written without cancellation: the distance from the end of smaller x is
+        J u (2√x₀ + Δw u)/(√x₀ + √x₁), Δw = √x₁ − √x₀ — plain Gauss–Legendre in s when x is
+        constant (a flat cell). Returns (s, weight); the weight is 0 on an empty part."""
+        nq = nodes.shape[0]
+        lo = sa
+        hi = sm
+        kk = k
+        if k >= nq:
+            lo = sm
+            hi = sb
+            kk = k - nq
+        jac = wp.max(hi - lo, real(0.0))
+        dl = a0 - c * lo
+        dh = a0 - c * hi
+        shift = real(0.0)
+        if real(0.5) * (dl + dh) > dc:
+            shift = dc
+        xl = wp.max(dl - shift, real(0.0))
+        xh = wp.max(dh - shift, real(0.0))
+        r0 = wp.sqrt(wp.min(xl, xh))
+        r1 = wp.sqrt(wp.max(xl, xh))
+        den = r0 + r1
+        u = nodes[kk]
+        t = jac * u
+        wt = weights[kk] * jac
+        if den > real(0.0):
+            t = jac * u * (real(2.0) * r0 + (r1 - r0) * u) / den
+            wt = weights[kk] * real(2.0) * jac * (r0 + (r1 - r0) * u) / den
+        s = lo + t
+        if xl > xh:
+            s = hi - t
+        return s, wt
 
-        Returns (E_el, dE_el/dz, dE_el/dc, E_ad, dE_ad/dz, dE_ad/dc) in pN·µm and pN, where
-        E_el = E₀R^½ ∫[R^½|n_∥|²δ² + 4/3 n_z² δ^{3/2}] ds and E_ad = −Σ₀ A_i (eq. 10).
+    @wp.func
+    def substrate_load(
+        z: real, c: real, h: real, radius: real, e0: real, ec: real, dc: real, sigma0: real, dreg: real,
+        nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
+    ):
+        """Energies and normal loads of one cell (MODEL.md §6).
+
+        Returns (E_el, F_el, S_el, E_ad, F_ad, S_ad): the energies (7) and −Σ₀A (10) [pN·µm];
+        the z-forces F = ∫ f(s) ds [pN], f the force density −∂/∂z of the integrand; and their
+        first moments S = ∫ s f(s) ds [pN·µm], so that the moment is M = S (n̂ × ẑ) (eqs. 9, 12).
+        F_ad and S_ad include the Heaviside point force −Σ₀πR|n_z| at s₀ when s₀ is inside the cell.
         """
         e_el = real(0.0)
-        el_z = real(0.0)
-        el_c = real(0.0)
+        f_el = real(0.0)
+        s_el = real(0.0)
         e_ad = real(0.0)
-        ad_z = real(0.0)
-        ad_c = real(0.0)
-        sa, sb, dsa_dz, dsa_dc, dsb_dz, dsb_dc = contact_interval(z, c, h, radius)
-        jac = sb - sa
-        if jac > real(0.0):
+        f_ad = real(0.0)
+        s_ad = real(0.0)
+        sa, sm, sb = contact_segments(z, c, h, radius, dc)
+        if sb > sa:
             sqrt_r = wp.sqrt(radius)
             p = real(1.0) - c * c  # |n_par|^2
             q = c * c
             a0 = radius - z
-            dj_dz = dsb_dz - dsa_dz
-            dj_dc = dsb_dc - dsa_dc
-            for k in range(nodes.shape[0]):
-                u = nodes[k]
-                w = weights[k]
-                s = sa + jac * u
-                ds_dz = dsa_dz * (real(1.0) - u) + dsb_dz * u
-                ds_dc = dsa_dc * (real(1.0) - u) + dsb_dc * u
-                d = wp.max(a0 - c * s, real(0.0))
-                dd_dz = real(-1.0) - c * ds_dz
-                dd_dc = -s - c * ds_dc
-                sqd = wp.sqrt(d)
-                # elastic integrand (7) and its partials
-                f_el = e0 * sqrt_r * (sqrt_r * p * d * d + real(four_thirds) * q * d * sqd)
-                fd_el = e0 * sqrt_r * (real(2.0) * sqrt_r * p * d + real(2.0) * q * sqd)
-                fc_el = e0 * sqrt_r * (real(-2.0) * c * sqrt_r * d * d + real(eight_thirds) * c * d * sqd)
-                e_el += w * jac * f_el
-                el_z += w * (dj_dz * f_el + jac * fd_el * dd_dz)
-                el_c += w * (dj_dc * f_el + jac * (fd_el * dd_dc + fc_el))
-                # adhesion: the R^½|n_par|² g(δ) part of (10)
-                gv, gd = adhesion_g(d, dreg)
-                f_ad = -sigma0 * sqrt_r * p * gv
-                fd_ad = -sigma0 * sqrt_r * p * gd
-                fc_ad = sigma0 * sqrt_r * real(2.0) * c * gv
-                e_ad += w * jac * f_ad
-                ad_z += w * (dj_dz * f_ad + jac * fd_ad * dd_dz)
-                ad_c += w * (dj_dc * f_ad + jac * (fd_ad * dd_dc + fc_ad))
-            # the πR n_z² H(δ) part of (10): exact, ∫H ds = jac
+            for k in range(2 * nodes.shape[0]):
+                s, wj = node(sa, sm, sb, a0, c, dc, k, nodes, weights)
+                if wj > real(0.0):
+                    d = wp.max(a0 - c * s, real(0.0))
+                    e, f = shell_core(d, dc, e0, ec, sqrt_r, p, q)
+                    gv, gd = adhesion_g(d, dreg)
+                    fa = -sigma0 * sqrt_r * p * gd
+                    e_el += wj * e
+                    f_el += wj * f
+                    s_el += wj * s * f
+                    e_ad += -wj * sigma0 * sqrt_r * p * gv
+                    f_ad += wj * fa
+                    s_ad += wj * s * fa
+            # the πR n_z² H(δ) part of (10): ∫H ds = sb − sa exactly; its z-gradient is a point
+            # force where the contact ends on the centre line
             pir = real(math.pi) * radius
-            e_ad += -sigma0 * pir * q * jac
-            ad_z += -sigma0 * pir * q * dj_dz
-            ad_c += -sigma0 * pir * (real(2.0) * c * jac + q * dj_dc)
-        return e_el, el_z, el_c, e_ad, ad_z, ad_c
+            e_ad += -sigma0 * pir * q * (sb - sa)
+            if wp.abs(c) >= real(1.0e-12):
+                s0 = a0 / c
+                if s0 > -h and s0 < h:
+                    fh = -sigma0 * pir * wp.abs(c)
+                    f_ad += fh
+                    s_ad += s0 * fh
+        return e_el, f_el, s_el, e_ad, f_ad, s_ad
 
     @wp.func
     def friction_density(d: real, p: real, q: real, sqrt_r: real, radius: real, eta1: real, dreg: real) -> real:
@@ -142,21 +217,23 @@ def substrate_kernels(real):
 
     @wp.func
     def substrate_blocks(
-        z: real, n: vec, h: real, radius: real, e0: real, sigma0: real, eta1: real, dreg: real,
-        stiff_dt: real, nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
+        z: real, n: vec, h: real, radius: real, e0: real, ec: real, dc: real, sigma0: real, eta1: real,
+        dreg: real, stiff_dt: real, nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
     ):
         """Implicit blocks of the substrate on (u, ω): friction (15)–(16) as a linear drag
         F = −(Cuu u + Cuw ω), M = −(Cuwᵀ u + Cww ω) with weights η₁ a(s)/R (a(s) the integrand
-        of (10)), plus ``stiff_dt`` × the own normal stiffness Σ w J ∂²f/∂δ² g gᵀ,
-        g = (ẑ, s n̂ × ẑ), of energies (7) and (10) (δ floored at 10⁻³R inside the stiffness
-        only). Returns (Juu, Juw, Jww) [pN·s/µm, pN·s, pN·s·µm], symmetric positive semi-definite."""
+        of (10)), plus ``stiff_dt`` × the normal stiffness of the load density,
+        K = ∫ k(s) g gᵀ ds, g = (ẑ, s n̂ × ẑ), k = −∂f/∂z the curvature of the integrands of
+        (7) (hard core included) and (10) (δ floored at 10⁻³R inside k only). K is the exact
+        Jacobian of the lever-arm force and moment with respect to the normal displacement of
+        each point of the centre line at fixed weights (docs/numerics.md). Returns
+        (Juu, Juw, Jww) [pN·s/µm, pN·s, pN·s·µm], symmetric positive semi-definite."""
         c = n[2]
         cuu = mat()
         cuw = mat()
         cww = mat()
-        sa, sb, dsa_dz, dsa_dc, dsb_dz, dsb_dc = contact_interval(z, c, h, radius)
-        jac = sb - sa
-        if jac > real(0.0):
+        sa, sm, sb = contact_segments(z, c, h, radius, dc)
+        if sb > sa:
             sqrt_r = wp.sqrt(radius)
             p = real(1.0) - c * c
             q = c * c
@@ -168,21 +245,22 @@ def substrate_kernels(real):
             npn = nx * pn
             ez = vec(real(0.0), real(0.0), real(1.0))
             dfloor = real(1.0e-3) * radius
-            for k in range(nodes.shape[0]):
-                s = sa + jac * nodes[k]
-                d = wp.max(a0 - c * s, real(0.0))
-                wt = weights[k] * jac * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
-                cuu += proj * wt
-                cuw += pn * (-wt * s)
-                cww += npn * (-wt * s * s)
-                if stiff_dt > real(0.0):
-                    df = wp.max(d, dfloor)
-                    kel = e0 * sqrt_r * (real(2.0) * sqrt_r * p + q / wp.sqrt(df))
-                    dr = wp.max(dreg, df)
-                    kad = sigma0 * sqrt_r * p * real(0.25) / (dr * wp.sqrt(dr))
-                    if df < dreg:
-                        kad = sigma0 * sqrt_r * p / (dreg * wp.sqrt(dreg))
-                    cuu, cuw, cww = g.add_rank1(cuu, cuw, cww, stiff_dt * weights[k] * jac * (kel + kad), ez, n * s)
+            for k in range(2 * nodes.shape[0]):
+                s, wj = node(sa, sm, sb, a0, c, dc, k, nodes, weights)
+                if wj > real(0.0):
+                    d = wp.max(a0 - c * s, real(0.0))
+                    wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
+                    cuu += proj * wt
+                    cuw += pn * (-wt * s)
+                    cww += npn * (-wt * s * s)
+                    if stiff_dt > real(0.0):
+                        kel = shell_core_stiffness(d, dc, e0, ec, sqrt_r, p, q, dfloor)
+                        df = wp.max(d, dfloor)
+                        dr = wp.max(dreg, df)
+                        kad = sigma0 * sqrt_r * p * real(0.25) / (dr * wp.sqrt(dr))
+                        if df < dreg:
+                            kad = sigma0 * sqrt_r * p / (dreg * wp.sqrt(dreg))
+                        cuu, cuw, cww = g.add_rank1(cuu, cuw, cww, stiff_dt * wj * (kel + kad), ez, n * s)
         return cuu, cuw, cww
 
     @wp.kernel
@@ -190,6 +268,8 @@ def substrate_kernels(real):
         # Model:
         radius: real,
         e0: real,
+        ec: real,
+        dc: real,
         sigma0: real,
         eta1: real,
         dreg: real,
@@ -210,22 +290,22 @@ def substrate_kernels(real):
         jac_ww: wp.array(dtype=mat),
     ):
         """Elastic + adhesion forces added to ``f``/``m``; friction and (``stiff_dt`` > 0)
-        own-stiffness blocks added to ``jac_*``. ``energy`` may be empty."""
+        normal-stiffness blocks added to ``jac_*``. ``energy`` may be empty."""
         i = wp.tid()
         if i >= count[0]:
             return
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]
-        e_el, el_z, el_c, e_ad, ad_z, ad_c = substrate_energy(
-            xi[2], ni[2], h, radius, e0, sigma0, dreg, nodes, weights
+        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(
+            xi[2], ni[2], h, radius, e0, ec, dc, sigma0, dreg, nodes, weights
         )
         ez = vec(real(0.0), real(0.0), real(1.0))
-        f[i] = f[i] + ez * (-(el_z + ad_z))
-        m[i] = m[i] + wp.cross(ni, ez) * (-(el_c + ad_c))
+        f[i] = f[i] + ez * (f_el + f_ad)
+        m[i] = m[i] + wp.cross(ni, ez) * (s_el + s_ad)
         if energy.shape[0] > 0:
             energy[i] = energy[i] + e_el + e_ad
-        cuu, cuw, cww = substrate_blocks(xi[2], ni, h, radius, e0, sigma0, eta1, dreg, stiff_dt, nodes, weights)
+        cuu, cuw, cww = substrate_blocks(xi[2], ni, h, radius, e0, ec, dc, sigma0, eta1, dreg, stiff_dt, nodes, weights)
         jac_uu[i] = jac_uu[i] + cuu
         jac_uw[i] = jac_uw[i] + cuw
         jac_ww[i] = jac_ww[i] + cww
@@ -236,6 +316,8 @@ def substrate_kernels(real):
         part: int,
         radius: real,
         e0: real,
+        ec: real,
+        dc: real,
         sigma0: real,
         eta1: real,
         dreg: real,
@@ -259,28 +341,30 @@ def substrate_kernels(real):
         h = real(0.5) * length[i]
         ez = vec(real(0.0), real(0.0), real(1.0))
         if part == 2:
-            cuu, cuw, cww = substrate_blocks(xi[2], ni, h, radius, e0, sigma0, eta1, dreg, real(0.0), nodes, weights)
+            cuu, cuw, cww = substrate_blocks(xi[2], ni, h, radius, e0, ec, dc, sigma0, eta1, dreg, real(0.0), nodes, weights)
             energy[i] = real(0.0)
             f[i] = -(cuu * u[i] + cuw * omega[i])
             m[i] = -(wp.transpose(cuw) * u[i] + cww * omega[i])
         else:
-            e_el, el_z, el_c, e_ad, ad_z, ad_c = substrate_energy(
-                xi[2], ni[2], h, radius, e0, sigma0, dreg, nodes, weights
+            e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(
+                xi[2], ni[2], h, radius, e0, ec, dc, sigma0, dreg, nodes, weights
             )
             if part == 0:
                 energy[i] = e_el
-                f[i] = ez * (-el_z)
-                m[i] = wp.cross(ni, ez) * (-el_c)
+                f[i] = ez * f_el
+                m[i] = wp.cross(ni, ez) * s_el
             else:
                 energy[i] = e_ad
-                f[i] = ez * (-ad_z)
-                m[i] = wp.cross(ni, ez) * (-ad_c)
+                f[i] = ez * f_ad
+                m[i] = wp.cross(ni, ez) * s_ad
 
     @wp.kernel
     def substrate_virial(
         # Model:
         radius: real,
         e0: real,
+        ec: real,
+        dc: real,
         sigma0: real,
         eta1: real,
         dreg: real,
@@ -299,8 +383,8 @@ def substrate_kernels(real):
     ):
         """Substrate virial per cell [pN·µm], forces acting at the contact points on the plane,
         r(s) = (s n_x, s n_y, −z) from the centre. Elastic + adhesion (18): the normal load
-        f(s) ẑ has ∫f = F_z = −∂E/∂z and ∫s f = −∂E/∂n_z (the moment), so W = (∫s f) n_∥ ⊗ ẑ
-        − z F_z ẑ ⊗ ẑ exactly for the quadrature energy. Friction (19, viscous): the drag
+        density f(s) ẑ with ∫f = F_z and ∫s f = S (the moment's magnitude, Heaviside point
+        force at s₀ included), so W = S n_∥ ⊗ ẑ − z F_z ẑ ⊗ ẑ. Friction (19, viscous): the drag
         density −η₁ a(s)/R · P(u + ω × s n̂) at each quadrature point (P: tangential projector)."""
         i = wp.tid()
         if i >= count[0]:
@@ -308,30 +392,30 @@ def substrate_kernels(real):
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]
-        e_el, el_z, el_c, e_ad, ad_z, ad_c = substrate_energy(xi[2], ni[2], h, radius, e0, sigma0, dreg, nodes, weights)
-        fz = -(el_z + ad_z)
-        mu = -(el_c + ad_c)
+        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, radius, e0, ec, dc, sigma0, dreg, nodes, weights)
+        fz = f_el + f_ad
+        mu = s_el + s_ad
         ez = vec(real(0.0), real(0.0), real(1.0))
         npar = vec(ni[0], ni[1], real(0.0))
         w_int[i] = w_int[i] + wp.outer(npar * mu - ez * (xi[2] * fz), ez)
         c = ni[2]
-        sa, sb, dsa_dz, dsa_dc, dsb_dz, dsb_dc = contact_interval(xi[2], c, h, radius)
-        jac = sb - sa
+        sa, sm, sb = contact_segments(xi[2], c, h, radius, dc)
         acc = mat()
-        if jac > real(0.0) and eta1 > real(0.0):
+        if sb > sa and eta1 > real(0.0):
             sqrt_r = wp.sqrt(radius)
             p = real(1.0) - c * c
             q = c * c
             a0 = radius - xi[2]
             ui = u[i]
             wi = omega[i]
-            for k in range(nodes.shape[0]):
-                s = sa + jac * nodes[k]
-                d = wp.max(a0 - c * s, real(0.0))
-                wt = weights[k] * jac * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
-                v = ui + wp.cross(wi, ni * s)
-                ft = vec(v[0], v[1], real(0.0)) * (-wt)
-                acc += wp.outer(vec(s * ni[0], s * ni[1], -xi[2]), ft)
+            for k in range(2 * nodes.shape[0]):
+                s, wj = node(sa, sm, sb, a0, c, dc, k, nodes, weights)
+                if wj > real(0.0):
+                    d = wp.max(a0 - c * s, real(0.0))
+                    wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
+                    v = ui + wp.cross(wi, ni * s)
+                    ft = vec(v[0], v[1], real(0.0)) * (-wt)
+                    acc += wp.outer(vec(s * ni[0], s * ni[1], -xi[2]), ft)
         w_vis[i] = w_vis[i] + acc
 
     class K:
@@ -339,7 +423,7 @@ def substrate_kernels(real):
 
     k = K()
     k.substrate_virial = substrate_virial
-    k.substrate_energy = substrate_energy
+    k.substrate_load = substrate_load
     k.substrate_blocks = substrate_blocks
     k.substrate_forces = substrate_forces
     k.substrate_batch = substrate_batch

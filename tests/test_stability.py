@@ -221,22 +221,34 @@ def test_energy_conserved_without_drag_growth_noise():
     assert abs(es[-1] - e0) / e0 < 0.01
 
 
-def test_energy_never_increases_with_drag():
-    """Default implicit overdamped scheme, growth and noise off: a packed colony on glass relaxes
-    and its energy (contacts + substrate) never increases from one step to the next."""
+@pytest.mark.parametrize("effects", [("cell_contact",), ("cell_contact", "substrate")])
+def test_energy_never_increases_with_drag(effects):
+    """Default implicit overdamped scheme, growth and noise off: a packed colony relaxes. With
+    contacts only (every force and moment the gradient of one energy) its energy never
+    increases from one step to the next. The substrate's lever-arm moment is not the
+    orientation gradient of its energy (docs/model.md §Substrate), so on glass the energy is
+    no Lyapunov function: there the test asks for the relaxation and bounds the increases."""
     p = wf.Parameters(dynamics=wf.DynamicsParams(noise=0.0), numerics=wf.NumericsParams(precision="float64"))
-    m = wf.Model(p, ("cell_contact", "substrate"), wf.Box((-30, -30, 0), (30, 30, 20)), device="cpu")
+    m = wf.Model(p, effects, wf.Box((-30, -30, 0), (30, 30, 20)), device="cpu")
     sim = wf.Simulation(m, capacity=128, energy=True)
     x, d, ln = colony(40, np.random.default_rng(5))
+    if "substrate" not in effects:
+        x = x + [0.0, 0.0, 5.0]
     sim.add_cells(x, d, ln)
     e_prev = total_energy(sim, 0.0)
     e_start = e_prev
+    rises = []
     for _ in range(300):
         sim.step(1)
         e = total_energy(sim, 0.0)
-        assert e <= e_prev + 1e-9 * abs(e_start), (e, e_prev)
+        rises.append(e - e_prev)
         e_prev = e
-    assert e_prev < 0.5 * e_start
+    if "substrate" in effects:
+        assert e_prev < e_start - 0.5 * abs(e_start)
+        assert max(rises) < 1e-3 * abs(e_start), max(rises)
+    else:
+        assert max(rises) <= 1e-9 * abs(e_start), max(rises)
+        assert e_prev < 0.5 * e_start
 
 
 @pytest.mark.parametrize(
@@ -277,7 +289,8 @@ def test_cell_lifting_off_the_substrate():
     sim = wf.Simulation(m, capacity=4)
     from warpfilm.model import flat_equilibrium_overlap
 
-    sim.add_cells([[0, 0, 0.8 - flat_equilibrium_overlap(p)]], [[1, 0, 0.05]], [2.0], velocity=[[0, 0, 1.0]])
+    # launched at 6 µm/s: kinetic energy ½ρVv² ≈ 440 pN·µm, about 3x the adhesion well Σ₀√(Rδ_eq)L
+    sim.add_cells([[0, 0, 0.8 - flat_equilibrium_overlap(p)]], [[1, 0, 0.05]], [2.0], velocity=[[0, 0, 6.0]])
     zs = []
     for _ in range(100):
         sim.step(20)

@@ -110,7 +110,7 @@ def evaluate_substrate(centres, directors, lengths, *, part: str = "elastic", ve
     f = wp.zeros(x.shape[0], dtype=vec, device=dev)
     m = wp.zeros(x.shape[0], dtype=vec, device=dev)
     wp.launch(k.substrate_batch, dim=x.shape[0],
-              inputs=[_PARTS[part], c.radius, c.shell_modulus, s.adhesion, s.friction, s.adhesion_regularization,
+              inputs=[_PARTS[part], c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius, s.adhesion, s.friction, s.adhesion_regularization,
                       wp.array(nodes.astype(npr), dtype=real, device=dev),
                       wp.array(weights.astype(npr), dtype=real, device=dev),
                       arrs[0], arrs[1], la, ua, wa], outputs=[e, f, m], device=dev)

@@ -81,9 +81,27 @@ def hertz_stiffness(p: Parameters, delta: float, r_eff: float | None = None) -> 
 
 
 def flat_equilibrium_overlap(p: Parameters) -> float:
-    """δ of a flat cell where elastic (8) balances adhesion (11): δ^{3/2} = Σ₀/(4E₀R^½) [µm]."""
+    """δ of a flat cell where elastic (8) balances adhesion (11) [µm]: δ^{3/2} = Σ₀/(4E₀R^½) in
+    the soft shell; past δ_c = R − R_c the hard core's 2E_cR(δ − δ_c) joins the elastic load
+    (solved by bisection); below δ_reg the regularised adhesion of docs/model.md."""
     c, s = p.cell, p.substrate
-    return (s.adhesion / (4.0 * c.shell_modulus * math.sqrt(c.radius))) ** (2.0 / 3.0)
+    r, e0, ec, dc, dreg = c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius, s.adhesion_regularization
+    if s.adhesion <= 0:
+        return 0.0
+
+    def excess(d):  # elastic push minus adhesive pull per unit length [pN/µm]
+        el = 2.0 * r * (e0 * min(d, dc) + ec * max(d - dc, 0.0))
+        g1 = 0.5 / math.sqrt(d) if d >= dreg else 1.5 / math.sqrt(dreg) - d / dreg**1.5
+        return el - s.adhesion * math.sqrt(r) * g1
+
+    d = (s.adhesion / (4.0 * e0 * math.sqrt(r))) ** (2.0 / 3.0)
+    if dreg <= d <= dc:
+        return d
+    lo, hi = 0.0, r
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def cell_volume(radius: float, length: float) -> float:
@@ -101,7 +119,9 @@ def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
     m₀ = ρV(L₀): cell–cell, 2·z·k_cc(δ_design) for a newborn with z = COORDINATION stiff
     contacts (Gershgorin bound of its row of the stiffness matrix), times the rotation factor max(1, max_L (L/2)²/(ℓ²/12 + R²/4) · V(L₀)/V(L)) for a contact at a
     rod end; substrate, the normal stiffness of a flat cell of length L_max at its adhesive
-    equilibrium (elastic (8) plus the curvature of adhesion (10)) times V(L₀)/V(L_max).
+    rest overlap (elastic (8) plus the curvature of adhesion (10)) times V(L₀)/V(L_max), and,
+    when the rest overlap plus half the design overlap passes δ_c, a rod end in the hard core
+    over a length R/2 (2E_cR·R/2, with the rotation factor).
     """
     c, n = p.cell, p.numerics
     r, l0, lm = c.radius, c.newborn_length, c.division_length
@@ -115,6 +135,10 @@ def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
         ksub = 2.0 * c.shell_modulus * r * lm
         ksub += 0.25 * p.substrate.adhesion * math.sqrt(r) * lm * de**-1.5
         k = max(k, ksub * v0 / vm)
+        if de + 0.5 * n.design_overlap > r - c.core_radius:
+            # a tilted rod end pressed into the hard core over a length R/2 (measured: the
+            # stiffest substrate contact of a grown colony, tests/test_stability.py)
+            k = max(k, rot * 2.0 * c.core_modulus * r * 0.5 * r)
     k = max(k, 1e-12)
     m_min = n.density * v0
     m_max = n.density * vm

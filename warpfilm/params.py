@@ -123,7 +123,7 @@ class SubstrateParams(_Validated):
     """Rigid substrate z = 0 (MODEL.md §6–7)."""
 
     _section = "substrate"
-    adhesion: float = _p(10.0, "pN/um", 0.0, 1e7, doc="Σ₀, cell–substrate adhesion energy (10 pN/µm = 1e-5 J/m²; see docs)")
+    adhesion: float = _p(150.0, "pN/um", 0.0, 1e7, doc="Σ₀, cell–substrate adhesion energy (150 pN/µm = 1.5e-4 J/m²; see docs/model.md)")
     friction: float = _p(2e5, "Pa*s", 0.0, 1e12, doc="η₁, substrate friction viscosity")
     quadrature_points: int = _p(8, "", 1, 64, doc="Gauss–Legendre points on the contact interval")
     adhesion_regularization: float = _p(0.01, units.LENGTH, 0.0, 1.0, doc="δ_reg: √δ replaced by a quadratic below it (0 = off)")

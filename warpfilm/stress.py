@@ -39,7 +39,8 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
     if t is not None:
         s = p.substrate
         wp.launch(t.k.substrate_virial, dim=st.capacity,
-                  inputs=[c.radius, c.shell_modulus, s.adhesion, s.friction, s.adhesion_regularization, t.nodes,
+                  inputs=[c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius, s.adhesion, s.friction,
+                          s.adhesion_regularization, t.nodes,
                           t.weights, st.count, st.x, st.n, st.length, st.u, st.omega], outputs=[w_int, w_vis],
                   device=dev)
     t = _term(sim, "cell_gel")

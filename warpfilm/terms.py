@@ -108,8 +108,8 @@ class Substrate:
     def ops(self, model, state, acc, dt: float = 0.0):
         c, s = model.params.cell, model.params.substrate
         return [launch(model, self.k.substrate_forces, state.capacity,
-                       [c.radius, c.shell_modulus, s.adhesion, s.friction, s.adhesion_regularization,
-                        model.stiff_factor * dt,
+                       [c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius, s.adhesion,
+                        s.friction, s.adhesion_regularization, model.stiff_factor * dt,
                         self.nodes, self.weights, state.count, state.x, state.n, state.length],
                        [acc.f, acc.m, acc.energy, acc.jac_uu, acc.jac_uw, acc.jac_ww])]
 

@@ -1,0 +1,234 @@
+"""One point on a worker: run or resume it in its directory, heartbeat, observables."""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import socket
+import threading
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .spec import HEARTBEAT_S, MIN_CELLS_BIPOLAR, OBSERVABLES, STALE_S, scene_toml
+
+
+def _write_json(path: Path, obj):
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}.{threading.get_ident()}")
+    tmp.write_text(json.dumps(obj, indent=1, default=float))
+    os.replace(tmp, path)
+
+
+def read_status(pdir: Path) -> dict:
+    try:
+        return json.loads((Path(pdir) / "status.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {"state": "left"}
+
+
+def effective_state(status: dict, now: float | None = None) -> str:
+    """done, failed, running (heartbeat fresh), interrupted (a dead worker's run) or left."""
+    s = status.get("state", "left")
+    if s == "running" and (now or time.time()) - status.get("heartbeat", 0) > STALE_S:
+        return "interrupted"
+    return s
+
+
+def _frames_at(frames, times, settings):
+    """(requested time [s], frame or None) for each time the study asks for."""
+    if not frames:
+        return []
+    if times == "last":
+        return [(settings.get("duration", frames[-1].time), frames[-1])]
+    if times == "every_frame":
+        return [(f.time, f) for f in frames]
+    tol = max(0.5 * (settings.get("frame_interval") or 0.0), 1.0)
+    ft = np.array([f.time for f in frames])
+    out = []
+    for t in times:
+        k = int(np.argmin(np.abs(ft - t)))
+        out.append((t, frames[k] if abs(ft[k] - t) <= tol else None))
+    return out
+
+
+def observe_run(run, quantities, times) -> list:
+    """Rows {time_h, frame_time_h, <columns>} of a run file's frames at the study's times."""
+    from ..analysis import BipolarOrder, Interface, Nematic, Shape, StressInvariants
+    from ..observables import GelDisplacement, OnGlass
+
+    scene = run.scene
+    on_sub = "substrate" in scene.effects
+    frames = run.frames
+    gd = None
+    if "gel_displacement" in quantities and frames and frames[0].gel is not None:
+        gd = GelDisplacement(frames[0].gel["position"], scene.seeds["position"][0],
+                             scene.params.gel.void_radius + 2.0)
+    rows = []
+    for t, fr in _frames_at(frames, times, run.settings):
+        row = {"time_h": t / 3600.0, "frame_time_h": fr.time / 3600.0 if fr is not None else float("nan")}
+        row.update({OBSERVABLES[q][0]: float("nan") for q in quantities})
+        if fr is not None:
+            c = fr.cells
+            n = len(c["length"])
+            want = set(quantities)
+            if "count" in want:
+                row["count"] = n
+            if n:
+                if want & {"radius", "height", "aspect_ratio", "contact_angle", "vertical_fraction"}:
+                    sh = Shape(on_substrate=on_sub).compute(fr)
+                    vals = {"radius": sh.radius, "height": sh.height, "aspect_ratio": sh.aspect_ratio,
+                            "contact_angle": sh.contact_angle, "vertical_fraction": sh.vertical_fraction}
+                    for q in want & set(vals):
+                        row[OBSERVABLES[q][0]] = float(vals[q])
+                if "S" in want:
+                    row["S"] = float(Nematic(on_substrate=on_sub).compute(fr).order)
+                if "on_glass_fraction" in want:
+                    row["on_glass_fraction"] = OnGlass().compute(fr).fraction
+                if want & {"S_b", "boundary_layer"} and n >= MIN_CELLS_BIPOLAR:
+                    b = BipolarOrder(Interface(on_substrate=on_sub)).compute(fr)
+                    row["S_b"], row["boundary_layer_um"] = float(b.order), float(b.boundary_layer)
+                if want & {"pressure", "tau_eq", "alignment"} and "stress" in c:
+                    si = StressInvariants().compute(fr)
+                    for q, v in (("pressure", si.pressure), ("tau_eq", si.tau_eq), ("alignment", si.alignment)):
+                        row[OBSERVABLES[q][0]] = float(np.mean(v))
+            if gd is not None and fr.gel is not None:
+                row["gel_displacement_um"] = gd.compute(fr).mean
+        keep = {"time_h", "frame_time_h", *(OBSERVABLES[q][0] for q in quantities)}
+        rows.append({k: v for k, v in row.items() if k in keep})
+    return rows
+
+
+class _Heartbeat:
+    def __init__(self, pdir: Path, status: dict):
+        self.pdir, self.status = pdir, status
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self):
+        while not self.stop.wait(HEARTBEAT_S):
+            self.status["heartbeat"] = time.time()
+            _write_json(self.pdir / "status.json", self.status)
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        self.thread.join()
+
+
+def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
+    """Run (or resume) one point in its directory and write its observables; returns the
+    small result {id, state, error, wall_s, rows}. Runs on a Dask worker; never raises for
+    a failing point (its error is recorded in status.json)."""
+    from ..io import open_run
+    from ..runner import default_device, resume, start
+    from ..scene import scene_from_dict
+
+    pdir = Path(pdir)
+    pdir.mkdir(parents=True, exist_ok=True)
+    old = read_status(pdir)
+    if old.get("state") == "done":  # a task rescheduled after its worker died may find it done
+        return {"id": pdir.name, "state": "done", "wall_s": old.get("wall_s"),
+                "rows": json.loads((pdir / "observables.json").read_text())}
+    dev = device if device not in (None, "auto", "cuda") else ("cuda:0" if device == "cuda" else default_device())
+    status = {"state": "running", "id": pdir.name, "host": socket.gethostname(), "pid": os.getpid(),
+              "device": dev, "started": time.time(), "heartbeat": time.time(),
+              "attempt": int(old.get("attempt", 0)) + 1, "resumed": False, "software": _software()}
+    worker = _worker_name()
+    if worker is not None:
+        status["worker"] = str(worker)
+    _write_json(pdir / "status.json", status)
+    out = pdir / "run.h5"
+    t0 = time.perf_counter()
+    try:
+        (pdir / "scene.toml").write_text(scene_toml(data))
+        with open(pdir / "log.txt", "a") as log, _Heartbeat(pdir, status):
+            log.write(f"--- attempt {status['attempt']} on {status['host']} pid {status['pid']} device {dev} "
+                      f"{time.strftime('%Y-%m-%d %H:%M:%S')}\n")
+            log.flush()
+            scene = scene_from_dict(copy.deepcopy(data), scene_toml(data))
+            has_ck = False
+            if out.exists():
+                try:
+                    with open_run(out) as r:
+                        has_ck = r.checkpoint() is not None
+                except (ValueError, OSError, KeyError):
+                    has_ck = False
+            _break_foreign_lock(out, old, log)
+            if has_ck:
+                status["resumed"] = True
+                stats = resume(out, device=dev, progress=False, stream=log)
+            else:
+                stats = start(scene, out, device=dev, overwrite=True, progress=False, stream=log)
+        with open_run(out) as r:
+            rows = observe_run(r, quantities, times)
+        _write_json(pdir / "observables.json", rows)
+        status.update(state="done", finished=time.time(), wall_s=time.perf_counter() - t0,
+                      stepping_s=stats["wall_s"], steps=stats["steps"], cells=stats["cells"])
+        status.pop("heartbeat", None)
+        _write_json(pdir / "status.json", status)
+        return {"id": pdir.name, "state": "done", "wall_s": status["wall_s"], "rows": rows}
+    except Exception as e:  # a failing point records its error; the study goes on
+        msg = f"{type(e).__name__}: {e}".strip()
+        with open(pdir / "log.txt", "a") as log:
+            log.write(traceback.format_exc())
+        status.update(state="failed", error=msg, finished=time.time(), wall_s=time.perf_counter() - t0)
+        status.pop("heartbeat", None)
+        _write_json(pdir / "status.json", status)
+        return {"id": pdir.name, "state": "failed", "error": msg, "wall_s": status["wall_s"], "rows": []}
+
+
+def _break_foreign_lock(out: Path, old: dict, log):
+    """The writer lock of this point's previous attempt on another host: Dask rescheduled the
+    point because that worker died, but the lock (``warpfilm.io.WriterLock``) can only check
+    writers on its own host. Once the previous attempt's heartbeat is older than STALE_S, its
+    writer is gone: remove the lock (a lock of any other writer is left alone)."""
+    from ..io import lock_path
+
+    lock = lock_path(out)
+    try:
+        other = json.loads(lock.read_text())
+    except (OSError, ValueError):
+        return
+    if other.get("host") == socket.gethostname() or old.get("state") != "running":
+        return  # the same host: WriterLock itself tells a dead writer from a live one
+    if (other.get("host"), other.get("pid")) != (old.get("host"), old.get("pid")):
+        return
+    wait = STALE_S - (time.time() - float(old.get("heartbeat", 0.0)))
+    if wait > 0:
+        log.write(f"waiting {wait:.0f} s for the heartbeat of the previous attempt (pid {other.get('pid')} on "
+                  f"{other.get('host')}) to go stale before taking over its run file\n")
+        log.flush()
+        time.sleep(wait)
+    log.write(f"removed the writer lock of the previous attempt (pid {other.get('pid')} on {other.get('host')}, "
+              f"no heartbeat for {STALE_S:.0f} s)\n")
+    lock.unlink(missing_ok=True)
+
+
+def _software() -> str:
+    """warpfilm's version and, in a git checkout, its commit (+dirty): points are named by
+    their scene, not by the code, so the status says which code ran them."""
+    import subprocess
+
+    from .. import __version__
+
+    try:
+        here = Path(__file__).resolve().parent
+        rev = subprocess.run(["git", "-C", str(here), "describe", "--always", "--dirty"], capture_output=True,
+                             text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev = ""
+    return f"warpfilm {__version__}" + (f" ({rev})" if rev else "")
+
+
+def _worker_name():
+    try:
+        from distributed import get_worker
+
+        return get_worker().name
+    except (ImportError, ValueError):
+        return None

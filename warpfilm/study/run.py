@@ -1,0 +1,185 @@
+"""Running a study on Dask: the local cluster, submission, study-level progress."""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..params import ParameterError
+from .point import _write_json, effective_state, read_status, run_point
+from .spec import Point
+from .table import write_table
+from .workspace import open_workspace, prepare_workspace, status_table
+
+
+def gpu_count() -> int:
+    try:
+        import warp as wp
+
+        wp.init()
+        return wp.get_cuda_device_count()
+    except Exception:  # noqa: BLE001 (no CUDA driver)
+        return 0
+
+
+def local_cluster(workers: int | None = None, device: str | None = None, runs_per_gpu: int = 1,
+                  dashboard_address: str = ":8787"):
+    """One worker per GPU, each pinned to its device (CUDA_VISIBLE_DEVICES) and holding the
+    resource GPU=1; or ``workers`` single-thread CPU workers (default: one per core)."""
+    import logging
+
+    from distributed import LocalCluster, Nanny, Scheduler, SpecCluster
+
+    ngpu = 0 if device == "cpu" else gpu_count()
+    if ngpu:
+        n = min(ngpu, workers or ngpu)
+        specs = {f"gpu{i}": {"cls": Nanny, "options": {"nthreads": runs_per_gpu, "resources": {"GPU": 1},
+                                                         "env": {"CUDA_VISIBLE_DEVICES": str(i)}, "memory_limit": 0,
+                                                         "silence_logs": logging.WARNING}}
+                 for i in range(n)}
+        return SpecCluster(workers=specs, scheduler={"cls": Scheduler, "options": {
+            "dashboard_address": dashboard_address}}, silence_logs=logging.WARNING), "cuda"
+    n = workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard_address,
+                        memory_limit=0, silence_logs=logging.WARNING), "cpu"
+
+
+@dataclass
+class StudyResult:
+    workspace: Path
+    submitted: int
+    done: int
+    failed: int
+    left: int
+    table: Path | None
+
+
+def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None, device=None, runs_per_gpu=1,
+              retry_failed=False, stream=sys.stderr, progress_interval=30.0, dashboard_address=":8787") -> StudyResult:
+    """Run every point of a study that is not done (see the module docstring) and write the
+    table. ``study_src``: a study file / built-in name (with ``out``) or a workspace.
+    ``client``: an existing ``distributed.Client``; ``scheduler``: an address; else a
+    ``LocalCluster``. ``device``: cpu, cuda (each worker's own GPU) or None (auto)."""
+    if out is None:
+        if not Path(study_src).is_dir():
+            raise ParameterError(f"warpfilm study {study_src}: give --out DIR, the workspace for its points")
+        ws, st = open_workspace(study_src)
+    else:
+        ws, st = prepare_workspace(study_src, out)
+    states = status_table(ws, st)
+    todo = [r["point"] for r in states if r["state"] in ("left", "interrupted", "running")
+            or (retry_failed and r["state"] == "failed")]
+    running_elsewhere = [r["point"].id for r in states if r["state"] == "running"]
+    ndone = sum(r["state"] == "done" for r in states)
+    stream.write(f"warpfilm study {st.name}: {len(st.points)} points, {ndone} done, "
+                 f"{sum(r['state'] == 'failed' for r in states)} failed, {len(todo)} to run in {ws}\n")
+    if running_elsewhere:
+        stream.write(f"  note: {len(running_elsewhere)} points look running (fresh heartbeat); if another "
+                     f"warpfilm study works on this workspace, stop one of them\n")
+    if todo:
+        _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stream, progress_interval,
+                dashboard_address)
+    table = write_table(ws, st)
+    final = status_table(ws, st)
+    res = StudyResult(ws, len(todo), sum(r["state"] == "done" for r in final),
+                      sum(r["state"] == "failed" for r in final),
+                      sum(r["state"] not in ("done", "failed") for r in final), table)
+    stream.write(f"study {st.name}: {res.done} done, {res.failed} failed, {res.left} left; table {table} "
+                 f"(and .csv); figures: warpfilm study-report {ws}\n")
+    return res
+
+
+def _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stream, progress_interval,
+            dashboard_address):
+    from distributed import Client, wait
+
+    own = []
+    if client is None:
+        if scheduler:
+            client = Client(scheduler)
+            dev_kind = device or "auto"
+        else:
+            cluster, dev_kind = local_cluster(workers, device, runs_per_gpu, dashboard_address)
+            own.append(cluster)
+            client = Client(cluster)
+            if device is None:
+                device = dev_kind
+        own.insert(0, client)
+    try:
+        info = client.scheduler_info()
+        wk = info.get("workers", {})
+        gpu_workers = [w for w in wk.values() if w.get("resources", {}).get("GPU")]
+        use_gpu_resource = device != "cpu" and bool(gpu_workers)
+        if device not in (None, "cpu", "auto") and not gpu_workers and wk:
+            stream.write("  note: no worker declares the GPU resource (start workers with --resources GPU=1); "
+                         "runs are not kept from sharing a GPU\n")
+        slots = len(gpu_workers) * runs_per_gpu if use_gpu_resource else sum(w.get("nthreads", 1) for w in wk.values())
+        dash = client.dashboard_link
+        import importlib.util
+
+        dash_note = "" if importlib.util.find_spec("bokeh") else " (pip install bokeh to serve it)"
+        stream.write(f"  scheduler {client.scheduler.address}, {len(wk)} workers, {slots} runs at a time; "
+                     f"dashboard {dash}{dash_note}\n")
+        resources = {"GPU": 1.0 / runs_per_gpu} if use_gpu_resource else None
+        futs = {}
+        for p in todo:
+            f = client.submit(run_point, str(ws / "points" / p.id), p.data, st.quantities, st.times,
+                              device if device not in ("auto",) else None, key=f"warpfilm-{st.name}-{p.id}",
+                              resources=resources, pure=False, retries=0)
+            futs[f] = p
+        _progress(ws, st, futs, slots, stream, progress_interval, wait)
+    finally:
+        for o in own:
+            o.close()
+
+
+def _progress(ws, st, futs, slots, stream, interval, wait):
+    t0 = time.time()
+    pending = set(futs)
+    walls = []
+    nfail = 0
+    total = len(futs)
+    while pending:
+        try:
+            res = wait(list(pending), timeout=interval, return_when="FIRST_COMPLETED")
+            finished, pending = set(res.done), set(res.not_done)
+        except TimeoutError:
+            finished = set()
+        for f in finished:
+            p = futs[f]
+            try:
+                r = f.result()
+            except Exception as e:  # noqa: BLE001 (worker lost too often, cancelled...)
+                r = {"state": "failed", "error": f"{type(e).__name__}: {e}"}
+                pdir = ws / "points" / p.id
+                s = read_status(pdir)
+                s.update(state="failed", error=r["error"], finished=time.time())
+                pdir.mkdir(parents=True, exist_ok=True)
+                _write_json(pdir / "status.json", s)
+            if r["state"] == "done":
+                walls.append(r.get("wall_s") or 0.0)
+            else:
+                nfail += 1
+                stream.write(f"  point {p.id} ({_label(p)}) failed: {r.get('error')}\n")
+        ndone = len(walls)
+        running = sum(effective_state(read_status(ws / "points" / futs[f].id)) == "running" for f in pending)
+        left = total - ndone - nfail - running
+        eta = ""
+        if walls and left + running:
+            eta = f", ETA {_hms(np.mean(walls) * (left + 0.5 * running) / max(slots, 1))}"
+        stream.write(f"  [{_hms(time.time() - t0)}] done {ndone}/{total}, running {running}, failed {nfail}, "
+                     f"left {left}{eta}\n")
+        stream.flush()
+
+
+def _label(p: Point) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in p.values.items()) + f", seed {p.seed}"
+
+
+def _hms(s: float) -> str:
+    s = round(float(s))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"

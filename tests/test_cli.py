@@ -2,6 +2,9 @@
 import subprocess
 import sys
 
+import pytest
+import tomllib
+
 import warpfilm as wf
 
 
@@ -37,11 +40,6 @@ def test_scenes_lists_colony():
 
 
 # --- issue 18: one-line errors, exit codes, devices, estimates, templates ---------------------------
-
-import os  # noqa: E402
-import tomllib  # noqa: E402
-
-import pytest  # noqa: E402
 
 FAST = ["--set", "run.stop_count=2"]
 

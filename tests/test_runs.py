@@ -123,7 +123,8 @@ def test_sigkill_at_random_moments_leaves_readable_files(tmp_path):
     _wait_frames(out, 2, p)
     os.kill(p.pid, signal.SIGTERM)
     assert p.wait(timeout=60) == 128 + signal.SIGTERM
-    assert "SIGTERM: stopped at t" in p.stderr.read()
+    err = p.stderr.read()
+    assert "SIGTERM: stopped at t" in err and f"continue with: warpfilm resume {out} --device cpu" in err
     with wf.open_run(out) as r:
         ck, last = r.checkpoint(), r.frames[-1]
         assert ck["frame"] == len(r.frames) and ck["ints"]["step"] >= last.step and len(r.frames) < nref

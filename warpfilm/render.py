@@ -26,7 +26,7 @@ DERIVED = {
     "generation": ("generation", "1"), # lineage depth: seeds 0, daughters their mother's + 1
 }
 GLASS_RGB = (196, 214, 228)  # the glass plane's colour
-GLASS_COLOR = "#%02x%02x%02x" % GLASS_RGB
+GLASS_COLOR = "#{:02x}{:02x}{:02x}".format(*GLASS_RGB)
 
 
 def capsule_mesh(position, director, length, radius, resolution: int = 12):
@@ -257,6 +257,20 @@ def _colour_range(meshes, color):
     return out
 
 
+def _plotter(size):
+    """An off-screen plotter; VTK's log is limited to errors (off-screen rendering on a machine
+    without a display logs a harmless "bad X server connection" warning otherwise)."""
+    import pyvista as pv
+
+    try:
+        from vtkmodules.vtkCommonCore import vtkLogger
+
+        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+    except ImportError:  # pragma: no cover - VTK without its logger
+        pass
+    return pv.Plotter(off_screen=True, window_size=list(size))
+
+
 def render_frame(run, out, index: int = -1, color: str = "director_z", view: str = "iso", gel: bool = True,
                  size=(1200, 900), plotter=None, clim: dict | None = None, extent=None, camera=None,
                  generation=None) -> Path:
@@ -265,13 +279,11 @@ def render_frame(run, out, index: int = -1, color: str = "director_z", view: str
     ({"cells": [lo, hi], "gel": [lo, hi]}), ``extent`` (of the glass and the scale bar) and
     ``camera`` (a pyvista camera position) fix what ``render_movie`` keeps the same over frames.
     Returns the written path."""
-    import pyvista as pv
-
     if view not in ("iso", "top", "side"):
         raise ParameterError(f"--view {view!r} is not allowed: expected iso, top or side")
-    frames, frame = _frame(run, index)
+    _, frame = _frame(run, index)
     own = plotter is None
-    p = plotter or pv.Plotter(off_screen=True, window_size=list(size))
+    p = plotter or _plotter(size)
     p.clear()
     p.set_background("white")
     meshes = _scene_meshes(run, frame, color, gel, extent, generation, view)
@@ -349,7 +361,6 @@ def render_movie(run, out, color: str = "director_z", view: str = "iso", gel: bo
                  duration_ms: int = 300, plotter=None) -> Path:
     """An animated GIF over all frames with one camera (fitted to the last frame) and one
     colour range per field (over all frames)."""
-    import pyvista as pv
     from PIL import Image
 
     frames = run.frames
@@ -357,7 +368,7 @@ def render_movie(run, out, color: str = "director_z", view: str = "iso", gel: bo
         raise ParameterError(f"{run.path}: holds no complete frame yet")
     ms = movie_settings(run, color, gel)
     own = plotter is None
-    p = plotter or pv.Plotter(off_screen=True, window_size=list(size))
+    p = plotter or _plotter(size)
     out = Path(out)
 
     def gen_of(fr):

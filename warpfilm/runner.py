@@ -74,7 +74,7 @@ def _loglog(table, x):
     elif lx >= xs[-1]:
         k = len(xs) - 2
     else:
-        k = int(np.searchsorted(xs, lx)) - 1
+        k = np.searchsorted(xs, lx) - 1
     s = (ys[k + 1] - ys[k]) / (xs[k + 1] - xs[k])
     return float(math.exp(ys[k] + s * (lx - xs[k])))
 

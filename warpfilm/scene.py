@@ -186,8 +186,8 @@ def describe_fields() -> list[tuple[str, str, str, str, str]]:
         rows.append((f"seed.{k}", default, unit, typ.__name__, doc))
     rows.append(("box.lo", repr(list(Box.lo)), "um", "[x, y, z]", "lower corner of the simulation box"))
     rows.append(("box.hi", repr(list(Box.hi)), "um", "[x, y, z] > lo", "upper corner of the simulation box"))
-    rows.append(("effects", repr(list(DEFAULT_EFFECTS)), "", "list of names", "the physics built; only these are "
-                 "allocated and launched"))
+    rows.append(("effects", repr(list(DEFAULT_EFFECTS)), "", "list of names",
+                 "the physics built; only these are allocated and launched"))
     for e in KNOWN_EFFECTS:
         need = EFFECT_REQUIRES.get(e, ())
         rows.append((f"effects: {e}", "", "", ("needs " + ", ".join(need)) if need else "", EFFECT_DOCS.get(e, "")))

@@ -6,6 +6,7 @@ reports the first bad field with its value and what is allowed.
 from __future__ import annotations
 
 import copy
+import numbers
 import sys
 import warnings
 from dataclasses import dataclass
@@ -91,7 +92,7 @@ class Scene:
         r = {k: v[3] for k, v in _RUN.items() if k != "capacity"}
         r.update({k: v for k, v in self.run.items() if k != "capacity"})
         if duration is not None:
-            if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0:
+            if isinstance(duration, bool) or not isinstance(duration, numbers.Real) or not duration > 0:
                 raise ParameterError(f"--duration = {duration!r} is not allowed: expected a simulated time > 0 s")
             r["duration"] = float(duration)
         if not r["duration"] > 0:

@@ -9,7 +9,8 @@ gel spacing (gel.lattice_constant). Every setting is an ensemble of ``--seeds`` 
 one study per scene, a *variant* axis holding the settings, the seeds as replicas.
 
 Observables at the end: count, radius and height [µm], S, mean pressure [Pa], vertical
-fraction; the verticalisation onset (first frame with ≥ 10% vertical cells) [h]; for the gel
+fraction; the verticalisation onset (first frame with ≥ 5% vertical cells; runs that do not
+reach it are left out of that mean, their number is reported) [h]; for the gel
 count, radius, height and the mean displacement of the gel next to the void [µm].
 
 Statistics: each setting's *error* is the difference of its ensemble mean from the
@@ -43,6 +44,7 @@ from warpfilm.study import diff_ci, read_table, run_study
 
 OBS = ("count", "radius_um", "height_um", "S", "mean_pressure_Pa", "vertical_fraction", "onset_h")
 GEL_OBS = ("count", "radius_um", "height_um", "gel_displacement_um")
+ONSET = 0.05  # verticalisation onset: first frame with this fraction of vertical cells
 RELATIVE = {"count", "radius_um", "height_um", "mean_pressure_Pa", "gel_displacement_um"}
 SHORT = {"count": "count", "radius_um": "radius", "height_um": "height", "S": "S", "mean_pressure_Pa": "pressure",
          "vertical_fraction": "vertical", "onset_h": "onset", "gel_displacement_um": "gel disp"}
@@ -132,7 +134,7 @@ def per_run(tab, variant_col="variant"):
         if "vertical_fraction" in tab:
             vf = np.array(tab["vertical_fraction"][order], float)
             tt = np.array(tab["time_h"][order], float)
-            hit = np.flatnonzero(vf >= 0.1)
+            hit = np.flatnonzero(vf >= ONSET)
             row["onset_h"] = float(tt[hit[0]]) if len(hit) else float("nan")
         out.setdefault(tab[variant_col][last], {})[int(tab["seed"][last])] = row
     return out
@@ -157,10 +159,11 @@ def compare(runs, settings, ref_label, obs, alias):
         if alias[label] == alias[ref_label]:
             continue
         cur = runs.get(alias[label], {})
-        err, ci, means, biased = {}, {}, {}, []
+        err, ci, means, biased, nfin = {}, {}, {}, [], {}
         for k in obs:
             a = [v[k] for v in cur.values()]
             b = [v[k] for v in ref.values()]
+            nfin[k] = [int(np.isfinite(a).sum()), int(np.isfinite(b).sum())]
             d, h = diff_ci(a, b)
             mb = np.nanmean(b) if b else float("nan")
             scale = abs(mb) if k in RELATIVE and mb else 1.0
@@ -170,7 +173,7 @@ def compare(runs, settings, ref_label, obs, alias):
                 biased.append(k)
         wall = [v["stepping_s"] for v in cur.values()]
         rows.append({"setting": label, "default": default, "n": len(cur), "n_reference": len(ref), "means": means,
-                     "error": err, "ci95": ci, "biased": biased,
+                     "error": err, "ci95": ci, "biased": biased, "n_finite": nfin,
                      "wall_s": float(np.mean(wall)) if wall else float("nan"),
                      "wall_sd_s": float(np.std(wall, ddof=1)) if len(wall) > 1 else float("nan")})
     rwall = [v["stepping_s"] for v in ref.values()]

@@ -258,3 +258,32 @@ def test_cli_lists_builtin_studies_and_names_bad_input(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
     assert main(["study", str(tmp_path), "--status"]) == 2
     assert "not a study workspace" in capsys.readouterr().err
+
+
+def test_gpu_cluster_pins_one_device_per_worker(monkeypatch):
+    """With GPUs the local cluster has one worker per card, each seeing only its own card
+    (CUDA_VISIBLE_DEVICES) and holding GPU=1; checked here with two pretended GPUs."""
+    from distributed import Client
+
+    from warpfilm.study import run as study_run
+
+    monkeypatch.setattr(study_run, "gpu_count", lambda: 2)
+    cluster, kind = study_run.local_cluster(dashboard_address=":0")
+    try:
+        assert kind == "cuda"
+        with Client(cluster) as c:
+            seen = c.run(lambda: os.environ.get("CUDA_VISIBLE_DEVICES"))
+            assert sorted(seen.values()) == ["0", "1"]
+            res = [w["resources"] for w in c.scheduler_info()["workers"].values()]
+            assert res == [{"GPU": 1}, {"GPU": 1}]
+            # a task asking for the whole GPU: two of them never run on one worker at once
+            f = [c.submit(lambda i: (os.environ["CUDA_VISIBLE_DEVICES"], time.time(), time.sleep(0.3) or time.time()),
+                          i, resources={"GPU": 1.0}, pure=False) for i in range(4)]
+            spans = {}
+            for dev, t0, t1 in c.gather(f):
+                spans.setdefault(dev, []).append((t0, t1))
+            for s in spans.values():
+                s.sort()
+                assert all(b[0] >= a[1] for a, b in zip(s, s[1:]))
+    finally:
+        cluster.close()

@@ -10,6 +10,7 @@
 #                                             # H100: one g2 call and two g2resume calls of 500 s)
 #   bash benchmarks/gpu_session.sh quick      # graph check, consistency, cell throughput, profiles (~3 min)
 #   bash benchmarks/gpu_session.sh diag       # the float32 cells+gel fault diagnosis of 2026-12-13
+#   bash benchmarks/gpu_session.sh vert [N] [S] # verticalization of 4 colonies on glass to N cells (≤ S s)
 #
 # GPU figures are quoted against a CPU baseline (Warp's CPU device, one thread) measured in the
 # same call on the same machine; benchmarks/RESULTS.md records them.
@@ -63,6 +64,12 @@ with wf.open_run("/tmp/g2.h5") as r:
     print("frames", [(f.time, f.count) for f in r.frames], "checkpoint step", ck["ints"]["step"] if ck else None)'
   keep
 }
+vert() {  # colonies on glass to $1 cells (4 seeds): verticalization on the GPU (docs/model.md §9a)
+  log "verticalization on cuda:0, 4 seeds to ${1:-5000} cells"
+  timeout "${2:-540}" $py benchmarks/verticalization.py --device cuda:0 --seeds 1 2 3 4 --cells "${1:-5000}" --tag gpu \
+    --no-figure --set "box.lo=[-100.0,-100.0,0.0]" --set "box.hi=[100.0,100.0,40.0]" | tail -45
+  cp -f benchmarks/results/verticalization_gpu.json "$OUT/" 2>/dev/null
+}
 diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   log "step_check g2-small float32"
   timeout 70 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
@@ -78,9 +85,10 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     g2) g2 run "${2:-300}" ;;
     g2resume) g2 resume "${2:-300}" ;;
     diag) diag ;;
+    vert) vert "${2:-5000}" "${3:-540}" ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;
-    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag)"; exit 2 ;;
+    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S)"; exit 2 ;;
   esac
   log "end"
 } 2>&1 | tee "$OUT/log.txt"

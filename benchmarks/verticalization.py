@@ -145,6 +145,18 @@ def figure(results, path, title):
     plt.close(fig)
 
 
+def save(a, results):
+    tag = f"_{a.tag}" if a.tag else ""
+    out = ROOT / "benchmarks" / "results" / f"verticalization{tag}.json"
+    cmd = " ".join([f"--seeds {' '.join(map(str, a.seeds))}", f"--cells {a.cells}", f"--device {a.device}"]
+                   + [f"--set '{s}'" for s in a.set] + ([f"--tag {a.tag}"] if a.tag else []))
+    out.write_text(json.dumps({"device": a.device, "overrides": a.set, "sample_s": a.sample, "date": time.strftime("%Y-%m-%d"),
+                               "command": "python benchmarks/verticalization.py " + cmd,
+                               "binned_vertical": binned(results, "vertical"),
+                               "binned_on_glass": binned(results, "on_glass"), "runs": results}, indent=1))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
@@ -155,8 +167,19 @@ def main():
     ap.add_argument("--set", action="append", default=[], help="scene override, as for warpfilm run")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--no-figure", action="store_true")
+    ap.add_argument("--from-json", type=Path, help="print and plot the results of an earlier run (e.g. a GPU one)")
     a = ap.parse_args()
-    results = [grow(s, a.cells, a.sample, a.device, a.set, a.recent) for s in a.seeds]
+    if a.from_json:
+        old = json.loads(a.from_json.read_text())
+        results, a.device, a.set = old["runs"], old["device"], old["overrides"]
+        a.seeds = [r["seed"] for r in results]
+        a.tag = a.tag or a.from_json.stem.removeprefix("verticalization").lstrip("_")
+        out = a.from_json
+    else:
+        results = []
+        for sd in a.seeds:  # the file is rewritten after each seed: a stopped run keeps what it has
+            results.append(grow(sd, a.cells, a.sample, a.device, a.set, a.recent))
+            out = save(a, results)
     print(f"colony on glass, {a.device}, overrides {a.set or 'none'}; seeds {a.seeds}")
     print(f"{'seed':>4} {'N first vert':>12} {'N 1% vert':>9} {'N 10% vert':>10} {'min on-glass N<=80':>18} "
           f"{'N<=100':>7} {'wall s':>7}")
@@ -174,17 +197,11 @@ def main():
     print(f"{'N':>11} {'vertical':>22} {'on glass':>22}")
     for (lo, hi, m, mn, mx, k), (_, _, gm, gmn, gmx, _) in zip(vb, gb):
         print(f"{lo:5d}-{hi - 1:<5d} {m:6.3f} [{mn:5.3f}, {mx:5.3f}] {gm:6.3f} [{gmn:5.3f}, {gmx:5.3f}]  ({k} seeds)")
-    tag = f"_{a.tag}" if a.tag else ""
-    out = ROOT / "benchmarks" / "results" / f"verticalization{tag}.json"
-    out.write_text(json.dumps({"device": a.device, "overrides": a.set, "sample_s": a.sample, "date": time.strftime("%Y-%m-%d"),
-                               "command": "python benchmarks/verticalization.py " + " ".join(
-                                   [f"--seeds {' '.join(map(str, a.seeds))}", f"--cells {a.cells}"]
-                                   + [f"--set {s}" for s in a.set] + ([f"--tag {a.tag}"] if a.tag else [])),
-                               "binned_vertical": vb, "binned_on_glass": gb, "runs": results}, indent=1))
     if not a.no_figure:
+        tag = f"_{a.tag}" if a.tag else ""
         fig = ROOT / "docs" / "img" / f"verticalization{tag}.png"
-        figure(results, fig, f"colony on glass, {len(results)} seeds" + (f", {' '.join(a.set)}" if a.set else ""))
-        print(f"\nwrote {out.relative_to(ROOT)} and {fig.relative_to(ROOT)}")
+        figure(results, fig, f"colony on glass, {a.device}, {len(results)} seeds" + (f", {' '.join(a.set)}" if a.set else ""))
+        print(f"\nwrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out} and {fig.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

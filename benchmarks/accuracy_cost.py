@@ -209,7 +209,14 @@ def main():
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--workspace", default=None)
     ap.add_argument("--quick", action="store_true", help="3 seeds, 2 h colony / 1 h gel, a few settings (smoke run)")
+    ap.add_argument("--from-json", default=None, metavar="JSON", help="only print the table and redraw the figure")
     a = ap.parse_args()
+    if a.from_json:
+        res = json.loads(Path(a.from_json).read_text())
+        print(markdown(res))
+        if not a.quick:
+            plot(res, ROOT / "docs/img/accuracy_cost.png")
+        return
     if a.quick:
         a.hours, a.gel_hours, a.seeds = min(a.hours, 2.0), min(a.gel_hours, 1.0), min(a.seeds, 3)
     colony_knobs = QUICK_COLONY if a.quick else COLONY_KNOBS
@@ -284,7 +291,40 @@ def main():
     out.write_text(json.dumps(res, indent=1, default=float))
     fig = ws / "accuracy_cost_quick.png" if a.quick else ROOT / "docs/img/accuracy_cost.png"
     plot(res, fig)
-    print(f"\nwrote {out} and {fig}")
+    print("\n" + markdown(res))
+    print(f"wrote {out} and {fig}")
+
+
+def markdown(res):
+    """The result as the Markdown table of docs/numerics.md (Δ ± 95% CI; bold where the CI
+    excludes zero)."""
+    cols = list(OBS)
+    head = ("| knob | setting | wall [s] | " + " | ".join(SHORT[k] for k in cols) + " | verdict |\n"
+            "|---|---|---|" + "---|" * len(cols) + "---|\n")
+    lines = []
+    for kn in res["knobs"]:
+        gel = kn["knob"] == "gel spacing"
+        obs = GEL_OBS if gel else OBS
+        ref = kn["reference"]
+        f = kn["floor"]
+        spread = " | ".join((fmt(k, f[k]).lstrip("+") if k in f else "") for k in cols) if not gel else \
+            " | ".join(("" if k not in f else fmt(k, f[k]).lstrip("+")) for k in ("count", "radius_um", "height_um")) + \
+            " | gel disp " + fmt("gel_displacement_um", f["gel_displacement_um"]).lstrip("+") + " | | |"
+        lines.append(f"| {kn['knob']} | ref. {ref['setting']} (spread = SD) | {ref['wall_s']:.1f} | {spread} | |")
+        for r in kn["rows"]:
+            cells = []
+            for k in (cols if not gel else ("count", "radius_um", "height_um", "gel_displacement_um", None, None, None)):
+                if k is None or k not in obs:
+                    cells.append("")
+                    continue
+                c = f"{fmt(k, r['error'][k])} ± {fmt(k, r['ci95'][k]).lstrip('+')}"
+                if gel and k == "gel_displacement_um":
+                    c = "gel disp " + c
+                cells.append(f"**{c}**" if k in r["biased"] else c)
+            v = ("biased: " + ", ".join(SHORT[k] for k in r["biased"])) if r["biased"] else "no bias detected"
+            lines.append(f"| | {r['setting']}{' *' if r['default'] else ''} | {r['wall_s']:.1f} | "
+                         + " | ".join(cells) + f" | {v} |")
+    return head + "\n".join(lines) + "\n"
 
 
 def _ratio(overrides):

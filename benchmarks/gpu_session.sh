@@ -11,6 +11,8 @@
 #   bash benchmarks/gpu_session.sh quick      # graph check, consistency, cell throughput, profiles (~3 min)
 #   bash benchmarks/gpu_session.sh diag       # the float32 cells+gel fault diagnosis of 2026-12-13
 #   bash benchmarks/gpu_session.sh vert [N] [S] # verticalization of 4 colonies on glass to N cells (≤ S s)
+#   bash benchmarks/gpu_session.sh glass [S]  # glass indentation under 1 and 10 kPa gels (≤ S s)
+#   bash benchmarks/gpu_session.sh physics [N] [S]  # glass, then vert
 #
 # GPU figures are quoted against a CPU baseline (Warp's CPU device, one thread) measured in the
 # same call on the same machine; benchmarks/RESULTS.md records them.
@@ -70,6 +72,11 @@ vert() {  # colonies on glass to $1 cells (4 seeds): verticalization on the GPU 
     --no-figure --set "box.lo=[-100.0,-100.0,0.0]" --set "box.hi=[100.0,100.0,40.0]" | tail -45
   cp -f benchmarks/results/verticalization_gpu.json "$OUT/" 2>/dev/null
 }
+glass() {  # g2-small at 1 and 10 kPa, 3 seeds, 5 h: how deep cells press into the glass (docs/model.md §6)
+  log "glass indentation under a gel on cuda:0"
+  timeout "${1:-240}" $py benchmarks/glass_indentation.py --device cuda:0 --moduli 1000 10000 --seeds 1 2 3 --hours 5
+  cp -f benchmarks/results/glass_indentation.json "$OUT/" 2>/dev/null
+}
 diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   log "step_check g2-small float32"
   timeout 70 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
@@ -86,9 +93,11 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     g2resume) g2 resume "${2:-300}" ;;
     diag) diag ;;
     vert) vert "${2:-5000}" "${3:-540}" ;;
+    glass) glass "${2:-240}" ;;
+    physics) glass 150; vert "${2:-5000}" "${3:-380}" ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;
-    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S)"; exit 2 ;;
+    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S)"; exit 2 ;;
   esac
   log "end"
 } 2>&1 | tee "$OUT/log.txt"

@@ -384,6 +384,9 @@ def plot(res, path):
         ax.axhline(0, color="grey", lw=0.8)
         ax.set_ylim(-lim * 1.05, lim * 1.05)
         ax.set_xscale("log")
+        ax.set_xlim(w.min() / 1.6, w.max() * 1.6)
+        if kn["knob"] == "gel spacing":
+            ax.legend(fontsize=6)
         ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
         ax.xaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
         ax.tick_params(axis="x", which="both", labelsize=6)

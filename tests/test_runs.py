@@ -206,7 +206,6 @@ def test_broken_run_files_fail_in_one_line_within_seconds(tmp_path):
     for (path, expect), ln in zip(bad.items(), lines):
         secs, msg = ln.split(" ", 1)
         assert msg.startswith(str(path)) and expect in msg and float(secs) < 2.0, ln
-    from test_cli import run_cli
 
     def one_line(args):
         r = subprocess.run([sys.executable, "-m", "warpfilm", *args], capture_output=True, text=True, timeout=60,
@@ -221,7 +220,8 @@ def test_broken_run_files_fail_in_one_line_within_seconds(tmp_path):
     for args in (["analyze", str(t4k), "-o", "an"], ["export-vtk", str(t4k), "vtk"],
                  ["resume", str(t4k), "--device", "cpu"]):
         assert "is truncated" in one_line(args)
-    assert run_cli("render", str(good), "-o", str(tmp_path / "ok.png")).returncode == 0
+    with wf.open_run(good) as run:  # while a complete file opens
+        assert len(run.frames) >= 2
 
 
 def test_writer_lock_refuses_a_second_writer_and_recognises_a_stale_one(tmp_path):

@@ -10,8 +10,10 @@ sampling every ``--sample`` s of simulated time, and reports per seed:
   virial stress of docs/model.md §Stress) averaged over the 10 cells nearest to each of the
   first five verticalization events, at the sample before the event, next to the layer's
   mean p_∥ then;
-- whether each event follows a division: the cell that turns vertical, or one of its
-  contact neighbours (centre distance < L_max + 2R), was born less than ``--recent`` s before.
+- whether each event follows a division: the age of the cell that turns vertical (time since
+  the sample where its id first appeared) and whether it or one of its contact neighbours
+  (centre distance < L_max + 2R) was born less than ``--recent`` s before; against the share of
+  all cells that young at that sample (what chance alone gives).
 
 Prints a table, writes benchmarks/results/verticalization.json and the figure
 docs/img/verticalization.png (vertical and on-glass fraction against N, mean and spread over
@@ -79,13 +81,17 @@ def grow(seed, cells, sample_dt, device, overrides, recent):
             d = np.linalg.norm(s["position"] - x, axis=1)
             neigh = s["id"][(d < reach)]
             after_division = any(t - born[int(j)] <= recent for j in neigh)
+            age = t - born[cid]
+            # baseline: the share of all cells as young as that at this sample
+            young = float(np.mean([t - born[int(j)] <= recent for j in s["id"]]))
             # bottom-layer in-plane pressure before the event, around it and over the layer
             pglass = ps["position"][:, 2] - 0.5 * ps["length"] * np.abs(ps["director"][:, 2]) - r < ON_GLASS
             ppar = -(pstress[:, 0, 0] + pstress[:, 1, 1]) / 2
             dprev = np.linalg.norm(ps["position"][:, :2] - x[:2], axis=1)
             near = np.argsort(np.where(pglass, dprev, np.inf))[:10]
             near = near[pglass[near]]
-            events.append({"t_h": t / 3600, "N": n, "after_division": bool(after_division),
+            events.append({"t_h": t / 3600, "N": n, "after_division": bool(after_division), "age_s": age,
+                           "cell_newborn": bool(age <= recent), "share_newborn": young,
                            "p_par_local_Pa": float(ppar[near].mean()) if near.size else float("nan"),
                            "p_par_layer_Pa": float(ppar[pglass].mean()) if pglass.any() else float("nan")})
         if n >= cells:
@@ -187,11 +193,18 @@ def main():
         print(f"{r['seed']:4d} {r['first_vertical_N']!s:>12} {r['N_1pct_vertical']!s:>9} {r['N_10pct_vertical']!s:>10} "
               f"{r['min_on_glass_N_le_80']:18.3f} {r['min_on_glass_N_le_100']:7.3f} {r['wall_s']:7.1f}")
     print("\nfirst verticalization events (bottom-layer in-plane pressure p_par before the event):")
-    print(f"{'seed':>4} {'t [h]':>6} {'N':>5} {'after div':>9} {'p_par local [Pa]':>16} {'p_par layer [Pa]':>16}")
+    print(f"{'seed':>4} {'t [h]':>6} {'N':>5} {'age [min]':>9} {'newborn':>7} {'share nb':>8} {'nb near':>7} "
+          f"{'p_par local [Pa]':>16} {'p_par layer [Pa]':>16}")
+    ev = [e for r in results for e in r["events"]]
     for r in results:
         for e in r["events"]:
-            print(f"{r['seed']:4d} {e['t_h']:6.2f} {e['N']:5d} {e['after_division']!s:>9} {e['p_par_local_Pa']:16.1f} "
-                  f"{e['p_par_layer_Pa']:16.1f}")
+            print(f"{r['seed']:4d} {e['t_h']:6.2f} {e['N']:5d} {e.get('age_s', float('nan')) / 60:9.1f} "
+                  f"{e.get('cell_newborn', '-')!s:>7} {e.get('share_newborn', float('nan')):8.2f} {e['after_division']!s:>7} "
+                  f"{e['p_par_local_Pa']:16.1f} {e['p_par_layer_Pa']:16.1f}")
+    if ev and "cell_newborn" in ev[0]:
+        print(f"events by a cell born < {a.recent:.0f} s before: {np.mean([e['cell_newborn'] for e in ev]):.2f} "
+              f"(chance: {np.mean([e['share_newborn'] for e in ev]):.2f}); local / layer p_par: "
+              f"{np.mean([e['p_par_local_Pa'] / e['p_par_layer_Pa'] for e in ev]):.2f}")
     print("\nagainst N (mean over seeds, [min, max] of the seeds' bin means):")
     vb, gb = binned(results, "vertical"), binned(results, "on_glass")
     print(f"{'N':>11} {'vertical':>22} {'on glass':>22}")

@@ -67,7 +67,8 @@ def observe_run(run, quantities, times) -> list:
                              scene.params.gel.void_radius + 2.0)
     rows = []
     for t, fr in _frames_at(frames, times, run.settings):
-        row = {"time_h": t / 3600.0, "frame_time_h": fr.time / 3600.0 if fr is not None else float("nan")}
+        th = round(t / 3600.0, 6) if times == "every_frame" else t / 3600.0  # 4.0, not 3.999999894 (float32 clock)
+        row = {"time_h": th, "frame_time_h": fr.time / 3600.0 if fr is not None else float("nan")}
         row.update({OBSERVABLES[q][0]: float("nan") for q in quantities})
         if fr is not None:
             c = fr.cells

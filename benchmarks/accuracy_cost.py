@@ -40,7 +40,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from warpfilm.study import diff_ci, read_table, run_study
+from warpfilm.study import diff_ci, read_table, run_study  # noqa: E402
 
 OBS = ("count", "radius_um", "height_um", "S", "mean_pressure_Pa", "vertical_fraction", "onset_h")
 GEL_OBS = ("count", "radius_um", "height_um", "gel_displacement_um")
@@ -308,12 +308,14 @@ def markdown(res):
         ref = kn["reference"]
         f = kn["floor"]
         spread = " | ".join((fmt(k, f[k]).lstrip("+") if k in f else "") for k in cols) if not gel else \
-            " | ".join(("" if k not in f else fmt(k, f[k]).lstrip("+")) for k in ("count", "radius_um", "height_um")) + \
+            " | ".join(("" if k not in f else fmt(k, f[k]).lstrip("+"))
+                       for k in ("count", "radius_um", "height_um")) + \
             " | gel disp " + fmt("gel_displacement_um", f["gel_displacement_um"]).lstrip("+") + " | | |"
         lines.append(f"| {kn['knob']} | ref. {ref['setting']} (spread = SD) | {ref['wall_s']:.1f} | {spread} | |")
         for r in kn["rows"]:
             cells = []
-            for k in (cols if not gel else ("count", "radius_um", "height_um", "gel_displacement_um", None, None, None)):
+            gel_cols = ("count", "radius_um", "height_um", "gel_displacement_um", None, None, None)
+            for k in (gel_cols if gel else cols):
                 if k is None or k not in obs:
                     cells.append("")
                     continue
@@ -398,7 +400,8 @@ def plot(res, path):
         ax.title.set_fontsize(8)
     axs.flat[0].legend(fontsize=6, ncol=2)
     fig.suptitle(f"accuracy vs cost, {res['seeds']} seeds per setting (CPU, colony {res['hours']:g} h, gel "
-                 f"{res['gel_hours']:g} h): difference of ensemble means ± 95% CI; grey = within one SD of the reference; clipped at ±6",
+                 f"{res['gel_hours']:g} h): difference of ensemble means ± 95% CI; grey = within one SD of the "
+                 "reference; clipped at ±6",
                  fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

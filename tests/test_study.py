@@ -60,7 +60,8 @@ def test_study_file_errors(tmp_path):
     ok = study_file(tmp_path, "ok", [300.0, 600.0])
     st = load_study(ok)
     assert len(st.points) == 4 and len({p.id for p in st.points}) == 4
-    assert {(p.values["cell.shell_modulus"], p.seed) for p in st.points} == {(a, s) for a in (300.0, 600.0) for s in (1, 2)}
+    want = {(a, s) for a in (300.0, 600.0) for s in (1, 2)}
+    assert {(p.values["cell.shell_modulus"], p.seed) for p in st.points} == want
     assert all(p.data["dynamics"]["seed"] == p.seed for p in st.points)
     again = tomllib.loads(scene_toml(st.points[0].data))  # the scene as run, written as a scene file
     assert again == st.points[0].data
@@ -186,9 +187,10 @@ def test_killed_worker_loses_no_point(tmp_path):
             st = {d.name: read_status(d) for d in (ws / "points").glob("*")} if (ws / "points").exists() else {}
             done = {k: s for k, s in st.items() if s.get("state") == "done"}
             for k, s in st.items():
-                if done and s.get("state") == "running" and s.get("pid") in pids and (ws / "points" / k / "run.h5").exists():
+                run_file = ws / "points" / k / "run.h5"
+                if done and s.get("state") == "running" and s.get("pid") in pids and run_file.exists():
                     try:
-                        with open_run(ws / "points" / k / "run.h5") as r:
+                        with open_run(run_file) as r:
                             nf = len(r.frames)
                     except Exception:  # noqa: BLE001 (being created)
                         continue

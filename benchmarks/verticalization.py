@@ -133,14 +133,15 @@ def figure(results, path, title):
         b = binned(results, key)
         xs = [np.sqrt(lo * max(lo, hi - 1)) for lo, hi, *_ in b]
         ax.plot(xs, [m for _, _, m, *_ in b], color=colour, lw=2, marker="o", ms=3, label=label + " (mean of seeds)")
+    xmax = max(r["rows"][-1]["N"] for r in results) * 1.1
     for nb in PHASES:
-        ax.axvline(nb, color="0.4", ls="--", lw=0.8)
-    ymax = 1.02
-    for x0, x1, name in ((1, 6, "line"), (6, 100, "2D layer"), (200, 2000, "3D disordered"), (2000, 1e5, "3D ordered")):
-        ax.text(np.sqrt(x0 * min(x1, ax.get_xlim()[1] if x1 > 1e4 else x1)), ymax, name, ha="center", va="bottom",
-                fontsize=8, color="0.3")
+        if nb < xmax:
+            ax.axvline(nb, color="0.4", ls="--", lw=0.8)
+    for x0, x1, name in ((1, 6, "line"), (6, 100, "2D layer"), (200, 2000, "3D disordered"), (2000, 1e9, "3D ordered")):
+        if x0 < xmax:
+            ax.text(np.sqrt(x0 * min(x1, xmax)), 1.02, name, ha="center", va="bottom", fontsize=8, color="0.3")
     ax.set_xscale("log")
-    ax.set_xlim(1, max(r["rows"][-1]["N"] for r in results) * 1.1)
+    ax.set_xlim(1, xmax)
     ax.set_ylim(0, 1.08)
     ax.set_xlabel("cells N")
     ax.set_ylabel("fraction of cells")

@@ -10,7 +10,7 @@ def test_g2_small_cells_grow_into_gel(tmp_path):
     model, sim = scene.build(device="cpu")
     x0 = sim.gel.x.numpy().astype(np.float64)
     with wf.io.RunWriter(tmp_path / "g2.h5", sim, scene) as w:
-        sim.run(4.2 * 3600, writer=w, frame_interval=3600.0, stop_count=8)
+        sim.run(4.2 * 3600, writer=w, frame_interval=1800.0, stop_count=8)
     s = sim.state.to_numpy()
     x = sim.gel.x.numpy().astype(np.float64)
     assert s["id"].shape[0] >= 8
@@ -26,3 +26,7 @@ def test_g2_small_cells_grow_into_gel(tmp_path):
     assert np.linalg.norm(s["position"][:, :2], axis=1).max() < 10
     run = wf.open_run(tmp_path / "g2.h5")
     assert run.frames[-1].gel["position"].shape == x.shape
+    # the glass is never crossed at 1 kPa (the hard core meets it): every centre line at z ≥ 0
+    for fr in run.frames:
+        c = fr.cells
+        assert np.min(c["position"][:, 2] - 0.5 * c["length"] * np.abs(c["director"][:, 2])) >= 0.0

@@ -9,16 +9,14 @@ printed is the mean x-displacement of the particles within |y| < 3 µm in 3 µm 
     python benchmarks/compression_ramp.py
 """
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-import warpfilm as wf  # noqa: E402
-from warpfilm.gel import Gel  # noqa: E402
-from warpfilm.params import CompressionParams  # noqa: E402
+import warpfilm as wf
+from warpfilm.gel import Gel
+from warpfilm.params import CompressionParams
 
 
 def profile(strain, ramp, t_end=3600.0):

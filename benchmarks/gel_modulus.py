@@ -4,12 +4,10 @@
 """
 import argparse
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import warpfilm as wf  # noqa: E402
-from warpfilm.gel import measure_modulus  # noqa: E402
+import warpfilm as wf
+from warpfilm.gel import measure_modulus
 
 
 def main():

@@ -10,16 +10,14 @@ run (``wp.copy`` of a 256 MB array: read + write). Prints a table and writes JSO
 import argparse
 import json
 import platform
-import sys
 import time
 from datetime import date
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import warp as wp  # noqa: E402
+import warp as wp
 
-import warpfilm as wf  # noqa: E402
-from warpfilm.gel import Gel  # noqa: E402
+import warpfilm as wf
+from warpfilm.gel import Gel
 
 
 def step_bytes(gel) -> float:

@@ -13,16 +13,13 @@ the two paths agree to round-off amplified by the dynamics, not bitwise.
 """
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import warpfilm as wf  # noqa: E402
-from cell_throughput import colony  # noqa: E402
-from warpfilm.gel import Gel  # noqa: E402
+import warpfilm as wf
+from warpfilm.testing import packed_colony as colony
+from warpfilm.gel import Gel
 
 
 CHECKS = (1, 10, 50, 400)

@@ -3,11 +3,9 @@
     python benchmarks/graph_check.py [SCENE] [--device cuda:0] [--steps 200] [--set k=v ...]
 """
 import argparse
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from warpfilm.scene import load_scene  # noqa: E402
+from warpfilm.scene import load_scene
 
 ap = argparse.ArgumentParser()
 ap.add_argument("scene", nargs="?", default="g2-small")

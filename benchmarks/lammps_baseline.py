@@ -29,12 +29,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-import warp as wp  # noqa: E402
+import warp as wp
 
-import warpfilm as wf  # noqa: E402
-from warpfilm.gel import ANGLE_SLOTS, Gel  # noqa: E402
-from kernels.gel import ANG_PACK  # noqa: E402
+import warpfilm as wf
+from warpfilm.gel import ANGLE_SLOTS, Gel
+from warpfilm.kernels.gel import ANG_PACK
 
 
 def lammps():

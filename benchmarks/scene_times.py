@@ -14,8 +14,7 @@ from datetime import date
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-import warpfilm as wf  # noqa: E402
+import warpfilm as wf
 
 SMALL = ["colony", "g1-small", "g2-small", "lateral-compression-small", "patterned-gel-small"]
 

@@ -7,14 +7,12 @@ builds, term launches, integration, growth, division) ``--repeat`` times and pri
 time.
 """
 import argparse
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import warp as wp  # noqa: E402
+import warp as wp
 
-from warpfilm.scene import load_scene  # noqa: E402
+from warpfilm.scene import load_scene
 
 
 def name_of(op):

@@ -7,13 +7,11 @@ reporting ok or the guard that stopped it.
     python benchmarks/timestep_ladder.py
 """
 import json
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import warpfilm as wf  # noqa: E402
-from warpfilm.scene import load_scene  # noqa: E402
+import warpfilm as wf
+from warpfilm.scene import load_scene
 
 
 def restart(s, effects, box, **num):

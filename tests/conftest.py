@@ -1,9 +1,7 @@
 import os
-import sys
 
 # tests run on Warp's CPU device; a per-process kernel cache keeps parallel runs apart
 os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.path.expanduser("~"), ".cache", "warpfilm-tests-warp"))
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from kernels.geometry import geometry
+from warpfilm.kernels.geometry import geometry
 
 G = geometry(wp.float64)
 

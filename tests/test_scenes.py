@@ -35,7 +35,7 @@ def test_an_undeclared_effect_launches_nothing():
 def test_a_scene_without_gel_builds_no_gel_kernels():
     """Run the colony in a fresh interpreter: the gel kernel family is never even defined
     (nothing compiled, nothing allocated)."""
-    code = ("import warpfilm, kernels.gel as g; from warpfilm.scene import load_scene;"
+    code = ("import warpfilm, warpfilm.kernels.gel as g; from warpfilm.scene import load_scene;"
             "m, s = load_scene('colony').build(device='cpu'); s.step(20); s.check();"
             "print(g.gel_kernels.cache_info().currsize, s.gel is None)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)

@@ -1,14 +1,9 @@
 """Hard cases stay bounded; a step above the stability limit stops with a clear error."""
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import warpfilm as wf
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
-from cell_throughput import colony  # noqa: E402
+from warpfilm.testing import packed_colony as colony
 
 EFFECTS = ("cell_contact", "substrate", "noise", "growth")
 

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from kernels.contact import contact_kernels
-from kernels.geometry import vec_type
-from kernels.substrate import substrate_kernels
+from .kernels.contact import contact_kernels
+from .kernels.geometry import vec_type
+from .kernels.substrate import substrate_kernels
 
 from .params import ParameterError, Parameters
 from .terms import gauss_legendre_unit

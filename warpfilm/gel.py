@@ -17,7 +17,7 @@ import math
 import numpy as np
 import warp as wp
 
-from kernels.gel import gel_kernels
+from .kernels.gel import gel_kernels
 
 from .params import ParameterError
 

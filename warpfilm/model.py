@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from kernels.dynamics import dynamics_kernels
-from kernels.geometry import mat_type, vec_type
+from .kernels.dynamics import dynamics_kernels
+from .kernels.geometry import mat_type, vec_type
 
 from .params import ParameterError, Parameters
 

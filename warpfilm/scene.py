@@ -1,11 +1,13 @@
 """Scenes: a TOML file that declares the box, seed cells, run length, output cadence,
 parameters and the list of effects (only declared effects are built). Built-in scenes
-live in ``scenarios/``; ``load_scene(name_or_path, overrides)`` validates everything and
+live in the package ``warpfilm.scenarios`` (the repository's ``scenarios/`` folder), found
+with ``importlib.resources``; ``load_scene(name_or_path, overrides)`` validates everything and
 reports the first bad field with its value and what is allowed.
 """
 from __future__ import annotations
 
 import copy
+import importlib.resources
 import numbers
 import sys
 import warnings
@@ -22,7 +24,6 @@ import numpy as np
 from .model import DEFAULT_EFFECTS, EFFECT_REQUIRES, KNOWN_EFFECTS, Box, Model
 from .params import SECTIONS, ParameterError, Parameters
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 _TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
 #: run fields: name → (type, unit, smallest allowed, default, meaning)
@@ -112,8 +113,10 @@ class Scene:
         return out
 
 
-def builtin_scenes() -> dict[str, Path]:
-    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
+def builtin_scenes() -> dict:
+    """Built-in scene name → its TOML file (a resource of ``warpfilm.scenarios``)."""
+    root = importlib.resources.files("warpfilm.scenarios")
+    return {Path(p.name).stem: p for p in sorted(root.iterdir(), key=lambda p: p.name) if p.name.endswith(".toml")}
 
 
 def _parse_value(text: str):

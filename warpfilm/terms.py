@@ -25,8 +25,8 @@ def named(name: str, fn):
     fn.op_name = name
     return fn
 
-from kernels.contact import contact_kernels
-from kernels.substrate import substrate_kernels
+from .kernels.contact import contact_kernels
+from .kernels.substrate import substrate_kernels
 
 
 class Accumulators:

@@ -1,0 +1,100 @@
+"""Bit-identical frames across a code change: run three short scenes on the CPU, then compare
+every dataset of two sets of run files exactly (h5py + numpy, NaNs equal where both are NaN).
+
+    python benchmarks/frames_identical.py run DIR        # with the code to test (e.g. PYTHONPATH=checkout)
+    python benchmarks/frames_identical.py compare A B    # exit 1 on the first difference
+
+Scenes: ``colony`` to 64 cells (cell contact, substrate, noise, growth, stress), ``g2-small`` for
+900 s with stress and the gel in every frame (gel network, gel on glass, cell–gel contact and
+adhesion), ``lateral-compression-small`` with the ramp moved to t = 300 s (compression). The
+run files are compared dataset by dataset; attributes that record wall time, software versions
+or the host (``_VOLATILE``) are skipped, everything else must be equal bit for bit.
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+RUNS = {
+    "colony": ["colony", "--set", "run.stop_count=64"],
+    "g2-small": ["g2-small", "--duration", "900", "--set", "run.frame_interval=180", "--set", "run.gel_every=1",
+                 "--set", 'effects=["cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", '
+                          '"cell_gel", "cell_gel_adhesion", "stress"]'],
+    "lateral-compression-small": ["lateral-compression-small", "--duration", "1200", "--set", "run.frame_interval=240",
+                                  "--set", "run.gel_every=1", "--set", "compression.start=300",
+                                  "--set", "compression.ramp=600"],
+}
+#: attributes that differ between any two runs of the same code (time, host, versions, paths)
+_VOLATILE = ("wall", "time_s", "created", "host", "version", "software", "command", "path", "elapsed", "heartbeat",
+             "rate", "steps_per_s")
+
+
+def run(out: Path):
+    out.mkdir(parents=True, exist_ok=True)
+    for name, args in RUNS.items():
+        cmd = [sys.executable, "-m", "warpfilm", "run", *args, "--device", "cpu", "--quiet", "--overwrite",
+               "--out", str(out / f"{name}.h5")]
+        print(" ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True)
+
+
+def _volatile(key: str) -> bool:
+    return any(v in key.lower() for v in _VOLATILE)
+
+
+def compare_files(a: Path, b: Path) -> list[str]:
+    diffs, n = [], [0]
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        def visit(name, obj):
+            if name not in fb:
+                diffs.append(f"{name}: only in {a}")
+                return
+            other = fb[name]
+            for k, v in obj.attrs.items():
+                if _volatile(k):
+                    continue
+                w = other.attrs.get(k)
+                if not np.array_equal(np.asarray(v), np.asarray(w)):
+                    diffs.append(f"{name} attribute {k}: {v!r} != {w!r}")
+            if isinstance(obj, h5py.Dataset):
+                x, y = obj[()], other[()]
+                n[0] += 1
+                same = (x.shape == y.shape and x.dtype == y.dtype
+                        and (np.array_equal(x, y, equal_nan=True) if x.dtype.kind in "fc" else np.array_equal(x, y)))
+                if not same:
+                    diffs.append(f"{name}: differs (shape {x.shape}/{y.shape}, dtype {x.dtype}/{y.dtype})")
+
+        fa.visititems(visit)
+        fb.visititems(lambda name, obj: diffs.append(f"{name}: only in {b}") if name not in fa else None)
+    print(f"{a.name}: {n[0]} datasets compared, {len(diffs)} differences")
+    return diffs
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("dir", type=Path)
+    c = sub.add_parser("compare")
+    c.add_argument("a", type=Path)
+    c.add_argument("b", type=Path)
+    args = ap.parse_args(argv)
+    if args.cmd == "run":
+        run(args.dir)
+        return 0
+    bad = []
+    for name in RUNS:
+        bad += compare_files(args.a / f"{name}.h5", args.b / f"{name}.h5")
+    for d in bad:
+        print("  " + d)
+    print("bit-identical" if not bad else f"{len(bad)} differences")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,94 @@
+"""Import graph of the ``warpfilm`` package (module-level and function-level imports alike),
+read with ``ast``: each module's internal imports, and the longest import chain.
+
+    python benchmarks/import_graph.py [ROOT]     # ROOT: a checkout (default: this one)
+
+Nodes are the modules of ``warpfilm/`` (``warpfilm.kernels`` and the old top-level
+``kernels`` counted as one node ``kernels``). Depth = modules on the longest chain.
+"""
+from __future__ import annotations
+
+import ast
+import sys
+from functools import cache
+from pathlib import Path
+
+
+def modules(root: Path) -> dict[str, Path]:
+    out = {}
+    for p in sorted((root / "warpfilm").rglob("*.py")):
+        rel = p.relative_to(root).with_suffix("")
+        parts = list(rel.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = p
+    return out
+
+
+def _node(name: str) -> str:
+    for pre in ("warpfilm.kernels", "kernels"):
+        if name == pre or name.startswith(pre + "."):
+            return "kernels"
+    return name
+
+
+def graph(root: Path) -> dict[str, set[str]]:
+    mods = modules(root)
+    g: dict[str, set[str]] = {}
+    for name, path in mods.items():
+        pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+            else:
+                continue
+            for t in targets:
+                while t and t not in mods and not _node(t) == "kernels":
+                    t = t.rsplit(".", 1)[0] if "." in t else ""
+                if t and _node(t) != _node(name):
+                    deps.add(_node(t))
+        g.setdefault(_node(name), set()).update(deps)
+    g.setdefault("kernels", set())
+    for d in [d for deps in g.values() for d in deps]:
+        g.setdefault(d, set())
+    # a package's __init__ re-exports: its edges count, but not the edge module -> its own package
+    for name in g:
+        g[name] = {d for d in g[name] if not (name.startswith(d + "."))}
+    return g
+
+
+def longest_chain(g: dict[str, set[str]]) -> list[str]:
+    @cache
+    def chain(n: str, stack: frozenset = frozenset()) -> tuple:
+        best = ()
+        for d in sorted(g[n]):
+            if d in stack:  # a cycle (lazy imports): not followed
+                continue
+            c = chain(d, stack | {n})
+            if len(c) > len(best):
+                best = c
+        return (n,) + best
+
+    return max((list(chain(n)) for n in g), key=len)
+
+
+def main(argv=None):
+    root = Path(argv[0] if argv else Path(__file__).resolve().parent.parent)
+    g = graph(root)
+    for n in sorted(g):
+        print(f"{n:32s} -> {', '.join(sorted(g[n])) or '-'}")
+    c = longest_chain(g)
+    print(f"\nlongest chain ({len(c)} levels): {' -> '.join(c)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

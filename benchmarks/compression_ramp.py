@@ -24,10 +24,10 @@ def profile(strain, ramp, t_end=3600.0):
                       gel=wf.GelParams(void_radius=0.0), numerics=wf.NumericsParams(steps_per_doubling=2000.0))
     m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-12, -12, 0), (12, 12, 10)), device="cpu")
     g = Gel.build(m)
-    sim = wf.Simulation(m, capacity=2, gel=g)
+    sim = wf.Simulation(m, capacity=2)
     sim.step(int(round(t_end / m.dt)))
     sim.check()
-    xr, x = g.x_ref.numpy().astype(np.float64), g.x.numpy().astype(np.float64)
+    xr, x = g.x_ref.numpy().astype(np.float64), sim.state.gel_x.numpy().astype(np.float64)
     mid = np.abs(xr[:, 1]) < 3
     edges = np.arange(-12, 12.01, 3.0)
     return [float(np.mean((x - xr)[mid & (xr[:, 0] >= a) & (xr[:, 0] < a + 3), 0])) for a in edges[:-1]], \

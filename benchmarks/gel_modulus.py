@@ -1,13 +1,70 @@
 """Measured moduli of the gel network (uniaxial along x, y, z and simple shear).
 
     python benchmarks/gel_modulus.py [--size 14] [--modulus 1000]
+
+``measure_modulus`` is also what tests/test_gel.py checks the calibration (``NONAFFINE``) with.
 """
 import argparse
 import json
 from pathlib import Path
 
+import numpy as np
+
 import warpfilm as wf
-from warpfilm.gel import measure_modulus
+from warpfilm.gel import Gel
+from warpfilm.params import ParameterError
+from warpfilm.stress import gel_stress
+
+
+def measure_modulus(params, size=(14.0, 14.0, 14.0), axis: int = 2, mode: str = "uniaxial", strain: float = 1e-3,
+                    steps: int = 2500, device="cpu") -> dict:
+    """Load a gel block and measure its modulus from the interior (MODEL.md §5: measured, not assumed).
+
+    ``mode = "uniaxial"``: slabs 1.2 µm thick at both ends of ``axis`` are anchored along
+    ``axis`` only (free to contract sideways), one is displaced by ``strain`` × length;
+    returns Young's modulus Y = σ_aa/ε_aa and Poisson's ratio ν = −ε_bb/ε_aa.
+    ``mode = "shear"``: both slabs fully anchored, displaced along the next axis by
+    ``strain`` × height; returns G = σ_ab/(2ε_ab). Stress by the virial and strain by an
+    affine fit of the displacements, both over the central 60% of the block."""
+    if mode not in ("uniaxial", "shear"):
+        raise ParameterError(f"mode = {mode!r} is not allowed: expected 'uniaxial' or 'shear'")
+    gp = params.gel.replace(anchor_width=0.0, void_radius=0.0)
+    p = wf.Parameters(cell=params.cell, gel=gp, dynamics=params.dynamics, numerics=params.numerics)
+    model = wf.Model(p, effects=["gel"], box=wf.Box((0.0, 0.0, 0.0), tuple(size)), device=device)
+    gel = Gel.build(model)
+    x0 = gel.x_ref.numpy().astype(np.float64)
+    lo, hi = x0[:, axis].min(), x0[:, axis].max()
+    ends = (x0[:, axis] > hi - 1.2) | (x0[:, axis] < lo + 1.2)
+    anchor = np.zeros(gel.count, dtype=np.int32)
+    xr = x0.copy()
+    if mode == "uniaxial":
+        anchor[ends] = 1 << axis
+        xr[:, axis] += strain * (x0[:, axis] - lo)
+    else:
+        anchor[ends] = 7
+        xr[:, (axis + 1) % 3] += strain * (x0[:, axis] - lo)
+    gel.anchor.assign(anchor)
+    gel.x_ref.assign(xr.astype(model.np_real))
+    sim = wf.Simulation(model, capacity=2)
+    sim.state.gel_x.assign(xr.astype(model.np_real))  # start from the affine guess
+    sim.step(steps)
+    sim.check()
+    x = sim.state.gel_x.numpy().astype(np.float64)
+    centre, ext = x0.mean(0), np.asarray(size, dtype=np.float64)
+    inner = np.all(np.abs(x0 - centre) < 0.3 * ext, axis=1)
+    fit, *_ = np.linalg.lstsq(np.c_[x0[inner], np.ones(inner.sum())], (x - x0)[inner], rcond=None)
+    grad = fit[:3].T
+    eps = 0.5 * (grad + grad.T)
+    sig = gel_stress(model, sim.state)[inner].mean(0)
+    b = (axis + 1) % 3
+    out = {"particles": gel.count, "residual_velocity": float(np.abs(sim.state.gel_v.numpy()).max()), "strain": eps,
+           "stress": sig}
+    if mode == "uniaxial":
+        out["young"] = sig[axis, axis] / eps[axis, axis]
+        out["poisson"] = -0.5 * (eps[b, b] + eps[(axis + 2) % 3, (axis + 2) % 3]) / eps[axis, axis]
+    else:
+        out["shear"] = sig[axis, b] / (2.0 * eps[axis, b])
+    return out
 
 
 def main():

@@ -56,7 +56,7 @@ def bench(n, device, steps, precision):
     gel = Gel.build(model)
     wp.synchronize_device(model.device)
     build = time.perf_counter() - t0
-    sim = wf.Simulation(model, capacity=2, gel=gel)
+    sim = wf.Simulation(model, capacity=2)
     sim.step(5)
     wp.synchronize_device(model.device)
     t0 = time.perf_counter()

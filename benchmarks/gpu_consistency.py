@@ -49,11 +49,11 @@ def gel_run(device, precision, x_gel, anchor, steps=300):
     p = wf.Parameters(gel=wf.GelParams(void_radius=2.5), numerics=wf.NumericsParams(precision=precision))
     m = wf.Model(p, effects=["gel", "cell_gel", "cell_gel_adhesion", "substrate", "gel_substrate", "cell_contact"],
                  box=wf.Box((-6, -6, 0), (6, 6, 8)), device=device)
-    gel = Gel(m, x_gel, anchor, np.ones(len(x_gel)))
-    sim = wf.Simulation(m, capacity=4, gel=gel)
+    Gel(m, x_gel, anchor, np.ones(len(x_gel)))
+    sim = wf.Simulation(m, capacity=4)
     sim.add_cells([[0, 0, 2.0]], [[1, 0, 0.1]], [3.4])  # its tips start inside the gel
     sim.step(steps)
-    return sim.state.to_numpy(), gel.x.numpy().astype(np.float64)
+    return sim.state.to_numpy(), sim.state.gel_x.numpy().astype(np.float64)
 
 
 def main():

@@ -54,7 +54,7 @@ def build(n):
 
 
 def topology(gel):
-    x = gel.x.numpy().astype(np.float64)
+    x = gel.x_ref.numpy().astype(np.float64)
     bj, bl, bn = gel.bond_j.numpy(), gel.bond_l0.numpy().astype(np.float64), gel.bond_n.numpy()
     ii, ss = np.nonzero(np.arange(bj.shape[1])[None, :] < bn[:, None])
     jj = bj[ii, ss]
@@ -126,7 +126,7 @@ thermo 0
 
 
 def run_warpfilm(model, gel, steps):
-    sim = wf.Simulation(model, capacity=2, gel=gel)
+    sim = wf.Simulation(model, capacity=2)
     sim.step(5)
     wp.synchronize_device(model.device)
     t0 = time.perf_counter()

@@ -35,7 +35,7 @@ def main():
     probe = wp.zeros(1, dtype=wp.int32, device=model.device)
     for s in range(a.steps):
         st = (sim.states[s % 2], sim.states[1 - s % 2])
-        for op in sim.solver.program(st[0], st[1], sim.acc, model.dt):
+        for op in sim.solver.program(st[0], st[1], sim.control, model.dt):
             try:
                 op()
                 wp.synchronize_device(model.device)

@@ -32,7 +32,7 @@ def main():
     sc = load_scene(a.scene, a.set)
     model, sim = sc.build(device=a.device)
     sim.step(10)
-    prog = sim.solver.program(sim.states[0], sim.states[1], sim.acc, model.dt)
+    prog = sim.solver.program(sim.states[0], sim.states[1], sim.control, model.dt)
     print(f"scene {a.scene} on {a.device}: {sim.state.live_count()} cells"
           + (f", {sim.gel.count} gel particles" if sim.gel is not None else ""))
     total = 0.0

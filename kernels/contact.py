@@ -34,23 +34,47 @@ def contact_kernels(real):
             k = q * ec
         return u, fm, k
 
+    @wp.struct
+    class CellContactParams:
+        """The binding of the cell–cell term (``warpfilm.terms.CellContact.bind``): field names
+        are the parameter names. ``radius`` R [µm], ``shell_modulus`` E₀ and ``core_modulus``
+        E_c [Pa], ``core_overlap`` δ_c = R − R_c [µm], ``parallel_tolerance`` [1],
+        ``line_contact`` 1 for the line law of near-parallel pairs (``contact_law``), else 0;
+        ``search_radius`` [µm] of the cell-list query; ``k_floor`` [pN/µm] stiffness floor of
+        the implicit blocks."""
+
+        radius: real
+        shell_modulus: real
+        core_modulus: real
+        core_overlap: real
+        parallel_tolerance: real
+        line_contact: real
+        search_radius: real
+        k_floor: real
+
     @wp.func
     def cell_pair(
         xi: vec, ni: vec, hi: real, idi: int,
         xj: vec, nj: vec, hj: real, idj: int,
-        radius: real, sqrt_r: real, e0: real, ec: real, delta_c: real, par_tol: real, line: real,
+        p: CellContactParams, sqrt_r: real,
     ):
         """One pair: returns ``(U, F_i, M_i, M_j, delta, k, e, r_i, r_j, k_rot)``; F_j = −F_i
         (eqs. 1–2); k = dF/dδ [pN/µm], e the unit normal i→j, r_i, r_j the moment arms [µm],
         k_rot = |F|·arm_rate [pN·µm/rad], the torque stiffness of the near-parallel blend.
-        ``line`` = 1 blends in the line-contact law for |n̂_i × n̂_j| below ``par_tol`` (fully
-        line below par_tol/2, point above par_tol; m = overlap of the two segments along the
-        mean axis; a pair with m = 0 stays a point contact); 0 = point contact everywhere."""
+        ``p.line_contact`` = 1 blends in the line-contact law for |n̂_i × n̂_j| below
+        ``p.parallel_tolerance`` (fully line below half of it, point above it; m = overlap of
+        the two segments along the mean axis; a pair with m = 0 stays a point contact); 0 =
+        point contact everywhere."""
+        par_tol = p.parallel_tolerance
+        line = p.line_contact
+        e0 = p.shell_modulus
+        ec = p.core_modulus
+        delta_c = p.core_overlap
         tie = real(1.0)
         if idi > idj:
             tie = real(-1.0)
         dist, e, s_arm, t_arm, arm_rate = g.segment_contact(xi, ni, hi, xj, nj, hj, par_tol, tie)
-        delta = real(2.0) * radius - dist
+        delta = real(2.0) * p.radius - dist
         u, fm, k = g.hertz(delta, sqrt_r, e0, ec, delta_c)
         if line > real(0.0) and delta > real(0.0):
             sin_t = wp.length(wp.cross(ni, nj))
@@ -77,177 +101,128 @@ def contact_kernels(real):
         mj = wp.cross(rj, -fi)
         return u, fi, mi, mj, delta, k, e, ri, rj, fm * arm_rate
 
-    @wp.kernel
-    def cell_contact(
-        # Model:
-        inv_width: real,
-        dims: wp.vec3i,
-        cl_start: wp.array(dtype=wp.int32),
-        cl_end: wp.array(dtype=wp.int32),
-        cl_order: wp.array(dtype=wp.int32),
-        search_radius: real,
-        radius: real,
-        e0: real,
-        ec: real,
-        delta_c: real,
-        par_tol: real,
-        line: real,
-        stiff_dt: real,
-        k_floor: real,
-        # State in:
-        count: wp.array(dtype=wp.int32),
-        x: wp.array(dtype=vec),
-        n: wp.array(dtype=vec),
-        length: wp.array(dtype=real),
-        cell_id: wp.array(dtype=wp.int32),
-        # Out:
-        f: wp.array(dtype=vec),
-        m: wp.array(dtype=vec),
-        jac_uu: wp.array(dtype=mat),
-        jac_uw: wp.array(dtype=mat),
-        jac_ww: wp.array(dtype=mat),
-        energy: wp.array(dtype=real),
-        max_overlap: wp.array(dtype=real),
-    ):
-        """Cell-list pair loop (``terms.CellList``). ``energy`` (capacity,) may be empty (shape 0) to skip it;
-        each cell gets half of each pair energy [pN·µm]. ``max_overlap[0]`` ← max δ [µm].
-        With ``stiff_dt`` = Δt > 0 each cell's own contact stiffness Δt·max(k, k_floor) g gᵀ
-        is added to its implicit blocks ``jac_*`` (linearly implicit step; the floor keeps the
-        hardening Hertz law, k(0) = 0, from overshooting; docs/numerics.md)."""
-        i = wp.tid()
-        if i >= count[0]:
-            return
-        xi = x[i]
-        ni = n[i]
-        hi = real(0.5) * length[i]
-        sqrt_r = wp.sqrt(radius)
-        two_r = real(2.0) * radius
-        fi_sum = vec(real(0.0), real(0.0), real(0.0))
-        mi_sum = vec(real(0.0), real(0.0), real(0.0))
-        ui_sum = real(0.0)
-        dmax = real(0.0)
-        ju = mat()
-        juw = mat()
-        jw = mat()
-        nlive = count[0]
-        cells, ncells = g.cl_cells(xi, search_radius, inv_width, dims)
-        for t in range(ncells):
-            c = cells[t]
-            q = cl_start[c]
-            q_end = cl_end[c]
-            while q < q_end:
-                j = cl_order[q]
-                q += 1
-                if j <= i or j >= nlive:
-                    continue
-                hj = real(0.5) * length[j]
-                xj = x[j]
-                if wp.length(xj - xi) >= hi + hj + two_r:
-                    continue
-                u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
-                    xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
-                    radius, sqrt_r, e0, ec, delta_c, par_tol, line,
-                )
-                if delta > real(0.0):
-                    fi_sum += fij
-                    mi_sum += mi
-                    ui_sum += u
-                    dmax = wp.max(dmax, delta)
-                    wp.atomic_add(f, j, -fij)
-                    wp.atomic_add(m, j, mj)
-                    if energy.shape[0] > 0:
-                        wp.atomic_add(energy, j, real(0.5) * u)
-                    if stiff_dt > real(0.0):
-                        kdt = wp.max(kc, k_floor) * stiff_dt
-                        ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ri)
-                        eye = wp.identity(n=3, dtype=real)
-                        jw += (eye - wp.outer(ni, ni)) * (krot * stiff_dt)
-                        z = mat()
-                        bu, buw, bw = g.add_rank1(z, z, z, kdt, e, rj)
-                        nj = n[j]
-                        bw += (eye - wp.outer(nj, nj)) * (krot * stiff_dt)
-                        wp.atomic_add(jac_uu, j, bu)
-                        wp.atomic_add(jac_uw, j, buw)
-                        wp.atomic_add(jac_ww, j, bw)
-        wp.atomic_add(f, i, fi_sum)
-        wp.atomic_add(m, i, mi_sum)
-        if stiff_dt > real(0.0):
-            wp.atomic_add(jac_uu, i, ju)
-            wp.atomic_add(jac_uw, i, juw)
-            wp.atomic_add(jac_ww, i, jw)
-        if energy.shape[0] > 0:
-            wp.atomic_add(energy, i, real(0.5) * ui_sum)
-        if dmax > real(0.0):
-            wp.atomic_max(max_overlap, 0, dmax)
+    def pair_walk(virial: bool):
+        """The cell-list pair loop, compiled in two modes from this one body (``wp.static``):
+        forces (each unordered pair once, by the lower slot; ``w`` unused) or the per-cell
+        virial (every ordered pair; only ``w`` written)."""
 
-    @wp.kernel
-    def cell_virial(
-        # Model:
-        inv_width: real,
-        dims: wp.vec3i,
-        cl_start: wp.array(dtype=wp.int32),
-        cl_end: wp.array(dtype=wp.int32),
-        cl_order: wp.array(dtype=wp.int32),
-        search_radius: real,
-        radius: real,
-        e0: real,
-        ec: real,
-        delta_c: real,
-        par_tol: real,
-        line: real,
-        # State in:
-        count: wp.array(dtype=wp.int32),
-        x: wp.array(dtype=vec),
-        n: wp.array(dtype=vec),
-        length: wp.array(dtype=real),
-        cell_id: wp.array(dtype=wp.int32),
-        # Out:
-        w: wp.array(dtype=mat),
-    ):
-        """Per-cell contact virial of (18), W_i = Σ_j r_ij ⊗ F_ij [pN·µm]: r_ij from the centre of
-        i to the contact point (midway through the overlap), F_ij the force on i. Adds into
-        ``w`` (capacity,) mat33; σ_i = W_i / V_i. Σ_i W_i is the global pair virial."""
-        i = wp.tid()
-        if i >= count[0]:
-            return
-        xi = x[i]
-        ni = n[i]
-        hi = real(0.5) * length[i]
-        sqrt_r = wp.sqrt(radius)
-        two_r = real(2.0) * radius
-        acc = mat()
-        nlive = count[0]
-        cells, ncells = g.cl_cells(xi, search_radius, inv_width, dims)
-        for t in range(ncells):
-            c = cells[t]
-            q = cl_start[c]
-            q_end = cl_end[c]
-            while q < q_end:
-                j = cl_order[q]
-                q += 1
-                if j == i or j >= nlive:
-                    continue
-                hj = real(0.5) * length[j]
-                xj = x[j]
-                if wp.length(xj - xi) >= hi + hj + two_r:
-                    continue
-                u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
-                    xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j],
-                    radius, sqrt_r, e0, ec, delta_c, par_tol, line,
-                )
-                if delta > real(0.0):
-                    acc += wp.outer(ri + e * (radius - real(0.5) * delta), fij)
-        w[i] = w[i] + acc
+        def walk(
+            # Model:
+            p: CellContactParams,
+            grid: g.CellGrid,
+            stiff_dt: real,
+            # State in:
+            count: wp.array(dtype=wp.int32),
+            x: wp.array(dtype=vec),
+            n: wp.array(dtype=vec),
+            length: wp.array(dtype=real),
+            cell_id: wp.array(dtype=wp.int32),
+            # Out (forces):
+            f: wp.array(dtype=vec),
+            m: wp.array(dtype=vec),
+            jac_uu: wp.array(dtype=mat),
+            jac_uw: wp.array(dtype=mat),
+            jac_ww: wp.array(dtype=mat),
+            energy: wp.array(dtype=real),
+            max_overlap: wp.array(dtype=real),
+            # Out (virial):
+            w: wp.array(dtype=mat),
+        ):
+            i = wp.tid()
+            if i >= count[0]:
+                return
+            xi = x[i]
+            ni = n[i]
+            hi = real(0.5) * length[i]
+            radius = p.radius
+            sqrt_r = wp.sqrt(radius)
+            two_r = real(2.0) * radius
+            fi_sum = vec(real(0.0), real(0.0), real(0.0))
+            mi_sum = vec(real(0.0), real(0.0), real(0.0))
+            ui_sum = real(0.0)
+            dmax = real(0.0)
+            ju = mat()
+            juw = mat()
+            jw = mat()
+            acc = mat()
+            nlive = count[0]
+            cells, ncells = g.cl_cells(xi, p.search_radius, grid.inv_width, grid.dims)
+            for t in range(ncells):
+                c = cells[t]
+                q = grid.start[c]
+                q_end = grid.end[c]
+                while q < q_end:
+                    j = grid.order[q]
+                    q += 1
+                    if wp.static(virial):
+                        if j == i or j >= nlive:
+                            continue
+                    else:
+                        if j <= i or j >= nlive:
+                            continue
+                    hj = real(0.5) * length[j]
+                    xj = x[j]
+                    if wp.length(xj - xi) >= hi + hj + two_r:
+                        continue
+                    u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
+                        xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j], p, sqrt_r
+                    )
+                    if delta > real(0.0):
+                        if wp.static(virial):
+                            acc += wp.outer(ri + e * (radius - real(0.5) * delta), fij)
+                        else:
+                            fi_sum += fij
+                            mi_sum += mi
+                            ui_sum += u
+                            dmax = wp.max(dmax, delta)
+                            wp.atomic_add(f, j, -fij)
+                            wp.atomic_add(m, j, mj)
+                            if energy.shape[0] > 0:
+                                wp.atomic_add(energy, j, real(0.5) * u)
+                            if stiff_dt > real(0.0):
+                                kdt = wp.max(kc, p.k_floor) * stiff_dt
+                                ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ri)
+                                eye = wp.identity(n=3, dtype=real)
+                                jw += (eye - wp.outer(ni, ni)) * (krot * stiff_dt)
+                                z = mat()
+                                bu, buw, bw = g.add_rank1(z, z, z, kdt, e, rj)
+                                nj = n[j]
+                                bw += (eye - wp.outer(nj, nj)) * (krot * stiff_dt)
+                                wp.atomic_add(jac_uu, j, bu)
+                                wp.atomic_add(jac_uw, j, buw)
+                                wp.atomic_add(jac_ww, j, bw)
+            if wp.static(virial):
+                w[i] = w[i] + acc
+            else:
+                wp.atomic_add(f, i, fi_sum)
+                wp.atomic_add(m, i, mi_sum)
+                if stiff_dt > real(0.0):
+                    wp.atomic_add(jac_uu, i, ju)
+                    wp.atomic_add(jac_uw, i, juw)
+                    wp.atomic_add(jac_ww, i, jw)
+                if energy.shape[0] > 0:
+                    wp.atomic_add(energy, i, real(0.5) * ui_sum)
+                if dmax > real(0.0):
+                    wp.atomic_max(max_overlap, 0, dmax)
+
+        walk.__name__ = walk.__qualname__ = "cell_virial" if virial else "cell_contact"
+        return wp.kernel(walk)
+
+    #: forces: ``energy`` (capacity,) may be empty (shape 0) to skip it; each cell gets half of
+    #: each pair energy [pN·µm]; ``max_overlap[0]`` ← max δ [µm]. With ``stiff_dt`` = Δt > 0 each
+    #: cell's own contact stiffness Δt·max(k, k_floor) g gᵀ is added to its implicit blocks
+    #: ``jac_*`` (linearly implicit step; the floor keeps the hardening Hertz law, k(0) = 0, from
+    #: overshooting; docs/numerics.md).
+    cell_contact = pair_walk(False)
+    #: per-cell contact virial of (18), W_i = Σ_j r_ij ⊗ F_ij [pN·µm] added into ``w``: r_ij from
+    #: the centre of i to the contact point (midway through the overlap), F_ij the force on i;
+    #: σ_i = W_i / V_i, and Σ_i W_i is the global pair virial.
+    cell_virial = pair_walk(True)
 
     @wp.kernel
     def cell_contact_batch(
         # Model:
-        radius: real,
-        e0: real,
-        ec: real,
-        delta_c: real,
-        par_tol: real,
-        line: real,
+        p: CellContactParams,
         # State in: (batch, cells) configurations
         x: wp.array2d(dtype=vec),
         n: wp.array2d(dtype=vec),
@@ -262,12 +237,11 @@ def contact_kernels(real):
         persistent id. Outputs must be zeroed by the caller."""
         b, i = wp.tid()
         ncell = x.shape[1]
-        sqrt_r = wp.sqrt(radius)
+        sqrt_r = wp.sqrt(p.radius)
         for j in range(i + 1, ncell):
             u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
                 x[b, i], n[b, i], real(0.5) * length[b, i], i,
-                x[b, j], n[b, j], real(0.5) * length[b, j], j,
-                radius, sqrt_r, e0, ec, delta_c, par_tol, line,
+                x[b, j], n[b, j], real(0.5) * length[b, j], j, p, sqrt_r
             )
             if delta > real(0.0):
                 wp.atomic_add(f, b, i, fij)
@@ -281,6 +255,7 @@ def contact_kernels(real):
         pass
 
     k = K()
+    k.CellContactParams = CellContactParams
     k.cell_pair = cell_pair
     k.line_law = line_law
     k.cell_contact = cell_contact

@@ -10,11 +10,7 @@ import math
 import warp as wp
 
 from .geometry import geometry
-
-# error codes written to ``error[1]`` by ``integrate`` (docs/numerics.md §Guards)
-ERR_NONFINITE_FORCE = 1
-ERR_NONFINITE_STATE = 2
-ERR_DISPLACEMENT = 3
+from .guards import ERR_DISPLACEMENT, ERR_NONFINITE_FORCE, ERR_NONFINITE_STATE
 
 
 _GOLDEN = wp.constant(wp.uint32(0x9E3779B9))

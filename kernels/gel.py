@@ -14,6 +14,7 @@ import math
 import warp as wp
 
 from .geometry import geometry
+from .guards import ERR_NONFINITE_GEL
 
 ANG_PACK = 64
 
@@ -22,6 +23,60 @@ ANG_PACK = 64
 def gel_kernels(real):
     g = geometry(real)
     vec, mat = g.vec, g.mat
+
+    @wp.struct
+    class GelNetwork:
+        """The network of the model (``warpfilm.gel.Gel``), as the bond and angle kernels read
+        it: ``k_unit`` [pN/µm] spring constant per unit modulus factor, ``k_angle`` [pN·µm/rad²],
+        ``bond_j``/``bond_l0`` (m, 32) neighbours and rest lengths [µm], ``bond_n`` (m,),
+        ``ang_ab``/``ang_c0`` (m, 24) packed bond-slot pairs and rest cosines, ``ang_n`` (m,),
+        ``ymod`` (m,) local modulus / Y."""
+
+        k_unit: real
+        k_angle: real
+        bond_j: wp.array2d(dtype=wp.int32)
+        bond_l0: wp.array2d(dtype=real)
+        bond_n: wp.array(dtype=wp.int32)
+        ang_ab: wp.array2d(dtype=wp.int32)
+        ang_c0: wp.array2d(dtype=real)
+        ang_n: wp.array(dtype=wp.int32)
+        ymod: wp.array(dtype=real)
+
+    @wp.struct
+    class GelSubstrateParams:
+        """The binding of the gel–glass term (``warpfilm.terms.GelSubstrate.bind``):
+        ``particle_radius`` R_gel [µm], ``substrate_modulus`` E₁ [Pa], ``substrate_adhesion``
+        Σ₁ [pN/µm]."""
+
+        particle_radius: real
+        substrate_modulus: real
+        substrate_adhesion: real
+
+    @wp.struct
+    class CellGelParams:
+        """The binding of the cell–gel term (``warpfilm.terms.CellGel.bind``): ``radius`` R and
+        ``particle_radius`` R_gel [µm], ``shell_modulus`` E₀, ``core_modulus`` E_c [Pa],
+        ``core_overlap`` δ_c = R − R_c [µm], ``cell_adhesion`` γ_cg [pN/µm] (0 without the
+        ``cell_gel_adhesion`` effect), ``search_radius`` [µm] of the gel cell-list query,
+        ``k_floor`` [pN/µm] stiffness floor of the implicit blocks."""
+
+        radius: real
+        particle_radius: real
+        shell_modulus: real
+        core_modulus: real
+        core_overlap: real
+        cell_adhesion: real
+        search_radius: real
+        k_floor: real
+
+    @wp.struct
+    class CompressionParams:
+        """The binding of the compression control (``warpfilm.terms.LateralCompression.bind``):
+        ``start`` t₀ [s], ``ramp`` [s], ``strain`` [1]."""
+
+        start: wp.float64
+        ramp: wp.float64
+        strain: real
 
     @wp.kernel
     def pack_relax(
@@ -134,12 +189,8 @@ def gel_kernels(real):
     @wp.kernel
     def bond_forces(
         # Model:
-        k_unit: real,
+        net: GelNetwork,
         stiff_dt: real,
-        bond_j: wp.array2d(dtype=wp.int32),
-        bond_l0: wp.array2d(dtype=real),
-        bond_n: wp.array(dtype=wp.int32),
-        ymod: wp.array(dtype=real),
         # State in:
         x: wp.array(dtype=vec),
         # Out:
@@ -152,14 +203,16 @@ def gel_kernels(real):
         ``f``; own stiffness Δt·k êêᵀ added to ``jac``); energy (may be empty) gets half."""
         i = wp.tid()
         xi = x[i]
+        ymod = net.ymod
+        bond_j = net.bond_j
         yi = ymod[i]
         fi = vec(real(0.0), real(0.0), real(0.0))
         ji = mat()
         ei = real(0.0)
-        for b in range(bond_n[i]):
+        for b in range(net.bond_n[i]):
             j = bond_j[i, b]
-            k = k_unit * harmonic_mean(yi, ymod[j])
-            r, fb, e, stretch = pair_spring(xi, x[j], bond_l0[i, b], k)
+            k = net.k_unit * harmonic_mean(yi, ymod[j])
+            r, fb, e, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
             fi += fb
             ji += wp.outer(e, e) * (k * stiff_dt)
             ei += real(0.25) * k * stretch * stretch
@@ -188,12 +241,7 @@ def gel_kernels(real):
     @wp.kernel
     def angle_forces(
         # Model:
-        k_angle: real,
-        bond_j: wp.array2d(dtype=wp.int32),
-        ang_ab: wp.array2d(dtype=wp.int32),
-        ang_c0: wp.array2d(dtype=real),
-        ang_n: wp.array(dtype=wp.int32),
-        ymod: wp.array(dtype=real),
+        net: GelNetwork,
         # State in:
         x: wp.array(dtype=vec),
         # Out:
@@ -206,14 +254,15 @@ def gel_kernels(real):
         covered by the particles' numerical mass (docs/numerics.md §Gel)."""
         i = wp.tid()
         xi = x[i]
-        ka = k_angle * ymod[i]
+        bond_j = net.bond_j
+        ka = net.k_angle * net.ymod[i]
         ei = real(0.0)
         fi_sum = vec(real(0.0), real(0.0), real(0.0))
-        for a in range(ang_n[i]):
-            code = ang_ab[i, a]
+        for a in range(net.ang_n[i]):
+            code = net.ang_ab[i, a]
             j = bond_j[i, code // ANG_PACK]
             k = bond_j[i, code % ANG_PACK]
-            e, fj, fk = angle_term(x[j] - xi, x[k] - xi, ang_c0[i, a], ka)
+            e, fj, fk = angle_term(x[j] - xi, x[k] - xi, net.ang_c0[i, a], ka)
             ei += e
             wp.atomic_add(f, j, fj)
             wp.atomic_add(f, k, fk)
@@ -225,9 +274,7 @@ def gel_kernels(real):
     @wp.kernel
     def gel_substrate(
         # Model:
-        r_gel: real,
-        e1: real,
-        sigma1: real,
+        p: GelSubstrateParams,
         stiff_dt: real,
         # State in:
         x: wp.array(dtype=vec),
@@ -239,6 +286,9 @@ def gel_kernels(real):
         """Gel particle on the plane z = 0: E = E₁R_gel^½δ^{5/2} − Σ₁πR_gel δ for δ = R_gel − z > 0
         (MODEL.md §6, last paragraph)."""
         i = wp.tid()
+        r_gel = p.particle_radius
+        e1 = p.substrate_modulus
+        sigma1 = p.substrate_adhesion
         d = r_gel - x[i][2]
         if d > real(0.0):
             sq = wp.sqrt(r_gel)
@@ -278,129 +328,93 @@ def gel_kernels(real):
             k = wp.max(k - real(math.pi) * gamma_cg * r_eq, real(0.0))
         return u, e * fm, s, delta, k, e
 
-    @wp.kernel
-    def cell_gel(
-        # Model:
-        inv_width: real,
-        dims: wp.vec3i,
-        cl_start: wp.array(dtype=wp.int32),
-        cl_end: wp.array(dtype=wp.int32),
-        cl_order: wp.array(dtype=wp.int32),
-        search: real,
-        radius: real,
-        r_gel: real,
-        e0: real,
-        ec: real,
-        delta_c: real,
-        gamma_cg: real,
-        stiff_dt: real,
-        k_floor: real,
-        # State in:
-        count: wp.array(dtype=wp.int32),
-        x: wp.array(dtype=vec),
-        n: wp.array(dtype=vec),
-        length: wp.array(dtype=real),
-        xg: wp.array(dtype=vec),
-        # Out:
-        f: wp.array(dtype=vec),
-        m: wp.array(dtype=vec),
-        jac_uu: wp.array(dtype=mat),
-        jac_uw: wp.array(dtype=mat),
-        jac_ww: wp.array(dtype=mat),
-        fg: wp.array(dtype=vec),
-        jacg: wp.array(dtype=mat),
-        energy: wp.array(dtype=real),
-    ):
-        """Each cell queries the gel cell list (radius L_max/2 + R + R_gel) and interacts with
-        every gel particle within R + R_gel of its centre line; equal and opposite forces on the
-        particle, moment s n̂ × F on the cell; own stiffness blocks Δt·max(k, k_floor) for both."""
-        i = wp.tid()
-        if i >= count[0]:
-            return
-        xi = x[i]
-        ni = n[i]
-        h = real(0.5) * length[i]
-        r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
-        fi = vec(real(0.0), real(0.0), real(0.0))
-        mi = vec(real(0.0), real(0.0), real(0.0))
-        ju = mat()
-        juw = mat()
-        jw = mat()
-        ei = real(0.0)
-        cells, ncells = g.cl_cells(xi, search, inv_width, dims)
-        for t in range(ncells):
-            c = cells[t]
-            q = cl_start[c]
-            q_end = cl_end[c]
-            while q < q_end:
-                j = cl_order[q]
-                q += 1
-                u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,
-                                                        delta_c, gamma_cg)
-                if delta > real(0.0):
-                    fi -= fgel
-                    mi += wp.cross(ni * s, -fgel)
-                    ei += u
-                    wp.atomic_add(fg, j, fgel)
-                    if stiff_dt > real(0.0):
-                        kdt = wp.max(k, k_floor) * stiff_dt
-                        ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
-                        wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
-        f[i] = f[i] + fi
-        m[i] = m[i] + mi
-        jac_uu[i] = jac_uu[i] + ju
-        jac_uw[i] = jac_uw[i] + juw
-        jac_ww[i] = jac_ww[i] + jw
-        if energy.shape[0] > 0:
-            energy[i] = energy[i] + ei
+    def pair_walk(virial: bool):
+        """The cell–gel loop, compiled in two modes from this one body (``wp.static``): forces
+        on both (``w`` unused) or the cell–gel part of the per-cell virial (only ``w``)."""
 
-    @wp.kernel
-    def cell_gel_virial(
-        # Model:
-        inv_width: real,
-        dims: wp.vec3i,
-        cl_start: wp.array(dtype=wp.int32),
-        cl_end: wp.array(dtype=wp.int32),
-        cl_order: wp.array(dtype=wp.int32),
-        search: real,
-        radius: real,
-        r_gel: real,
-        e0: real,
-        ec: real,
-        delta_c: real,
-        gamma_cg: real,
-        # State in:
-        count: wp.array(dtype=wp.int32),
-        x: wp.array(dtype=vec),
-        n: wp.array(dtype=vec),
-        length: wp.array(dtype=real),
-        xg: wp.array(dtype=vec),
-        # Out:
-        w: wp.array(dtype=mat),
-    ):
-        """Cell–gel part of (18) per cell [pN·µm]: r from the cell centre to the contact point
-        (on the centre line at arm s, then R − δ/2 towards the particle), F the force on the cell."""
-        i = wp.tid()
-        if i >= count[0]:
-            return
-        xi = x[i]
-        ni = n[i]
-        h = real(0.5) * length[i]
-        r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
-        acc = mat()
-        cells, ncells = g.cl_cells(xi, search, inv_width, dims)
-        for t in range(ncells):
-            c = cells[t]
-            q = cl_start[c]
-            q_end = cl_end[c]
-            while q < q_end:
-                j = cl_order[q]
-                q += 1
-                u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, e0, ec,
-                                                        delta_c, gamma_cg)
-                if delta > real(0.0):
-                    acc += wp.outer(ni * s + e * (radius - real(0.5) * delta), -fgel)
-        w[i] = w[i] + acc
+        def walk(
+            # Model:
+            p: CellGelParams,
+            grid: g.CellGrid,
+            stiff_dt: real,
+            # State in:
+            count: wp.array(dtype=wp.int32),
+            x: wp.array(dtype=vec),
+            n: wp.array(dtype=vec),
+            length: wp.array(dtype=real),
+            xg: wp.array(dtype=vec),
+            # Out (forces):
+            f: wp.array(dtype=vec),
+            m: wp.array(dtype=vec),
+            jac_uu: wp.array(dtype=mat),
+            jac_uw: wp.array(dtype=mat),
+            jac_ww: wp.array(dtype=mat),
+            fg: wp.array(dtype=vec),
+            jacg: wp.array(dtype=mat),
+            energy: wp.array(dtype=real),
+            # Out (virial):
+            w: wp.array(dtype=mat),
+        ):
+            i = wp.tid()
+            if i >= count[0]:
+                return
+            xi = x[i]
+            ni = n[i]
+            h = real(0.5) * length[i]
+            radius = p.radius
+            r_gel = p.particle_radius
+            r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
+            fi = vec(real(0.0), real(0.0), real(0.0))
+            mi = vec(real(0.0), real(0.0), real(0.0))
+            ju = mat()
+            juw = mat()
+            jw = mat()
+            ei = real(0.0)
+            acc = mat()
+            cells, ncells = g.cl_cells(xi, p.search_radius, grid.inv_width, grid.dims)
+            for t in range(ncells):
+                c = cells[t]
+                q = grid.start[c]
+                q_end = grid.end[c]
+                while q < q_end:
+                    j = grid.order[q]
+                    q += 1
+                    u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, p.shell_modulus,
+                                                            p.core_modulus, p.core_overlap, p.cell_adhesion)
+                    if delta > real(0.0):
+                        if wp.static(virial):
+                            acc += wp.outer(ni * s + e * (radius - real(0.5) * delta), -fgel)
+                        else:
+                            fi -= fgel
+                            mi += wp.cross(ni * s, -fgel)
+                            ei += u
+                            wp.atomic_add(fg, j, fgel)
+                            if stiff_dt > real(0.0):
+                                kdt = wp.max(k, p.k_floor) * stiff_dt
+                                ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
+                                wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
+            if wp.static(virial):
+                w[i] = w[i] + acc
+            else:
+                f[i] = f[i] + fi
+                m[i] = m[i] + mi
+                jac_uu[i] = jac_uu[i] + ju
+                jac_uw[i] = jac_uw[i] + juw
+                jac_ww[i] = jac_ww[i] + jw
+                if energy.shape[0] > 0:
+                    energy[i] = energy[i] + ei
+
+        walk.__name__ = walk.__qualname__ = "cell_gel_virial" if virial else "cell_gel"
+        return wp.kernel(walk)
+
+    #: forces: each cell queries the gel cell list (radius L_max/2 + R + R_gel) and interacts
+    #: with every gel particle within R + R_gel of its centre line; equal and opposite forces on
+    #: the particle, moment s n̂ × F on the cell; own stiffness blocks Δt·max(k, k_floor) for both.
+    cell_gel = pair_walk(False)
+    #: cell–gel part of (18) per cell [pN·µm] added into ``w``: r from the cell centre to the
+    #: contact point (on the centre line at arm s, then R − δ/2 towards the particle), F the force
+    #: on the cell.
+    cell_gel_virial = pair_walk(True)
 
     @wp.kernel
     def gel_integrate(
@@ -411,13 +425,18 @@ def gel_kernels(real):
         anchor: wp.array(dtype=wp.int32),
         x_ref: wp.array(dtype=vec),
         centre: vec,
+        # Control:
         anchor_disp: wp.array(dtype=vec),
         anchor_strain: wp.array(dtype=vec),
-        # State in/out (in place):
+        # State in:
         x: wp.array(dtype=vec),
         v: wp.array(dtype=vec),
+        # In, and cleared for the next step:
         f: wp.array(dtype=vec),
         jac: wp.array(dtype=mat),
+        # State out:
+        x_out: wp.array(dtype=vec),
+        v_out: wp.array(dtype=vec),
         error: wp.array(dtype=wp.int32),
     ):
         """(m/Δt + η + Δt D) v⁺ = m/Δt v + F, x⁺ = x + Δt v⁺ per particle; anchored components
@@ -425,7 +444,9 @@ def gel_kernels(real):
         anchor_strain[0] ⊙ (x_ref − centre) (a uniform displacement [µm] plus a diagonal
         affine strain about ``centre``, e.g. lateral compression). Clears f, jac."""
         i = wp.tid()
-        if error[0] > 0:  # halted by a guard
+        if error[0] > 0:  # halted by a guard: the state is carried over unchanged
+            x_out[i] = x[i]
+            v_out[i] = v[i]
             f[i] = vec(real(0.0), real(0.0), real(0.0))
             jac[i] = mat()
             return
@@ -443,30 +464,31 @@ def gel_kernels(real):
                     vn[c] = real(0.0)
         if not wp.isfinite(fi):
             if wp.atomic_add(error, 0, 1) == 0:
-                error[1] = 4
+                error[1] = ERR_NONFINITE_GEL
                 error[2] = i
             xn = x[i]
             vn = v[i]
-        x[i] = xn
-        v[i] = vn
+        x_out[i] = xn
+        v_out[i] = vn
         f[i] = vec(real(0.0), real(0.0), real(0.0))
         jac[i] = mat()
 
     @wp.kernel
     def compression_ramp(
         # Model:
-        start: wp.float64,
-        ramp: wp.float64,
-        strain: real,
+        p: CompressionParams,
         dt: wp.float64,
         # State in:
         clock: wp.array(dtype=wp.float64),
-        # Out:
+        # Control out:
         anchor_strain: wp.array(dtype=vec),
     ):
         """Biaxial lateral compression (MODEL.md §12): anchor strain −strain·s(t) in x and y,
         s = clamp((t − start)/ramp, 0, 1) (a step when ramp = 0), at the end t = clock + Δt of
         the step being taken; t, start, ramp, Δt in s."""
+        start = p.start
+        ramp = p.ramp
+        strain = p.strain
         t = clock[0] + dt
         s = wp.float64(0.0)
         if t >= start:
@@ -478,16 +500,11 @@ def gel_kernels(real):
 
     @wp.kernel
     def gel_virial(
-        k_unit: real,
-        k_angle: real,
-        bond_j: wp.array2d(dtype=wp.int32),
-        bond_l0: wp.array2d(dtype=real),
-        bond_n: wp.array(dtype=wp.int32),
-        ang_ab: wp.array2d(dtype=wp.int32),
-        ang_c0: wp.array2d(dtype=real),
-        ang_n: wp.array(dtype=wp.int32),
-        ymod: wp.array(dtype=real),
+        # Model:
+        net: GelNetwork,
+        # State in:
         x: wp.array(dtype=vec),
+        # Out:
         w: wp.array(dtype=mat),
     ):
         """Per-particle virial W_i = −Σ x_a ⊗ f_a of its share of the network forces [pN·µm]:
@@ -495,17 +512,19 @@ def gel_kernels(real):
         stress of the springs in a region of volume V (tension positive), MODEL.md eq. (18)."""
         i = wp.tid()
         xi = x[i]
+        ymod = net.ymod
+        bond_j = net.bond_j
         acc = mat()
-        for b in range(bond_n[i]):
+        for b in range(net.bond_n[i]):
             j = bond_j[i, b]
-            r, fij, eb, stretch = pair_spring(xi, x[j], bond_l0[i, b], k_unit * harmonic_mean(ymod[i], ymod[j]))
+            r, fij, eb, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], net.k_unit * harmonic_mean(ymod[i], ymod[j]))
             acc += wp.outer(r, fij) * real(0.5)
-        ka = k_angle * ymod[i]
-        for a in range(ang_n[i]):
-            code = ang_ab[i, a]
+        ka = net.k_angle * ymod[i]
+        for a in range(net.ang_n[i]):
+            code = net.ang_ab[i, a]
             rj = x[bond_j[i, code // ANG_PACK]] - xi
             rk = x[bond_j[i, code % ANG_PACK]] - xi
-            e, fj, fk = angle_term(rj, rk, ang_c0[i, a], ka)
+            e, fj, fk = angle_term(rj, rk, net.ang_c0[i, a], ka)
             acc -= wp.outer(rj, fj) + wp.outer(rk, fk)
         w[i] = acc
 
@@ -513,7 +532,7 @@ def gel_kernels(real):
         pass
 
     k = K()
-    for name in ("pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
+    for name in ("GelNetwork", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
                  "cell_gel_pair", "cell_gel", "cell_gel_virial", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

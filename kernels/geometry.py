@@ -242,10 +242,22 @@ def geometry(real):
         """Linear cell index of the point p."""
         return cl_index(int(wp.floor(p[0] * inv)), int(wp.floor(p[1] * inv)), int(wp.floor(p[2] * inv)), dims)
 
+    @wp.struct
+    class CellGrid:
+        """A query of a cell list (``warpfilm.terms.CellList``): 1/cell width [1/µm], wrapped
+        cell counts, and per cell the range [start, end) of its entries in ``order``."""
+
+        inv_width: real
+        dims: wp.vec3i
+        start: wp.array(dtype=wp.int32)
+        end: wp.array(dtype=wp.int32)
+        order: wp.array(dtype=wp.int32)
+
     class G:
         pass
 
     g = G()
+    g.CellGrid = CellGrid
     g.real, g.vec, g.mat = real, vec, mat
     g.smoothstep = smoothstep
     g.canonical_perp = canonical_perp

@@ -40,6 +40,24 @@ def substrate_kernels(real):
     vec, mat = g.vec, g.mat
     four_thirds = 4.0 / 3.0
 
+    @wp.struct
+    class SubstrateParams:
+        """The binding of the substrate term (``warpfilm.terms.Substrate.bind``), fields named as
+        the parameters: ``radius`` R [µm], ``shell_modulus`` E₀ and ``core_modulus`` E_c [Pa],
+        ``core_overlap`` δ_c = R − R_c [µm], ``adhesion`` Σ₀ [pN/µm], ``friction`` η₁ [Pa·s],
+        ``adhesion_regularization`` δ_reg [µm]; ``nodes``, ``weights`` the Gauss–Legendre rule
+        on [0, 1] (``quadrature_points`` of each)."""
+
+        radius: real
+        shell_modulus: real
+        core_modulus: real
+        core_overlap: real
+        adhesion: real
+        friction: real
+        adhesion_regularization: real
+        nodes: wp.array(dtype=real)
+        weights: wp.array(dtype=real)
+
     @wp.func
     def adhesion_g(delta: real, dreg: real):
         """Regularised √δ and its derivative (see module doc)."""
@@ -160,10 +178,7 @@ def substrate_kernels(real):
         return s, wt
 
     @wp.func
-    def substrate_load(
-        z: real, c: real, h: real, radius: real, e0: real, ec: real, dc: real, sigma0: real, dreg: real,
-        nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
-    ):
+    def substrate_load(z: real, c: real, h: real, sp: SubstrateParams):
         """Energies and normal loads of one cell (MODEL.md §6).
 
         Returns (E_el, F_el, S_el, E_ad, F_ad, S_ad): the energies (7) and −Σ₀A (10) [pN·µm];
@@ -171,6 +186,14 @@ def substrate_kernels(real):
         first moments S = ∫ s f(s) ds [pN·µm], so that the moment is M = S (n̂ × ẑ) (eqs. 9, 12).
         F_ad and S_ad include the Heaviside point force −Σ₀πR|n_z| at s₀ when s₀ is inside the cell.
         """
+        radius = sp.radius
+        e0 = sp.shell_modulus
+        ec = sp.core_modulus
+        dc = sp.core_overlap
+        sigma0 = sp.adhesion
+        dreg = sp.adhesion_regularization
+        nodes = sp.nodes
+        weights = sp.weights
         e_el = real(0.0)
         f_el = real(0.0)
         s_el = real(0.0)
@@ -216,10 +239,7 @@ def substrate_kernels(real):
         return eta1 * (sqrt_r * p * gv + real(math.pi) * radius * q) / radius
 
     @wp.func
-    def substrate_blocks(
-        z: real, n: vec, h: real, radius: real, e0: real, ec: real, dc: real, sigma0: real, eta1: real,
-        dreg: real, stiff_dt: real, nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
-    ):
+    def substrate_blocks(z: real, n: vec, h: real, sp: SubstrateParams, stiff_dt: real):
         """Implicit blocks of the substrate on (u, ω): friction (15)–(16) as a linear drag
         F = −(Cuu u + Cuw ω), M = −(Cuwᵀ u + Cww ω) with weights η₁ a(s)/R (a(s) the integrand
         of (10)), plus ``stiff_dt`` × the normal stiffness of the load density,
@@ -228,6 +248,15 @@ def substrate_kernels(real):
         Jacobian of the lever-arm force and moment with respect to the normal displacement of
         each point of the centre line at fixed weights (docs/numerics.md). Returns
         (Juu, Juw, Jww) [pN·s/µm, pN·s, pN·s·µm], symmetric positive semi-definite."""
+        radius = sp.radius
+        e0 = sp.shell_modulus
+        ec = sp.core_modulus
+        dc = sp.core_overlap
+        sigma0 = sp.adhesion
+        eta1 = sp.friction
+        dreg = sp.adhesion_regularization
+        nodes = sp.nodes
+        weights = sp.weights
         c = n[2]
         cuu = mat()
         cuw = mat()
@@ -266,16 +295,8 @@ def substrate_kernels(real):
     @wp.kernel
     def substrate_forces(
         # Model:
-        radius: real,
-        e0: real,
-        ec: real,
-        dc: real,
-        sigma0: real,
-        eta1: real,
-        dreg: real,
+        sp: SubstrateParams,
         stiff_dt: real,
-        nodes: wp.array(dtype=real),
-        weights: wp.array(dtype=real),
         # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -297,15 +318,13 @@ def substrate_kernels(real):
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]
-        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(
-            xi[2], ni[2], h, radius, e0, ec, dc, sigma0, dreg, nodes, weights
-        )
+        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, sp)
         ez = vec(real(0.0), real(0.0), real(1.0))
         f[i] = f[i] + ez * (f_el + f_ad)
         m[i] = m[i] + wp.cross(ni, ez) * (s_el + s_ad)
         if energy.shape[0] > 0:
             energy[i] = energy[i] + e_el + e_ad
-        cuu, cuw, cww = substrate_blocks(xi[2], ni, h, radius, e0, ec, dc, sigma0, eta1, dreg, stiff_dt, nodes, weights)
+        cuu, cuw, cww = substrate_blocks(xi[2], ni, h, sp, stiff_dt)
         jac_uu[i] = jac_uu[i] + cuu
         jac_uw[i] = jac_uw[i] + cuw
         jac_ww[i] = jac_ww[i] + cww
@@ -314,15 +333,7 @@ def substrate_kernels(real):
     def substrate_batch(
         # Model:
         part: int,
-        radius: real,
-        e0: real,
-        ec: real,
-        dc: real,
-        sigma0: real,
-        eta1: real,
-        dreg: real,
-        nodes: wp.array(dtype=real),
-        weights: wp.array(dtype=real),
+        sp: SubstrateParams,
         # State in:
         x: wp.array(dtype=vec),
         n: wp.array(dtype=vec),
@@ -341,14 +352,12 @@ def substrate_kernels(real):
         h = real(0.5) * length[i]
         ez = vec(real(0.0), real(0.0), real(1.0))
         if part == 2:
-            cuu, cuw, cww = substrate_blocks(xi[2], ni, h, radius, e0, ec, dc, sigma0, eta1, dreg, real(0.0), nodes, weights)
+            cuu, cuw, cww = substrate_blocks(xi[2], ni, h, sp, real(0.0))
             energy[i] = real(0.0)
             f[i] = -(cuu * u[i] + cuw * omega[i])
             m[i] = -(wp.transpose(cuw) * u[i] + cww * omega[i])
         else:
-            e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(
-                xi[2], ni[2], h, radius, e0, ec, dc, sigma0, dreg, nodes, weights
-            )
+            e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, sp)
             if part == 0:
                 energy[i] = e_el
                 f[i] = ez * f_el
@@ -361,15 +370,7 @@ def substrate_kernels(real):
     @wp.kernel
     def substrate_virial(
         # Model:
-        radius: real,
-        e0: real,
-        ec: real,
-        dc: real,
-        sigma0: real,
-        eta1: real,
-        dreg: real,
-        nodes: wp.array(dtype=real),
-        weights: wp.array(dtype=real),
+        sp: SubstrateParams,
         # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -392,7 +393,13 @@ def substrate_kernels(real):
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]
-        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, radius, e0, ec, dc, sigma0, dreg, nodes, weights)
+        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, sp)
+        radius = sp.radius
+        dc = sp.core_overlap
+        eta1 = sp.friction
+        dreg = sp.adhesion_regularization
+        nodes = sp.nodes
+        weights = sp.weights
         fz = f_el + f_ad
         mu = s_el + s_ad
         ez = vec(real(0.0), real(0.0), real(1.0))
@@ -422,6 +429,7 @@ def substrate_kernels(real):
         pass
 
     k = K()
+    k.SubstrateParams = SubstrateParams
     k.substrate_virial = substrate_virial
     k.substrate_load = substrate_load
     k.substrate_blocks = substrate_blocks

@@ -170,9 +170,9 @@ def test_scenes_show_prints_a_template_that_runs(tmp_path):
 
 
 def test_params_lists_every_field():
-    from warpfilm.model import KNOWN_EFFECTS
     from warpfilm.params import SECTIONS, Parameters
     from warpfilm.scene import _RUN, _SEED
+    from warpfilm.terms import EFFECTS
 
     r = run_cli("params")
     assert r.returncode == 0, r.stderr
@@ -180,7 +180,7 @@ def test_params_lists_every_field():
     want = {f"run.{k}" for k in _RUN} | {f"seed.{k}" for k in _SEED} | {"box.lo", "box.hi", "effects", "name"}
     want |= {f"{s}.{k}" for s, sec in Parameters().to_dict().items() if s in SECTIONS for k in sec}
     assert want <= names, want - names
-    for e in KNOWN_EFFECTS:
+    for e in EFFECTS:
         assert f"effects: {e} " in r.stdout
 
 

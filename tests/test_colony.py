@@ -23,7 +23,7 @@ def test_colony_on_glass_grows_to_200_cells(tmp_path):
     assert np.mean(zlow < c.radius) > 0.1  # a good share of the cells touches the glass
     # no pair overlaps beyond the hard core: centre-line distance ≥ 2 R_c
     sim.acc.max_overlap.zero_()
-    sim.solver.eval_forces(sim.state, sim.acc)
+    sim.solver.eval_forces(sim.state)
     assert float(sim.acc.max_overlap.numpy()[0]) < 2 * (c.radius - c.core_radius)
     assert stats["cells"] >= 200
     run = wf.open_run(tmp_path / "colony.h5")

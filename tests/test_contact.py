@@ -141,7 +141,7 @@ def test_hash_grid_term_matches_brute_force(rng):
         model = wf.Model(p, effects=["cell_contact"], box=wf.Box((-20, -20, -5), (20, 20, 20)), device="cpu")
         sim = wf.Simulation(model, capacity=256)
         sim.add_cells(x, n, ln)
-        sim.solver.eval_forces(sim.state, sim.acc)
+        sim.solver.eval_forces(sim.state)
         f = sim.acc.f.numpy()[:k]
         m = sim.acc.m.numpy()[:k]
         ev = wf.evaluate_cell_contact(x, n, ln, p)

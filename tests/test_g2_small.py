@@ -8,11 +8,11 @@ from warpfilm.scene import load_scene
 def test_g2_small_cells_grow_into_gel(tmp_path):
     scene = load_scene("g2-small", ["run.stop_count=8"])
     model, sim = scene.build(device="cpu")
-    x0 = sim.gel.x.numpy().astype(np.float64)
+    x0 = sim.state.gel_x.numpy().astype(np.float64)
     with wf.io.RunWriter(tmp_path / "g2.h5", sim, scene) as w:
         sim.run(4.2 * 3600, writer=w, frame_interval=1800.0, stop_count=8)
     s = sim.state.to_numpy()
-    x = sim.gel.x.numpy().astype(np.float64)
+    x = sim.state.gel_x.numpy().astype(np.float64)
     assert s["id"].shape[0] >= 8
     assert np.all(np.isfinite(x)) and np.all(np.isfinite(s["position"]))
     d = np.linalg.norm(x - x0, axis=1)

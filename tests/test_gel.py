@@ -1,11 +1,11 @@
 """The gel network (MODEL.md §4–5): gradients, symmetry, cut-offs, builder, stress-free, elastic."""
 import numpy as np
 import pytest
-import warp as wp
 
 import warpfilm as wf
-from warpfilm.gel import Gel, gel_equilibrium_overlap, gel_stress
-from warpfilm.terms import GelNetwork, GelSubstrate
+from warpfilm.gel import Gel, gel_equilibrium_overlap
+from warpfilm.stress import gel_stress
+from warpfilm.terms import Accumulators, GelNetwork, GelSubstrate
 
 
 def small_model(effects=("gel",), box=((0, 0, 0), (6, 6, 6)), **gel):
@@ -22,14 +22,13 @@ def cluster(rng, k=14, dmin=0.75):
     return np.array(pts)
 
 
-def gel_energy_forces(model, gel, terms):
-    gel.energy = wp.zeros(gel.count, dtype=wp.float64)
-    gel.f.zero_()
-    gel.jac.zero_()
+def gel_energy_forces(model, state, terms):
+    """Energy and forces of ``terms`` on the gel particles of ``state``."""
+    acc = Accumulators(model, 2, energy=True)
     for t in terms:
-        for op in t.ops(model, None, None, 0.0):
+        for op in t.ops(model, state, acc, 0.0):
             op()
-    return gel.energy.numpy().sum(), gel.f.numpy().copy()
+    return acc.gel_energy.numpy().sum(), acc.gel_f.numpy().copy()
 
 
 def test_network_forces_are_energy_gradient(rng):
@@ -37,10 +36,11 @@ def test_network_forces_are_energy_gradient(rng):
     x = cluster(rng)
     gel = Gel(model, x, np.zeros(len(x), np.int32), np.ones(len(x)))
     assert gel.ang_n.numpy().sum() > 0 and gel.bond_n.numpy().sum() > 0
-    terms = [GelNetwork(model, 2, gel=gel)]
+    terms = [GelNetwork(model, 2)]
+    st = wf.State(model, 2)
     xd = x + rng.normal(scale=0.05, size=x.shape)  # deformed: springs loaded
-    gel.x.assign(xd)
-    e0, f = gel_energy_forces(model, gel, terms)
+    st.gel_x.assign(xd)
+    e0, f = gel_energy_forces(model, st, terms)
     assert e0 > 0
     h = 1e-6
     for i in range(len(x)):
@@ -48,8 +48,8 @@ def test_network_forces_are_energy_gradient(rng):
             for sgn, store in ((1, "p"), (-1, "m")):
                 xx = xd.copy()
                 xx[i, a] += sgn * h
-                gel.x.assign(xx)
-                e, _ = gel_energy_forces(model, gel, terms)
+                st.gel_x.assign(xx)
+                e, _ = gel_energy_forces(model, st, terms)
                 if sgn == 1:
                     ep = e
                 else:
@@ -62,7 +62,7 @@ def test_network_starts_stress_free_and_has_cutoff(rng):
     model = small_model()
     x = cluster(rng)
     gel = Gel(model, x, np.zeros(len(x), np.int32), np.ones(len(x)))
-    e, f = gel_energy_forces(model, gel, [GelNetwork(model, 2, gel=gel)])
+    e, f = gel_energy_forces(model, wf.State(model, 2), [GelNetwork(model, 2)])
     assert abs(e) < 1e-20 and np.abs(f).max() < 1e-12  # round-off of the rest cosines only
     n = gel.bond_n.numpy()
     bj = gel.bond_j.numpy()
@@ -80,9 +80,10 @@ def test_angles_near_180_degrees_stay_finite():
     x2 = np.array([[3.0, 3.0, 3.0], [3.9, 3.0, 3.0], [2.1, 3.1, 3.0]])
     gel = Gel(model, x2, np.zeros(3, np.int32), np.ones(3))
     assert gel.ang_n.numpy()[0] == 1
+    st = wf.State(model, 2)
     for y in (0.0, 1e-12, 1e-6, 0.2):
-        gel.x.assign(np.array([[3.0, 3.0, 3.0], [3.9, 3.0, 3.0], [2.1, y + 3.0, 3.0]]))
-        e, f = gel_energy_forces(model, gel, [GelNetwork(model, 2, gel=gel)])
+        st.gel_x.assign(np.array([[3.0, 3.0, 3.0], [3.9, 3.0, 3.0], [2.1, y + 3.0, 3.0]]))
+        e, f = gel_energy_forces(model, st, [GelNetwork(model, 2)])
         assert np.all(np.isfinite(f)) and np.isfinite(e)
 
 
@@ -91,9 +92,10 @@ def test_gel_substrate_gradient_and_equilibrium():
     gp = model.params.gel
     z_eq = gp.particle_radius - gel_equilibrium_overlap(gp)
     x = np.array([[3.0, 3.0, z_eq], [0.5, 0.5, 0.7], [5.0, 5.0, 1.2]])
-    gel = Gel(model, x, np.zeros(3, np.int32), np.ones(3))
-    terms = [GelSubstrate(model, 2, gel=gel)]
-    e, f = gel_energy_forces(model, gel, terms)
+    Gel(model, x, np.zeros(3, np.int32), np.ones(3))
+    terms = [GelSubstrate(model, 2)]
+    st = wf.State(model, 2)
+    e, f = gel_energy_forces(model, st, terms)
     assert abs(f[0, 2]) < 1e-9  # resting particle in equilibrium
     assert f[2, 2] == 0  # beyond contact
     h = 1e-7
@@ -101,10 +103,10 @@ def test_gel_substrate_gradient_and_equilibrium():
         xp, xm = x.copy(), x.copy()
         xp[i, 2] += h
         xm[i, 2] -= h
-        gel.x.assign(xp)
-        ep, _ = gel_energy_forces(model, gel, terms)
-        gel.x.assign(xm)
-        em, _ = gel_energy_forces(model, gel, terms)
+        st.gel_x.assign(xp)
+        ep, _ = gel_energy_forces(model, st, terms)
+        st.gel_x.assign(xm)
+        em, _ = gel_energy_forces(model, st, terms)
         np.testing.assert_allclose(f[i, 2], -(ep - em) / (2 * h), rtol=1e-6, atol=1e-9)
 
 
@@ -112,23 +114,21 @@ def cell_gel_setup(xg, xc, nc, L, adhesion=True):
     eff = ["gel", "cell_gel"] + (["cell_gel_adhesion"] if adhesion else [])
     model = small_model(effects=eff, box=((-5, -5, -5), (5, 5, 5)))
     gel = Gel(model, np.atleast_2d(xg), np.zeros(len(np.atleast_2d(xg)), np.int32), np.ones(len(np.atleast_2d(xg))))
-    sim = wf.Simulation(model, capacity=4, energy=True, gel=gel)
+    sim = wf.Simulation(model, capacity=4, energy=True)
     sim.add_cells([xc], [nc], [L])
     return model, gel, sim
 
 
 def cell_gel_eval(sim, gel, xg=None, xc=None, nc=None):
     if xg is not None:
-        gel.x.assign(np.atleast_2d(xg))
+        sim.state.gel_x.assign(np.atleast_2d(xg))
     if xc is not None:
         sim.state.x.assign(np.vstack([xc, sim.state.x.numpy()[1:]]))
     if nc is not None:
         sim.state.n.assign(np.vstack([nc, sim.state.n.numpy()[1:]]))
-    gel.energy = wp.zeros(gel.count, dtype=wp.float64)
-    sim.solver = wf.solver.Solver(sim.model, sim.capacity, gel=gel)
-    sim.solver.eval_forces(sim.state, sim.acc)
-    e = sim.acc.energy.numpy()[0] + gel.energy.numpy().sum()
-    return e, sim.acc.f.numpy()[0].copy(), sim.acc.m.numpy()[0].copy(), gel.f.numpy().copy()
+    sim.solver.eval_forces(sim.state)
+    e = sim.acc.energy.numpy()[0] + sim.acc.gel_energy.numpy().sum()
+    return e, sim.acc.f.numpy()[0].copy(), sim.acc.m.numpy()[0].copy(), sim.acc.gel_f.numpy().copy()
 
 
 @pytest.mark.parametrize("adhesion", [False, True])
@@ -162,9 +162,9 @@ def test_builder_deterministic_and_void():
     model = small_model(effects=("gel", "substrate", "gel_substrate"), box=((-6, -6, 0), (6, 6, 6)), void_radius=2.5)
     a = Gel.build(model, void_centres=[[0, 0, 0.75]])
     b = Gel.build(model, void_centres=[[0, 0, 0.75]])
-    for k in ("x", "bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "anchor"):
+    for k in ("x_ref", "bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "anchor"):
         np.testing.assert_array_equal(getattr(a, k).numpy(), getattr(b, k).numpy())
-    x = a.x.numpy()
+    x = a.x_ref.numpy()
     assert np.linalg.norm(x - [0, 0, 0.75], axis=1).min() >= 2.5
     assert x[:, 2].min() >= a.model.params.gel.particle_radius - gel_equilibrium_overlap(a.model.params.gel) - 1e-9
     anch = a.anchor.numpy() != 0
@@ -174,19 +174,19 @@ def test_builder_deterministic_and_void():
 def test_initial_gel_on_glass_is_stress_free_and_stays_put():
     model = small_model(effects=("gel", "substrate", "gel_substrate"), box=((-6, -6, 0), (6, 6, 8)))
     gel = Gel.build(model, void_centres=[[0, 0, 0.75]])
-    sig = gel_stress(gel)
+    sim = wf.Simulation(model, capacity=2)
+    sig = gel_stress(model, sim.state).mean(0)
     assert abs(np.trace(sig) / 3) < 10.0  # Pa: below 0.01 kPa
-    x0 = gel.x.numpy().copy()
-    sim = wf.Simulation(model, capacity=2, gel=gel)
+    x0 = gel.x_ref.numpy().copy()
     sim.step(200)
-    drift = np.abs(gel.x.numpy() - x0).max()
+    drift = np.abs(sim.state.gel_x.numpy() - x0).max()
     assert drift < 1e-6, drift
-    assert abs(np.trace(gel_stress(gel)) / 3) < 10.0
+    assert abs(np.trace(gel_stress(model, sim.state).mean(0)) / 3) < 10.0
 
 
 @pytest.mark.parametrize("modulus", [10.0, 1e3, 1e5])
 def test_youngs_modulus_matches_request(modulus):
-    from warpfilm.gel import measure_modulus
+    from benchmarks.gel_modulus import measure_modulus
 
     p = wf.Parameters(gel=wf.GelParams(modulus=modulus), numerics=wf.NumericsParams(precision="float32"))
     r = measure_modulus(p, (12.0, 12.0, 12.0), axis=2, steps=2000)
@@ -195,7 +195,7 @@ def test_youngs_modulus_matches_request(modulus):
 
 
 def test_moduli_isotropic_along_xyz_and_shear():
-    from warpfilm.gel import measure_modulus
+    from benchmarks.gel_modulus import measure_modulus
 
     p = wf.Parameters(gel=wf.GelParams(modulus=1e3), numerics=wf.NumericsParams(precision="float64"))
     ys, nus = [], []
@@ -215,8 +215,8 @@ def test_cell_pressed_into_gel_and_released_gel_returns():
     model = small_model(effects=("gel", "cell_gel", "substrate", "gel_substrate"), box=((-6, -6, 0), (6, 6, 8)),
                         void_radius=2.5, modulus=1e3)
     gel = Gel.build(model, void_centres=[[0, 0, 0.75]])
-    x0 = gel.x.numpy().copy()
-    sim = wf.Simulation(model, capacity=4, gel=gel)
+    x0 = gel.x_ref.numpy().copy()
+    sim = wf.Simulation(model, capacity=4)
     sim.add_cells([[0, 0, 2.0]], [[1, 0, 0]], [2.0])
     # press: move the cell upward into the gel in small prescribed steps
     for k in range(60):
@@ -225,7 +225,7 @@ def test_cell_pressed_into_gel_and_released_gel_returns():
         for st in sim.states:
             st.x.assign(xc)
         sim.step(2)
-    pressed = np.abs(gel.x.numpy() - x0).max()
+    pressed = np.abs(sim.state.gel_x.numpy() - x0).max()
     assert pressed > 0.2
     # release: take the cell away and let the gel relax
     xc = sim.state.x.numpy()
@@ -233,7 +233,7 @@ def test_cell_pressed_into_gel_and_released_gel_returns():
     for st in sim.states:
         st.x.assign(xc)
     sim.step(2000)
-    back = np.abs(gel.x.numpy() - x0).max()
+    back = np.abs(sim.state.gel_x.numpy() - x0).max()
     assert back < 1e-3 * pressed, (pressed, back)
     anch = gel.anchor.numpy() != 0
-    np.testing.assert_array_equal(gel.x.numpy()[anch], x0[anch])
+    np.testing.assert_array_equal(sim.state.gel_x.numpy()[anch], x0[anch])

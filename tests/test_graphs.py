@@ -11,7 +11,7 @@ def _run(name, overrides, graph, duration):
     sim.run(duration)
     out = sim.state.to_numpy()
     if sim.gel is not None:
-        out["gel"] = sim.gel.x.numpy()
+        out["gel"] = sim.state.gel_x.numpy()
     return out, sim
 
 
@@ -54,10 +54,10 @@ def test_gel_cell_list_finds_every_neighbour():
     m = wf.Model(p, effects=["gel"], box=wf.Box((-5, -4, 0), (5, 4, 6)), device="cpu")
     gel = Gel.build(m)
     rng = np.random.default_rng(0)
-    xg = gel.x.numpy().astype(np.float64)
+    xg = gel.x_ref.numpy().astype(np.float64)
     r = 3.4
-    cl = gel_cell_list(m, gel, r)
-    cl.build(m, gel.x)
+    cl = gel_cell_list(m, r)
+    cl.build(m, gel.x_ref)
     inv, dims = cl.inv, [int(d) for d in cl.dims]
     start, end, order = cl.start.numpy(), cl.end.numpy(), cl.order.numpy()[:gel.count]
     assert sorted(order.tolist()) == list(range(gel.count))

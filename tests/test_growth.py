@@ -107,7 +107,7 @@ def test_noise_keyed_on_id_not_slot():
         model, sim = make(effects=("noise",), noise=1e-3)
         x = np.array([[0, 0, 5.0], [10, 0, 5], [20, 0, 5]])[order]
         sim.add_cells(x, [[1, 0, 0]] * 3, [1.0] * 3, ids=np.array([10, 11, 12])[order])
-        sim.solver.eval_forces(sim.state, sim.acc)
+        sim.solver.eval_forces(sim.state)
         f = sim.acc.f.numpy()[:3]
         forces.append(f[np.argsort(np.array([10, 11, 12])[order])])
     np.testing.assert_array_equal(forces[0], forces[1])

@@ -63,10 +63,10 @@ def test_scenes_command_lists_every_builtin():
 def test_g1_small_grows_inside_the_gel():
     scene = load_scene("g1-small", ["run.stop_count=8", "box.lo=[-8.0, -8.0, -8.0]", "box.hi=[8.0, 8.0, 8.0]"])
     model, sim = scene.build(device="cpu")
-    x0 = sim.gel.x.numpy().astype(np.float64)
+    x0 = sim.state.gel_x.numpy().astype(np.float64)
     sim.run(4 * 3600, stop_count=8)
     s = sim.state.to_numpy()
-    x = sim.gel.x.numpy().astype(np.float64)
+    x = sim.state.gel_x.numpy().astype(np.float64)
     assert s["id"].shape[0] >= 8 and np.all(np.isfinite(s["position"])) and np.all(np.isfinite(x))
     assert np.abs(s["position"]).max() < 6.0  # embedded: no substrate, held by the gel
     d = np.linalg.norm(x - x0, axis=1)
@@ -82,12 +82,12 @@ def test_lateral_compression_moves_the_anchors_by_the_ramp():
     xr = g.x_ref.numpy().astype(np.float64)
     anch = g.anchor.numpy() != 0
     sim.run(960.0)  # half way up the ramp
-    x = g.x.numpy().astype(np.float64)
+    x = sim.state.gel_x.numpy().astype(np.float64)
     f = 1.0 - 0.2 * (sim.state.time - 360.0) / 1200.0  # about 0.9, centre (0, 0)
     np.testing.assert_allclose(x[anch, :2], f * xr[anch, :2], atol=2e-4)
     np.testing.assert_allclose(x[anch, 2], xr[anch, 2], atol=1e-5)
     sim.run(1200.0)
-    x = g.x.numpy().astype(np.float64)
+    x = sim.state.gel_x.numpy().astype(np.float64)
     np.testing.assert_allclose(x[anch, :2], 0.8 * xr[anch, :2], atol=2e-4)
     inner = ~anch & (np.abs(xr[:, 0]) > 5) & (np.abs(xr[:, 0]) < 9)
     ratio = x[inner, 0] / xr[inner, 0]
@@ -98,14 +98,14 @@ def test_lateral_compression_moves_the_anchors_by_the_ramp():
 def test_patterned_stiffness_softens_only_the_cylinder():
     ov = ["box.lo=[-12.0, -12.0, 0.0]", "box.hi=[12.0, 12.0, 10.0]", "run.stop_count=4"]
     _, sim = load_scene("patterned-gel-small", ov).build(device="cpu")
-    x = sim.gel.x.numpy().astype(np.float64)
+    x = sim.state.gel_x.numpy().astype(np.float64)
     y = sim.gel.ymod.numpy()
     r = np.hypot(x[:, 0], x[:, 1])
     assert np.all(y[r < 6.0] == np.float32(0.1)) and np.all(y[r >= 6.0] == 1.0)
     _, plain = load_scene("g2-small", ov + ["gel.modulus=20000.0"]).build(device="cpu")
     assert np.all(plain.gel.ymod.numpy() == 1.0)
     sim.run(1800.0)
-    assert np.all(np.isfinite(sim.gel.x.numpy()))
+    assert np.all(np.isfinite(sim.state.gel_x.numpy()))
 
 
 BAD = [

@@ -170,10 +170,10 @@ def test_gel_extreme_moduli_with_cell_bounded(modulus):
     m = wf.Model(p, ("cell_contact", "growth", "substrate", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion"),
                  wf.Box((-6, -6, 0), (6, 6, 8)), device="cpu")
     gel = Gel.build(m, void_centres=[[0, 0, 0.75]])
-    sim = wf.Simulation(m, capacity=16, gel=gel)
+    sim = wf.Simulation(m, capacity=16)
     sim.add_cells([[0, 0, 2.0]], [[1, 0, 0.1]], [3.4])  # tips start inside the gel
     sim.step(600)
-    g = gel.x.numpy()
+    g = sim.state.gel_x.numpy()
     s = sim.state.to_numpy()
     assert np.all(np.isfinite(g)) and np.all(np.isfinite(s["position"]))
     assert np.abs(g - gel.x_ref.numpy()).max() < 3.0
@@ -184,7 +184,7 @@ R_CELL = 0.8
 
 def total_energy(sim, rho):
     """Potential (all declared terms) + kinetic energy [pN·µm] of the live cells."""
-    sim.solver.eval_forces(sim.state, sim.acc)
+    sim.solver.eval_forces(sim.state)
     n = sim.state.live_count()
     u = sim.acc.energy.numpy()[:n].sum()
     s = sim.state.to_numpy()

@@ -14,12 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels.contact import contact_kernels
 from .kernels.geometry import vec_type
-from .kernels.substrate import substrate_kernels
-
 from .params import ParameterError, Parameters
-from .terms import gauss_legendre_unit
+from .terms import CellContact, Substrate
 
 
 @dataclass(frozen=True)
@@ -61,25 +58,17 @@ def evaluate_cell_contact(centres, directors, lengths, params: Parameters | None
     d = _as3("directors", np.asarray(directors, dtype=np.float64).reshape(x.shape), x.shape)
     d = d / np.linalg.norm(d, axis=-1, keepdims=True)
     ln = np.broadcast_to(np.asarray(lengths, dtype=np.float64).reshape((b, n) if np.size(lengths) == b * n else (-1,)), (b, n))
-    k = contact_kernels(real)
     xa = wp.array(x.astype(npr), dtype=vec, device=dev)
     da = wp.array(d.astype(npr), dtype=vec, device=dev)
     la = wp.array(np.ascontiguousarray(ln, dtype=npr), dtype=real, device=dev)
     e = wp.zeros((b, n), dtype=real, device=dev)
     f = wp.zeros((b, n), dtype=vec, device=dev)
     m = wp.zeros((b, n), dtype=vec, device=dev)
-    c = p.cell
-    wp.launch(k.cell_contact_batch, dim=(b, n),
-              inputs=[c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius,
-                      p.numerics.parallel_tolerance, 1.0 if p.numerics.contact_law == "line" else 0.0, xa, da, la],
-              outputs=[e, f, m], device=dev)
+    CellContact.evaluate(p, real, dev, xa, da, la, e, f, m)
     out = [a.numpy().astype(np.float64) for a in (e, f, m)]
     if single:
         out = [o[0] for o in out]
     return Evaluation(*out)
-
-
-_PARTS = {"elastic": 0, "adhesion": 1, "friction": 2}
 
 
 def evaluate_substrate(centres, directors, lengths, *, part: str = "elastic", velocities=None,
@@ -88,8 +77,8 @@ def evaluate_substrate(centres, directors, lengths, *, part: str = "elastic", ve
     """Cell–substrate term ``part`` ('elastic' eqs. 7–9, 'adhesion' 10–12, 'friction' 15–16)
     for each cell independently. Arrays (..., 3) and (...,); friction needs ``velocities``
     [µm/s] and ``angular_velocities`` [1/s] (zero if omitted) and has zero energy."""
-    if part not in _PARTS:
-        raise ParameterError(f"part = {part!r} is not allowed: expected one of {', '.join(_PARTS)}")
+    if part not in Substrate.PARTS:
+        raise ParameterError(f"part = {part!r} is not allowed: expected one of {', '.join(Substrate.PARTS)}")
     p = params or Parameters()
     real, vec, npr, dev = _setup(precision, device)
     x = np.asarray(centres, dtype=np.float64)
@@ -100,19 +89,12 @@ def evaluate_substrate(centres, directors, lengths, *, part: str = "elastic", ve
     ln = np.broadcast_to(np.asarray(lengths, dtype=np.float64), lead).reshape(-1)
     u = np.zeros_like(x) if velocities is None else np.asarray(velocities, dtype=np.float64).reshape(-1, 3)
     w = np.zeros_like(x) if angular_velocities is None else np.asarray(angular_velocities, dtype=np.float64).reshape(-1, 3)
-    s, c = p.substrate, p.cell
-    k = substrate_kernels(real)
-    nodes, weights = gauss_legendre_unit(s.quadrature_points)
     arrs = [wp.array(a.astype(npr), dtype=vec, device=dev) for a in (x, nn)]
     la = wp.array(ln.astype(npr), dtype=real, device=dev)
     ua, wa = (wp.array(a.astype(npr), dtype=vec, device=dev) for a in (u, w))
     e = wp.zeros(x.shape[0], dtype=real, device=dev)
     f = wp.zeros(x.shape[0], dtype=vec, device=dev)
     m = wp.zeros(x.shape[0], dtype=vec, device=dev)
-    wp.launch(k.substrate_batch, dim=x.shape[0],
-              inputs=[_PARTS[part], c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius, s.adhesion, s.friction, s.adhesion_regularization,
-                      wp.array(nodes.astype(npr), dtype=real, device=dev),
-                      wp.array(weights.astype(npr), dtype=real, device=dev),
-                      arrs[0], arrs[1], la, ua, wa], outputs=[e, f, m], device=dev)
+    Substrate.evaluate(p, real, dev, part, arrs[0], arrs[1], la, ua, wa, e, f, m)
     return Evaluation(e.numpy().astype(np.float64).reshape(lead), f.numpy().astype(np.float64).reshape(lead + (3,)),
                       m.numpy().astype(np.float64).reshape(lead + (3,)))

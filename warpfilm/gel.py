@@ -1,6 +1,6 @@
-"""The hydrogel: building the network on the device and its run-time arrays.
+"""The hydrogel's part of the model: the network, built on the device.
 
-``Gel.build(model, void_centres)`` fills the box with an amorphous packing at number
+``Gel.build(model, void_centres)`` (the builder) fills the box with an amorphous packing at number
 density 2/a³ (a = ``gel.lattice_constant``): uniform random points relaxed by soft-sphere
 sweeps (no lattice, so no lattice anisotropy), minus a void around each seed cell
 (a hemisphere on glass, a sphere without). Bonds join every pair closer than
@@ -8,11 +8,14 @@ R^c_gel,2 = ``gel.bond_cutoff`` × ρ^{-1/3}; angles join pairs of bonds shorter
 R^c_gel,3 at a vertex; rest lengths and angles are the built ones, so the gel starts
 stress-free (MODEL.md §5 Decision). The spring constant is set from the requested Young's
 modulus Y by the affine estimate of the built network times a measured correction
-(``NONAFFINE``; docs/model.md §Gel).
+(``NONAFFINE``; docs/model.md §Gel). Building fills ``model.gel``; the particles' positions
+and velocities are the state's (``State.gel_x``, ``State.gel_v``), the anchors' prescribed
+motion is the control's (``Control``), the force accumulators are the solver's.
 """
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import warp as wp
@@ -52,46 +55,39 @@ def estimate_particles(model) -> float:
     """Gel particles the box will hold at number density 2/a³ (before the seed void)."""
     gp, b = model.params.gel, model.box
     z0 = max(b.lo[2], gp.particle_radius - gel_equilibrium_overlap(gp)) if model.has("substrate") else b.lo[2]
-    return 2.0 / gp.lattice_constant**3 * (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - z0)
+    return gp.number_density * (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - z0)
 
 
 class Gel:
-    """Network (constant during a run) plus the particles' state and accumulators.
+    """The gel network of a model (constant during a run) and its derived constants.
 
-    Arrays (m = ``count`` particles): ``x`` positions [µm] (m,) vec3, ``v`` velocities
-    [µm/s], ``x_ref`` anchor reference positions, ``anchor`` (m,) int32 bit mask of anchored
-    components, ``anchor_disp`` (1,) vec3 prescribed displacement of anchors [µm],
-    ``anchor_strain`` (1,) vec3 diagonal affine strain of the anchors about ``centre`` (the
-    box centre) [1], set on the device by the ``lateral_compression`` effect,
-    ``ymod`` (m,) local modulus / Y, ``bond_j`` (m, 32) int32 and ``bond_l0`` (m, 32) rest
-    lengths [µm], ``bond_n`` (m,), ``ang_ab`` (m, 24) packed bond-slot pairs, ``ang_c0`` rest
-    angles [rad], ``ang_n`` (m,), accumulators ``f`` [pN] and ``jac`` (m,) mat33.
+    Arrays (m = ``count`` particles): ``x_ref`` reference (built, stress-free) positions [µm]
+    (m,) vec3, ``anchor`` (m,) int32 bit mask of anchored components, ``ymod`` (m,) local
+    modulus / Y, ``bond_j`` (m, 32) int32 and ``bond_l0`` (m, 32) rest lengths [µm],
+    ``bond_n`` (m,), ``ang_ab`` (m, 24) packed bond-slot pairs, ``ang_c0`` rest cosines,
+    ``ang_n`` (m,); ``net`` the same arrays with ``k_unit`` and ``k_angle`` as the kernels read
+    them (``kernels.gel.GelNetwork``). Constants: ``k_unit`` [pN/µm], ``k_angle``
+    [pN·µm/rad²], numerical ``mass`` [pN·s²/µm] and ``drag`` [pN·s/µm] per particle,
+    ``centre`` the box centre (vec3) about which the anchors are strained.
     """
 
     def __init__(self, model, x: np.ndarray, anchor: np.ndarray, ymod: np.ndarray, network: dict | None = None):
         """``x`` the built (reference, stress-free) positions; ``network`` the stored bond and
-        angle arrays of a previous build (a resumed run) instead of building them from ``x``."""
+        angle arrays of a previous build (a resumed run) instead of building them from ``x``.
+        Fills ``model.gel``."""
         gp = model.params.gel
-        dev, vec, real, mat = model.device, model.vec, model.real, model.mat
+        dev, vec, real = model.device, model.vec, model.real
         self.model = model
         self.k = gel_kernels(real)
         self.count = int(x.shape[0])
         m = self.count
         npr = model.np_real
-        self.x = wp.array(x.astype(npr), dtype=vec, device=dev)
         self.x_ref = wp.array(x.astype(npr), dtype=vec, device=dev)
-        self.v = wp.zeros(m, dtype=vec, device=dev)
         self.anchor = wp.array(anchor.astype(np.int32), dtype=wp.int32, device=dev)
-        self.anchor_disp = wp.zeros(1, dtype=vec, device=dev)
-        self.anchor_strain = wp.zeros(1, dtype=vec, device=dev)
         b = model.box
         self.centre = vec(*[npr(0.5 * (b.lo[a] + b.hi[a])) for a in range(3)])
         self.ymod = wp.array(ymod.astype(npr), dtype=real, device=dev)
-        self.f = wp.zeros(m, dtype=vec, device=dev)
-        self.jac = wp.zeros(m, dtype=mat, device=dev)
-        self.energy = wp.zeros(0, dtype=real, device=dev)
-        rho = 2.0 / gp.lattice_constant**3
-        self.spacing = rho ** (-1.0 / 3.0)
+        self.spacing = gp.spacing
         self.cutoff = gp.bond_cutoff * self.spacing
         self.cutoff3 = gp.angle_cutoff * self.spacing
         self.bond_j = wp.zeros((m, BOND_SLOTS), dtype=wp.int32, device=dev)
@@ -100,17 +96,18 @@ class Gel:
         self.ang_ab = wp.zeros((m, ANGLE_SLOTS), dtype=wp.int32, device=dev)
         self.ang_c0 = wp.zeros((m, ANGLE_SLOTS), dtype=real, device=dev)
         self.ang_n = wp.zeros(m, dtype=wp.int32, device=dev)
-        lo = np.min(x, axis=0) - self.cutoff
-        ext = np.max(x, axis=0) - lo + 2 * self.cutoff
-        dims = [max(1, min(512, int(math.ceil(e / self.cutoff)))) for e in ext]
-        self.grid = wp.HashGrid(*dims, device=dev, dtype=real)
-        self.grid.reserve(m)
         if network is None:
-            self._build_network()
+            self._build_network(x)
         else:
             for name in NETWORK_ARRAYS:
                 getattr(self, name).assign(np.asarray(network[name]))
         self._calibrate()
+        net = self.k.GelNetwork()
+        net.k_unit, net.k_angle = self.k_unit, self.k_angle
+        for name in NETWORK_ARRAYS + ("ymod",):
+            setattr(net, name, getattr(self, name))
+        self.net = net
+        model.gel = self
 
     # -- construction
     @classmethod
@@ -121,8 +118,7 @@ class Gel:
         box = model.box
         dev, vec, real = model.device, model.vec, model.real
         k = gel_kernels(real)
-        rho = 2.0 / gp.lattice_constant**3
-        spacing = rho ** (-1.0 / 3.0)
+        spacing = gp.spacing
         substrate = model.has("substrate")
         z_eq = gp.particle_radius - gel_equilibrium_overlap(gp) if substrate else box.lo[2]
         lo = np.array(box.lo, dtype=np.float64)
@@ -130,7 +126,7 @@ class Gel:
         if substrate:
             lo[2] = max(lo[2], z_eq)
         vol = float(np.prod(hi - lo))
-        m = int(round(rho * vol))
+        m = int(round(gp.number_density * vol))
         if m < 8:
             raise ParameterError(f"box: holds only {m} gel particles at gel.lattice_constant = {gp.lattice_constant} um")
         rng = np.random.default_rng(model.params.dynamics.seed + 7919)
@@ -142,13 +138,11 @@ class Gel:
         dims = [max(1, min(512, int(math.ceil((h - l) / d0)) + 1)) for l, h in zip(lo, hi)]
         grid = wp.HashGrid(*dims, device=dev, dtype=real)
         lo_v, hi_v = vec(*lo.astype(npr)), vec(*hi.astype(npr))
-        import time as _t
-
-        t0 = _t.perf_counter()
+        t0 = time.perf_counter()
         for it in range(gp.packing_iterations):
             if progress is not None and (it % 5 == 0 or it == gp.packing_iterations - 1):
                 progress.write(f"\r  building gel: {m} particles, packing sweep {it + 1}/{gp.packing_iterations} "
-                               f"({_t.perf_counter() - t0:.0f} s)")
+                               f"({time.perf_counter() - t0:.0f} s)")
                 progress.flush()
             grid.build(xa, d0)
             wp.launch(k.pack_relax, dim=m, inputs=[grid.id, d0, lo_v, hi_v, xa], outputs=[xb], device=dev)
@@ -175,22 +169,27 @@ class Gel:
             r = np.hypot(x[:, 0] - axis[0], x[:, 1] - axis[1])
             ymod[r < gp.soft_cylinder_radius] = gp.soft_factor
         if progress is not None:
-            progress.write(f"\r  building gel: packed in {_t.perf_counter() - t0:.0f} s; bonds and angles ...\n")
+            progress.write(f"\r  building gel: packed in {time.perf_counter() - t0:.0f} s; bonds and angles ...\n")
             progress.flush()
         return cls(model, x, anchor, ymod)
 
-    def _build_network(self):
+    def _build_network(self, x: np.ndarray):
         m, dev, k = self.count, self.model.device, self.k
         gp = self.model.params.gel
-        self.grid.build(self.x, self.cutoff)
+        lo = np.min(x, axis=0) - self.cutoff
+        ext = np.max(x, axis=0) - lo + 2 * self.cutoff
+        dims = [max(1, min(512, int(math.ceil(e / self.cutoff)))) for e in ext]
+        grid = wp.HashGrid(*dims, device=dev, dtype=self.model.real)
+        grid.reserve(m)
+        grid.build(self.x_ref, self.cutoff)
         overflow = wp.zeros(1, dtype=wp.int32, device=dev)
-        wp.launch(k.build_bonds, dim=m, inputs=[self.grid.id, self.cutoff, self.x],
+        wp.launch(k.build_bonds, dim=m, inputs=[grid.id, self.cutoff, self.x_ref],
                   outputs=[self.bond_j, self.bond_l0, self.bond_n, overflow], device=dev)
         if int(overflow.numpy()[0]):
             raise ParameterError(f"gel.bond_cutoff = {gp.bond_cutoff}: a particle has {int(overflow.numpy()[0])} "
                                  f"neighbours, more than the {BOND_SLOTS} bond slots; lower gel.bond_cutoff")
         if self.cutoff3 > 0 and gp.angle_stiffness > 0:
-            wp.launch(k.build_angles, dim=m, inputs=[self.cutoff3, math.radians(gp.max_rest_angle), self.x,
+            wp.launch(k.build_angles, dim=m, inputs=[self.cutoff3, math.radians(gp.max_rest_angle), self.x_ref,
                                                     self.bond_j, self.bond_l0, self.bond_n],
                       outputs=[self.ang_ab, self.ang_c0, self.ang_n], device=dev)
 
@@ -200,12 +199,11 @@ class Gel:
         n = self.bond_n.numpy()
         l0 = self.bond_l0.numpy().astype(np.float64)
         mask = np.arange(BOND_SLOTS)[None, :] < n[:, None]
-        x = self.x.numpy()
         # interior: full neighbourhoods (no box face, void or cut within a cut-off)
         typical = np.median(n)
         interior = n >= typical
         per_particle = 0.5 * np.sum(np.where(mask, l0 * l0, 0.0), axis=1)  # Σ over its bonds of ℓ²/2
-        rho = 2.0 / gp.lattice_constant**3
+        rho = gp.number_density
         if interior.sum() >= 50 and n.max() > 0:
             s_unit = rho * float(np.mean(per_particle[interior]))  # Σ kℓ²/V for k = 1
         else:  # a handful of particles (tests): a uniform ball of neighbours within the cut-off
@@ -217,7 +215,6 @@ class Gel:
         self.mean_bonds = float(np.mean(n[interior])) if n.max() > 0 else 0.0
         self.mean_angles = float(np.mean(self.ang_n.numpy()))
         self.mean_length = float(np.sqrt(lbar2))
-        del x
         # numerical mass and drag (docs/numerics.md §Gel): heavy-ball relaxation
         dt = self.model.dt
         d_ref = self.k_unit * max(self.mean_bonds, 1.0) / 3.0  # per-axis own stiffness of a particle
@@ -228,85 +225,14 @@ class Gel:
         self.drag = max(gp.drag, gp.damping * crit)
 
     def memory_bytes_per_particle(self) -> float:
-        tot = 0
-        for a in (self.x, self.x_ref, self.v, self.anchor, self.ymod, self.f, self.jac, self.bond_j, self.bond_l0,
-                  self.bond_n, self.ang_ab, self.ang_c0, self.ang_n):
-            tot += a.capacity
-        return tot / self.count
-
-    def to_numpy(self) -> dict:
-        return {"position": self.x.numpy().astype(np.float64), "velocity": self.v.numpy().astype(np.float64),
-                "anchor": self.anchor.numpy().copy()}
+        """Device bytes per particle: the network, two state buffers (x, v) and the solver's
+        force and stiffness accumulators."""
+        tot = sum(a.capacity for a in (self.x_ref, self.anchor, self.ymod, self.bond_j, self.bond_l0, self.bond_n,
+                                       self.ang_ab, self.ang_c0, self.ang_n))
+        vec, mat = self.x_ref.capacity / self.count, 3 * self.x_ref.capacity / self.count
+        return tot / self.count + 5 * vec + mat
 
     def describe(self) -> str:
         return (f"gel: {self.count} particles, spacing {self.spacing:.3f} um, {self.mean_bonds:.1f} bonds and "
                 f"{self.mean_angles:.1f} angles per particle, k_r = {self.k_unit:.4g} pN/um for Y = "
                 f"{self.model.params.gel.modulus:g} Pa, {self.memory_bytes_per_particle():.0f} B/particle")
-
-
-def gel_stress(gel, mask=None) -> np.ndarray:
-    """Mean stress tensor [Pa] of the network springs over the particles in ``mask``
-    (all if None), by the virial (MODEL.md eq. 18), volume = particles / number density."""
-    w = wp.zeros(gel.count, dtype=gel.model.mat, device=gel.model.device)
-    wp.launch(gel.k.gel_virial, dim=gel.count,
-              inputs=[gel.k_unit, gel.k_angle, gel.bond_j, gel.bond_l0, gel.bond_n, gel.ang_ab, gel.ang_c0,
-                      gel.ang_n, gel.ymod, gel.x], outputs=[w], device=gel.model.device)
-    wn = w.numpy().astype(np.float64)
-    if mask is not None:
-        wn = wn[mask]
-    rho = 2.0 / gel.model.params.gel.lattice_constant**3
-    return wn.sum(0) / (wn.shape[0] / rho)
-
-
-def measure_modulus(params, size=(14.0, 14.0, 14.0), axis: int = 2, mode: str = "uniaxial", strain: float = 1e-3,
-                    steps: int = 2500, device="cpu") -> dict:
-    """Load a gel block and measure its modulus from the interior (MODEL.md §5: measured, not assumed).
-
-    ``mode = "uniaxial"``: slabs 1.2 µm thick at both ends of ``axis`` are anchored along
-    ``axis`` only (free to contract sideways), one is displaced by ``strain`` × length;
-    returns Young's modulus Y = σ_aa/ε_aa and Poisson's ratio ν = −ε_bb/ε_aa.
-    ``mode = "shear"``: both slabs fully anchored, displaced along the next axis by
-    ``strain`` × height; returns G = σ_ab/(2ε_ab). Stress by the virial and strain by an
-    affine fit of the displacements, both over the central 60% of the block."""
-    from .model import Box, Model
-    from .params import Parameters
-    from .simulation import Simulation
-
-    gp = params.gel.replace(anchor_width=0.0, void_radius=0.0)
-    p = Parameters(cell=params.cell, gel=gp, dynamics=params.dynamics, numerics=params.numerics)
-    model = Model(p, effects=["gel"], box=Box((0.0, 0.0, 0.0), tuple(size)), device=device)
-    gel = Gel.build(model)
-    x0 = gel.x.numpy().astype(np.float64)
-    lo, hi = x0[:, axis].min(), x0[:, axis].max()
-    ends = (x0[:, axis] > hi - 1.2) | (x0[:, axis] < lo + 1.2)
-    anchor = np.zeros(gel.count, dtype=np.int32)
-    xr = x0.copy()
-    if mode == "uniaxial":
-        anchor[ends] = 1 << axis
-        xr[:, axis] += strain * (x0[:, axis] - lo)
-    elif mode == "shear":
-        anchor[ends] = 7
-        xr[:, (axis + 1) % 3] += strain * (x0[:, axis] - lo)
-    else:
-        raise ParameterError(f"mode = {mode!r} is not allowed: expected 'uniaxial' or 'shear'")
-    gel.anchor.assign(anchor)
-    gel.x_ref.assign(xr.astype(model.np_real))
-    gel.x.assign(xr.astype(model.np_real))  # start from the affine guess
-    sim = Simulation(model, capacity=2, gel=gel)
-    sim.step(steps)
-    sim.check()
-    x = gel.x.numpy().astype(np.float64)
-    centre, ext = x0.mean(0), np.asarray(size, dtype=np.float64)
-    inner = np.all(np.abs(x0 - centre) < 0.3 * ext, axis=1)
-    fit, *_ = np.linalg.lstsq(np.c_[x0[inner], np.ones(inner.sum())], (x - x0)[inner], rcond=None)
-    grad = fit[:3].T
-    eps = 0.5 * (grad + grad.T)
-    sig = gel_stress(gel, inner)
-    b = (axis + 1) % 3
-    out = {"particles": gel.count, "residual_velocity": float(np.abs(gel.v.numpy()).max()), "strain": eps, "stress": sig}
-    if mode == "uniaxial":
-        out["young"] = sig[axis, axis] / eps[axis, axis]
-        out["poisson"] = -0.5 * (eps[b, b] + eps[(axis + 2) % 3, (axis + 2) % 3]) / eps[axis, axis]
-    else:
-        out["shear"] = sig[axis, b] / (2.0 * eps[axis, b])
-    return out

@@ -237,6 +237,7 @@ def cell_fields(model) -> dict:
 #: per-cell checkpoint arrays (State attribute → trailing shape); full capacity, model precision
 _CK_CELLS = {"x": (3,), "n": (3,), "length": (), "u": (3,), "omega": (3,), "gamma": (), "cell_id": (), "parent_id": ()}
 _CK_INTS = ("count", "next_id", "step", "overflow", "capped")
+#: gel checkpoint arrays: "gel_" + name ← State.gel_x, gel_v; Control.anchor_disp, anchor_strain
 _CK_GEL = {"x": (3,), "v": (3,)}
 _CK_GEL_ONE = ("anchor_disp", "anchor_strain")
 
@@ -381,13 +382,13 @@ class RunWriter:
             ds = f["gel/position"]
             gi = ds.shape[0]
             ds.resize(gi + 1, axis=0)
-            ds[gi] = sim.gel.x.numpy().astype(np.float32)
+            ds[gi] = st.gel_x.numpy().astype(np.float32)
             if stress:
                 from .stress import gel_particle_stress
 
                 ds = f["gel/stress"]
                 ds.resize(gi + 1, axis=0)
-                ds[gi] = gel_particle_stress(sim.gel)
+                ds[gi] = gel_particle_stress(sim)
         fr = f["frames"]
         for name, v in (("time", st.time), ("step", st.steps), ("count", n), ("offset", off), ("gel_index", gi)):
             fr[name].resize(k + 1, axis=0)
@@ -421,12 +422,11 @@ class RunWriter:
         ints = [int(getattr(st, name).numpy()[0]) for name in _CK_INTS] + [st.capacity]
         g["ints"][...] = np.array(ints, dtype=np.int64)
         g["clock"][...] = st.clock.numpy()
-        gel = sim.gel
-        if gel is not None:
+        if sim.gel is not None:
             for name in _CK_GEL:
-                g["gel_" + name][...] = getattr(gel, name).numpy()
+                g["gel_" + name][...] = getattr(st, "gel_" + name).numpy()
             for name in _CK_GEL_ONE:
-                g["gel_" + name][...] = getattr(gel, name).numpy()
+                g["gel_" + name][...] = getattr(sim.control, name).numpy()
         self.f.flush()
         ck["frame"][s] = self.nframes
         ck["step"][s] = ints[2]
@@ -644,12 +644,12 @@ def restore(sim, ck: dict):
         getattr(st, name).assign(np.array([ints[name]], dtype=dt))
     st.clock.assign(ck["clock"])
     st.error.zero_()
-    gel = sim.gel
-    if gel is not None:
-        for name in _CK_GEL:
-            getattr(gel, name).assign(ck["gel_" + name])
+    if sim.gel is not None:
+        for st in sim.states:
+            for name in _CK_GEL:
+                getattr(st, "gel_" + name).assign(ck["gel_" + name])
         for name in _CK_GEL_ONE:
-            getattr(gel, name).assign(ck["gel_" + name])
+            getattr(sim.control, name).assign(ck["gel_" + name])
     wp.synchronize_device(sim.model.device)
     sim.check()
 

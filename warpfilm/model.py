@@ -1,8 +1,12 @@
-"""Run-constant ``Model`` and capacity-sized ``State`` (see STYLE: Model/State/Solver).
+"""Run-constant ``Model``, capacity-sized ``State`` and the ``Control`` inputs (see STYLE:
+Model/State/Control/Solver).
 
 The model holds everything that does not change during a run: parameters, declared
-effects, box, device, float type, time step and its stability estimate. The state holds
-what does: per-cell arrays sized by *capacity* with the live count on the device.
+effects, box, device, float type, time step and its stability estimate, and the gel network
+(``model.gel``, filled by the builder ``warpfilm.gel.Gel.build``). The state holds what
+moves: per-cell arrays sized by *capacity* with the live count on the device, and the gel
+particles' positions and velocities. The control holds what drives: the anchors' prescribed
+displacement and strain.
 """
 from __future__ import annotations
 
@@ -14,17 +18,11 @@ import warp as wp
 
 from .kernels.dynamics import dynamics_kernels
 from .kernels.geometry import mat_type, vec_type
-
 from .params import ParameterError, Parameters
+from .terms import DEFAULT_EFFECTS, check_effects, hertz_stiffness
 
-#: effects a scene may declare (docs/model.md §Effects says what each one builds)
-KNOWN_EFFECTS = ("cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", "cell_gel", "cell_gel_adhesion",
-                 "lateral_compression", "patterned_stiffness", "stress")
-#: effects of a model built without a list: the colony on glass
-DEFAULT_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
-#: effects each effect needs
-EFFECT_REQUIRES = {"gel_substrate": ("gel", "substrate"), "cell_gel": ("gel",), "cell_gel_adhesion": ("cell_gel",),
-                   "lateral_compression": ("gel",), "patterned_stiffness": ("gel",)}
+__all__ = ["Box", "Control", "DEFAULT_EFFECTS", "Model", "State", "StabilityEstimate", "flat_equilibrium_overlap",
+           "hertz_stiffness", "stability_estimate"]
 
 
 def _real(precision: str):
@@ -70,22 +68,12 @@ class StabilityEstimate:
         )
 
 
-def hertz_stiffness(p: Parameters, delta: float, r_eff: float | None = None) -> float:
-    """dF/dδ of eq. (1) at overlap δ [pN/µm]."""
-    c = p.cell
-    r = c.radius if r_eff is None else r_eff
-    dc = c.radius - c.core_radius
-    if delta <= dc:
-        return 3.75 * c.shell_modulus * math.sqrt(r) * math.sqrt(max(delta, 0.0))
-    return 3.75 * c.core_modulus * math.sqrt(r) * math.sqrt(delta - dc)
-
-
 def flat_equilibrium_overlap(p: Parameters) -> float:
     """δ of a flat cell where elastic (8) balances adhesion (11) [µm]: δ^{3/2} = Σ₀/(4E₀R^½) in
     the soft shell; past δ_c = R − R_c the hard core's 2E_cR(δ − δ_c) joins the elastic load
     (solved by bisection); below δ_reg the regularised adhesion of docs/model.md."""
     c, s = p.cell, p.substrate
-    r, e0, ec, dc, dreg = c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius, s.adhesion_regularization
+    r, e0, ec, dc, dreg = c.radius, c.shell_modulus, c.core_modulus, c.core_overlap, s.adhesion_regularization
     if s.adhesion <= 0:
         return 0.0
 
@@ -176,13 +164,7 @@ class Model:
     """What does not change during a run. Build with ``Model(params, effects, box, device)``."""
 
     def __init__(self, params: Parameters, effects=DEFAULT_EFFECTS, box: Box = Box(), device=None):
-        effects = tuple(effects)
-        for e in effects:
-            if e not in KNOWN_EFFECTS:
-                raise ParameterError(f"effects: {e!r} is not an effect: expected any of {', '.join(KNOWN_EFFECTS)}")
-            for need in EFFECT_REQUIRES.get(e, ()):
-                if need not in effects:
-                    raise ParameterError(f"effects: {e!r} needs {need!r}, which is not declared")
+        effects = check_effects(effects)
         if params.dynamics.ambient_viscosity == 0.0 and params.numerics.density == 0.0:
             raise ParameterError("dynamics.ambient_viscosity = 0.0 is not allowed with numerics.density = 0.0: "
                                  "an overdamped cell needs drag; give a mass density > 0 or a viscosity > 0")
@@ -198,22 +180,16 @@ class Model:
         self.np_real = np.float64 if self.real == wp.float64 else np.float32
         self.stability = stability_estimate(params, self.effects)
         self.dt = self.stability.dt
-        c = params.cell
         #: centre-distance radius that holds every possible contact [µm]
-        self.search_radius = c.division_length + 2.0 * c.radius
+        self.search_radius = c.contact_range
         self.implicit_stiffness = params.numerics.integrator == "implicit"
         #: factor × Δt multiplies the own-stiffness blocks (0 for the explicit scheme)
         self.stiff_factor = params.numerics.implicit_factor if self.implicit_stiffness else 0.0
         #: trust-region radius of the implicit scheme [µm] (0 = off; never for explicit)
         self.displacement_cap = params.numerics.displacement_cap if self.implicit_stiffness else 0.0
         self.kernels = dynamics_kernels(self.real)
-        #: 1.0 when near-parallel cell pairs use the line-contact law (MODEL.md §3 variant)
-        self.line_contact = 1.0 if params.numerics.contact_law == "line" else 0.0
-        #: stiffness floor of contacts in the implicit blocks [pN/µm]: Hertz k at the design overlap
-        g = params.gel
-        r_eq = 2 * g.particle_radius * c.radius / (c.radius + g.particle_radius)
-        self.k_floor_cell = hertz_stiffness(params, params.numerics.design_overlap)
-        self.k_floor_gel = hertz_stiffness(params, params.numerics.design_overlap, r_eq)
+        #: the gel network (``warpfilm.gel.Gel``), filled by its builder; None without a gel
+        self.gel = None
         self._grid_layout()
 
     def has(self, effect: str) -> bool:
@@ -232,6 +208,10 @@ class Model:
         #: parking position of unused slots: a hash cell no point of the box maps to
         self.sentinel = (0.0, 0.0, (i_hi[2] + 1.5) * w)
 
+    def control(self) -> "Control":
+        """Fresh control inputs for this model."""
+        return Control(self)
+
     def describe(self) -> str:
         return f"device {self.device}, {self.precision}, effects {sorted(self.effects)}; " + self.stability.summary()
 
@@ -239,6 +219,17 @@ class Model:
 _KINEMATIC = ("x", "n", "length", "u", "omega")
 _PER_CELL_SHARED = ("gamma", "cell_id", "parent_id")
 _SHARED = ("gamma", "cell_id", "parent_id", "count", "next_id", "clock", "step", "error", "overflow", "capped")
+
+
+class Control:
+    """Time-varying inputs of a step: ``anchor_disp`` (1,) vec3, a uniform prescribed
+    displacement of the gel's anchors [µm], and ``anchor_strain`` (1,) vec3, their diagonal
+    affine strain about the box centre [1] (set on the device by the ``lateral_compression``
+    control, or by the caller)."""
+
+    def __init__(self, model: Model):
+        self.anchor_disp = wp.zeros(1, dtype=model.vec, device=model.device)
+        self.anchor_strain = wp.zeros(1, dtype=model.vec, device=model.device)
 
 
 class State:
@@ -250,8 +241,11 @@ class State:
     (shared between the two buffers, changed only by division): ``gamma`` growth rate
     [1/s], ``cell_id`` and ``parent_id`` (persistent ids, −1 = none), ``count`` (1,) int32,
     ``next_id`` (1,) int32, ``clock`` (1,) float64 time [s], ``step`` (1,) int64,
-    ``error`` (4,) int32 guard record [count, code, slot, step], ``overflow`` (1,) int32, ``capped`` (1,) int32
-    count of cell-steps limited by the trust region.
+    ``error`` (4,) int32 guard record [count, code, slot, step] (codes: ``kernels.guards``),
+    ``overflow`` (1,) int32, ``capped`` (1,) int32 count of cell-steps limited by the trust region.
+    Gel particles (double-buffered; m = ``model.gel.count``, 0 without a gel): ``gel_x`` (m,)
+    vec3 positions [µm], starting at the network's reference positions, ``gel_v`` (m,) vec3
+    velocities [µm/s].
     """
 
     def __init__(self, model: Model, capacity: int, shared: "State | None" = None):
@@ -266,6 +260,9 @@ class State:
         self.length = wp.zeros(self.capacity, dtype=real, device=dev)
         self.u = wp.zeros(self.capacity, dtype=vec, device=dev)
         self.omega = wp.zeros(self.capacity, dtype=vec, device=dev)
+        gel = model.gel
+        self.gel_x = wp.clone(gel.x_ref) if gel is not None else wp.zeros(0, dtype=vec, device=dev)
+        self.gel_v = wp.zeros(gel.count if gel is not None else 0, dtype=vec, device=dev)
         if shared is None:
             self.gamma = wp.zeros(self.capacity, dtype=real, device=dev)
             self.cell_id = wp.full(self.capacity, -1, dtype=wp.int32, device=dev)
@@ -310,6 +307,7 @@ class State:
     def grown(self, capacity: int, shared: "State | None" = None) -> "State":
         """A copy with a larger capacity (every live cell kept)."""
         new = State(self.model, capacity, shared=shared)
+        new.gel_x, new.gel_v = self.gel_x, self.gel_v  # not sized by capacity: handed over
         names = _KINEMATIC + (_SHARED if shared is None else ())
         for k in names:
             old = getattr(self, k)

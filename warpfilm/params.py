@@ -107,6 +107,16 @@ class CellParams(_Validated):
             )
 
     @property
+    def core_overlap(self) -> float:
+        """δ_c = R − R_c [µm]: the overlap at which the contact law continues with the hard core."""
+        return self.radius - self.core_radius
+
+    @property
+    def contact_range(self) -> float:
+        """L_max + 2R [µm]: the largest centre distance of two touching cells."""
+        return self.division_length + 2.0 * self.radius
+
+    @property
     def newborn_length(self) -> float:
         """L₀ = L_max/2 − R [µm]."""
         return 0.5 * self.division_length - self.radius
@@ -153,6 +163,17 @@ class GelParams(_Validated):
     packing_iterations: int = _p(60, "", 0, 10000, doc="soft-sphere relaxation sweeps of the random packing")
     mass_factor: float = _p(1.0, "", 0.0, 1e6, doc="numerical particle mass / (Δt² × its stiffness); 0 = overdamped")
     damping: float = _p(1.0, "", 0.0, 100.0, doc="numerical drag as a fraction of critical for the box-scale mode")
+
+
+    @property
+    def number_density(self) -> float:
+        """ρ = 2/a³ [1/µm³], the number density of the packing (a BCC lattice's)."""
+        return 2.0 / self.lattice_constant**3
+
+    @property
+    def spacing(self) -> float:
+        """Mean particle spacing ρ^(-1/3) [µm]."""
+        return self.number_density ** (-1.0 / 3.0)
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,9 @@ else:  # pragma: no cover
 
 import numpy as np
 
-from .model import DEFAULT_EFFECTS, EFFECT_REQUIRES, KNOWN_EFFECTS, Box, Model
+from .model import Box, Model
 from .params import SECTIONS, ParameterError, Parameters
+from .terms import DEFAULT_EFFECTS, EFFECTS, check_effects
 
 
 _TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
@@ -41,20 +42,6 @@ _SEED = {
     "director": (list, "[1.0, 0.0, 0.0]", "unit axis of the seed cells (one for all, or one each)"),
     "length": (float, "cell.newborn_length", "um, cylinder length L of the seeds, in [0, cell.division_length]"),
     "on_substrate": (bool, "true", "with a substrate: put the seeds at the flat adhesive equilibrium height"),
-}
-#: what each effect builds (docs/scenes.md; docs/model.md §Effects has the physics)
-EFFECT_DOCS = {
-    "cell_contact": "Hertz hard-core/soft-shell contacts between cells",
-    "growth": "cells grow at rate γ and divide at cell.division_length",
-    "substrate": "the glass at z = 0: contact, adhesion and friction along each cell's axis",
-    "noise": "random forces and moments (dynamics section)",
-    "gel": "the elastic particle network filling the box (gel section)",
-    "gel_substrate": "gel particles rest and adhere on the glass",
-    "cell_gel": "contact forces between cells and gel particles",
-    "cell_gel_adhesion": "JKR-type cell-gel adhesion",
-    "lateral_compression": "the gel's lateral boundaries move in (compression section)",
-    "patterned_stiffness": "a softer vertical cylinder in the gel (gel.soft_cylinder_radius, gel.soft_factor)",
-    "stress": "per-cell and per-gel-particle virial stress in every frame (what analyze reports)",
 }
 
 
@@ -77,14 +64,13 @@ class Scene:
         from .simulation import Simulation
 
         model = Model(self.params, self.effects, self.box, device=device)
-        gel = None
         if model.has("gel"):
             if gel_network is None:
-                gel = Gel.build(model, void_centres=self.seeds["position"], progress=progress)
+                Gel.build(model, void_centres=self.seeds["position"], progress=progress)
             else:
                 net = dict(gel_network)
-                gel = Gel(model, net.pop("x_ref"), net.pop("anchor"), net.pop("ymod"), network=net)
-        sim = Simulation(model, capacity=self.run.get("capacity", 64), gel=gel)
+                Gel(model, net.pop("x_ref"), net.pop("anchor"), net.pop("ymod"), network=net)
+        sim = Simulation(model, capacity=self.run.get("capacity", 64))
         sim.add_cells(self.seeds["position"], self.seeds["director"], self.seeds["length"])
         return model, sim
 
@@ -192,9 +178,8 @@ def describe_fields() -> list[tuple[str, str, str, str, str]]:
     rows.append(("box.hi", repr(list(Box.hi)), "um", "[x, y, z] > lo", "upper corner of the simulation box"))
     rows.append(("effects", repr(list(DEFAULT_EFFECTS)), "", "list of names",
                  "the physics built; only these are allocated and launched"))
-    for e in KNOWN_EFFECTS:
-        need = EFFECT_REQUIRES.get(e, ())
-        rows.append((f"effects: {e}", "", "", ("needs " + ", ".join(need)) if need else "", EFFECT_DOCS.get(e, "")))
+    for e in EFFECTS.values():
+        rows.append((f"effects: {e.name}", "", "", ("needs " + ", ".join(e.requires)) if e.requires else "", e.doc))
     return rows
 
 
@@ -204,13 +189,8 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
             raise ParameterError(f"{k} is not a scene field: expected one of {', '.join(sorted(_TOP))}")
     effects = data.get("effects", list(DEFAULT_EFFECTS))
     if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
-        raise ParameterError(f"effects = {effects!r} is not allowed: expected a list of names from {', '.join(KNOWN_EFFECTS)}")
-    for e in effects:
-        if e not in KNOWN_EFFECTS:
-            raise ParameterError(f"effects: {e!r} is not an effect: expected any of {', '.join(KNOWN_EFFECTS)}")
-        for need in EFFECT_REQUIRES.get(e, ()):
-            if need not in effects:
-                raise ParameterError(f"effects: {e!r} needs {need!r}, which the scene does not declare")
+        raise ParameterError(f"effects = {effects!r} is not allowed: expected a list of names from {', '.join(EFFECTS)}")
+    check_effects(effects, data)
     for k in SECTIONS:
         if k in data and not isinstance(data[k], dict):
             raise ParameterError(f"{k} = {data[k]!r} is not allowed: expected a section [{k}] of parameters")
@@ -236,15 +216,6 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
         if v < lo:
             raise ParameterError(f"run.{k} = {v!r} is out of range: allowed >= {lo} {unit}")
         run[k] = typ(v)
-    if "compression" in data and "lateral_compression" not in effects:
-        raise ParameterError("compression: the scene sets compression parameters but does not declare the "
-                             "'lateral_compression' effect; add it to effects or remove [compression]")
-    gl = data.get("gel", {})
-    if any(k in gl for k in ("soft_cylinder_radius", "soft_factor")) and "patterned_stiffness" not in effects:
-        raise ParameterError("gel.soft_cylinder_radius / gel.soft_factor are set but the scene does not declare the "
-                             "'patterned_stiffness' effect; add it to effects or remove them")
-    if "gel" in data and "gel" not in effects:
-        raise ParameterError("gel: the scene sets gel parameters but does not declare the 'gel' effect")
     seeds = _seed_cells(data.get("seed", {}), params, "substrate" in effects)
     _check_geometry(box, seeds, params, effects)
     return Scene(data.get("name", "scene"), data.get("description", ""), params, tuple(effects), box, seeds, run, text,

@@ -14,12 +14,14 @@ import time as _time
 
 import numpy as np
 
+from .kernels.guards import ERR_DISPLACEMENT, ERR_NONFINITE_FORCE, ERR_NONFINITE_GEL, ERR_NONFINITE_STATE
 from .model import Model, State
 from .solver import Solver
-from .terms import Accumulators
 
-_ERR_TEXT = {1: "non-finite force or moment", 2: "non-finite velocity, position or director", 3: "displacement per step above numerics.max_displacement",
-             4: "non-finite force on a gel particle"}
+_ERR_TEXT = {ERR_NONFINITE_FORCE: "non-finite force or moment",
+             ERR_NONFINITE_STATE: "non-finite velocity, position or director",
+             ERR_DISPLACEMENT: "displacement per step above numerics.max_displacement",
+             ERR_NONFINITE_GEL: "non-finite force on a gel particle"}
 
 
 class SimulationError(RuntimeError):
@@ -27,17 +29,17 @@ class SimulationError(RuntimeError):
 
 
 class Simulation:
-    """A model, a double-buffered state, the solver and the host-side cadence."""
+    """A model, a double-buffered state, its control inputs, the solver and the host-side
+    cadence. A model with a gel needs its network built first (``warpfilm.gel.Gel.build``).
+    ``energy``: the solver's accumulators also collect energies (``acc.energy``, ``acc.gel_energy``)."""
 
-    def __init__(self, model: Model, capacity: int = 64, energy: bool = False, gel=None):
+    def __init__(self, model: Model, capacity: int = 64, energy: bool = False):
         self.model = model
-        self.gel = gel
-        self._energy = energy
         self.capacity = max(int(capacity), 2)
+        self.solver = Solver(model, self.capacity, energy=energy)
         self.states = [State(model, self.capacity)]
         self.states.append(State(model, self.capacity, shared=self.states[0]))
-        self.acc = Accumulators(model, self.capacity, energy=energy)
-        self.solver = Solver(model, self.capacity, gel=gel)
+        self.control = model.control()
         self._cur = 0
         self._since_check = 0
         self.count = 0
@@ -49,6 +51,16 @@ class Simulation:
     @property
     def state(self) -> State:
         return self.states[self._cur]
+
+    @property
+    def gel(self):
+        """The model's gel network (``warpfilm.gel.Gel``), or None."""
+        return self.model.gel
+
+    @property
+    def acc(self):
+        """The solver's accumulators (``terms.Accumulators``)."""
+        return self.solver.acc
 
     def add_cells(self, position, director, length, **kw):
         position = np.atleast_2d(position)
@@ -67,7 +79,6 @@ class Simulation:
         self.states.append(State(self.model, capacity, shared=self.states[0]))
         self._cur = 0
         self.capacity = capacity
-        self.acc = Accumulators(self.model, capacity, energy=self._energy)
         self.solver.resize(capacity)
         self._graphs.clear()
 
@@ -76,7 +87,6 @@ class Simulation:
         oth = self.states[1 - self._cur].grown(capacity, shared=cur)
         self.states = [cur, oth] if self._cur == 0 else [oth, cur]
         self.capacity = capacity
-        self.acc = Accumulators(self.model, capacity, energy=self._energy)
         self.solver.resize(capacity)
         self._graphs.clear()
 
@@ -100,14 +110,14 @@ class Simulation:
         """Name the step, the agent and the term of a fired guard (the device halted the state)."""
         st, code, slot = self.state, int(err[1]), int(err[2])
         where = f"step {int(err[3])} (t ~ {st.time:.6g} s)"
-        if code == 4:
+        if code == ERR_NONFINITE_GEL:
             who = f"gel particle {slot}"
             term = "gel network (forces on gel particles)"
             probe = None
         else:
             who = f"cell id {int(st.cell_id.numpy()[slot])} (slot {slot})"
             probe = slot
-            term = ("the cell's own state (every force term gave finite values)" if code == 2 else
+            term = ("the cell's own state (every force term gave finite values)" if code == ERR_NONFINITE_STATE else
                     "the integrator (every force term gave finite values)")
         if probe is not None:
             for t in self.solver.terms:
@@ -146,7 +156,7 @@ class Simulation:
         """``k`` steps launched one by one (swapping the double-buffered states)."""
         for _ in range(k):
             a, b = self.states[self._cur], self.states[1 - self._cur]
-            self.solver.step(a, b, self.acc, dt)
+            self.solver.step(a, b, self.control, dt)
             self._cur = 1 - self._cur
 
     def _replay(self, k: int, dt: float):
@@ -156,7 +166,8 @@ class Simulation:
         graph = self._graphs.get(key)
         if graph is None:
             st = (self.states[self._cur], self.states[1 - self._cur])
-            progs = [self.solver.program(st[0], st[1], self.acc, dt), self.solver.program(st[1], st[0], self.acc, dt)]
+            progs = [self.solver.program(st[0], st[1], self.control, dt),
+                     self.solver.program(st[1], st[0], self.control, dt)]
             try:
                 with wp.ScopedCapture(device=self.model.device) as cap:
                     for s in range(k):
@@ -180,7 +191,7 @@ class Simulation:
         """Names of the operations one step replays (kernel launches, grid builds, scans)."""
         a, b = self.states[self._cur], self.states[1 - self._cur]
         names = []
-        for op in self.solver.program(a, b, self.acc, self.model.dt):
+        for op in self.solver.program(a, b, self.control, self.model.dt):
             k = getattr(getattr(op, "__self__", None), "kernel", None)
             names.append(k.key.split("__")[-1] if k is not None else getattr(op, "op_name", "op"))
         return names

@@ -1,49 +1,56 @@
-"""The stepping code: a stateless transform ``step(state_in, state_out, acc, dt)``.
+"""The stepping code: a stateless transform ``step(state_in, state_out, control, dt)``.
 
 Order of one step (a fixed sequence of launches on capacity-sized arrays, no host sync):
-1. each declared force term adds into the accumulators (cell contact, substrate, noise);
-2. ``integrate`` writes state_out (MODEL.md eq. 17 with implicit drag) and clears the
-   accumulators for the next step; 3. each declared updater changes state_out
-   (growth, division). The sequence for a given (state_in, state_out, acc, dt) is recorded
-   once and replayed, so ordinary steps pay no argument packing.
+1. each declared control sets the step's inputs (the compression ramp: ``control.anchor_strain``);
+2. each declared force term adds into the solver's accumulators (cell contact, substrate,
+   noise, gel network, gel on glass, cell–gel), all reading ``state_in``;
+3. ``integrate`` writes the cells of ``state_out`` (MODEL.md eq. 17 with implicit drag) and
+   ``gel_integrate`` its gel particles; both clear the accumulators for the next step;
+4. each declared updater changes ``state_out`` (growth, division).
+The caller swaps the two states. The sequence for a given (state_in, state_out, control, dt)
+is recorded once and replayed, so ordinary steps pay no argument packing. The solver owns
+its scratch: the accumulators ``acc`` and the terms' cell lists.
 """
 from __future__ import annotations
 
-from .terms import FORCE_TERMS, UPDATERS, Accumulators, launch
+from .terms import Accumulators, build_terms, launch
 
 
 class Solver:
-    def __init__(self, model, capacity: int, gel=None):
+    def __init__(self, model, capacity: int, energy: bool = False):
         self.model = model
-        self.gel = gel
-        if gel is None and model.has("gel"):
-            raise ValueError("a model with the gel effect needs its Gel (warpfilm.gel.Gel.build)")
-        self.terms = [cls(model, capacity, gel=gel) for name, cls in FORCE_TERMS.items() if model.has(name)]
-        self.updaters = [cls(model, capacity, gel=gel) for name, cls in UPDATERS.items() if model.has(name)]
+        if model.gel is None and model.has("gel"):
+            raise ValueError("a model with the gel effect needs its gel network (warpfilm.gel.Gel.build)")
+        self._energy = energy
+        self.acc = Accumulators(model, capacity, energy=energy)
+        self.controls = build_terms(model, capacity, "control")
+        self.terms = build_terms(model, capacity, "force")
+        self.updaters = build_terms(model, capacity, "update")
         self._programs = {}
 
     def resize(self, capacity: int):
-        for t in self.terms + self.updaters:
+        self.acc = Accumulators(self.model, capacity, energy=self._energy)
+        for t in self.controls + self.terms + self.updaters:
             t.resize(self.model, capacity)
         self._programs.clear()
 
-    def eval_forces(self, state, acc: Accumulators):
+    def eval_forces(self, state):
         """Forces and moments of all declared terms on ``state`` into ``acc`` (cleared first)."""
-        acc.clear()
-        if self.gel is not None:
-            self.gel.f.zero_()
-            self.gel.jac.zero_()
+        self.acc.clear()
         for t in self.terms:
-            for op in t.ops(self.model, state, acc):
+            for op in t.ops(self.model, state, self.acc):
                 op()
 
-    def program(self, state_in, state_out, acc: Accumulators, dt: float) -> list:
+    def program(self, state_in, state_out, control, dt: float) -> list:
         """The recorded operations of one step (cached per buffers and dt)."""
-        key = (id(state_in), id(state_out), id(acc), dt)
+        acc = self.acc
+        key = (id(state_in), id(state_out), id(control), id(acc), dt)
         prog = self._programs.get(key)
         if prog is None:
             m, p = self.model, self.model.params
             prog = []
+            for c in self.controls:
+                prog += c.ops(m, state_in, control, dt)
             for t in self.terms:
                 prog += t.ops(m, state_in, acc, dt)
             prog.append(launch(
@@ -52,11 +59,12 @@ class Solver:
                  m.displacement_cap, state_in.count, state_in.x, state_in.n, state_in.length, state_in.u, state_in.omega],
                 [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, state_out.x, state_out.n, state_out.length, state_out.u, state_out.omega,
                  state_in.clock, state_in.step, state_in.error, state_in.capped]))
-            gl = self.gel
+            gl = m.gel
             if gl is not None:
                 prog.append(launch(m, gl.k.gel_integrate, gl.count,
-                                   [gl.mass, gl.drag, dt, gl.anchor, gl.x_ref, gl.centre, gl.anchor_disp, gl.anchor_strain],
-                                   [gl.x, gl.v, gl.f, gl.jac, state_in.error]))
+                                   [gl.mass, gl.drag, dt, gl.anchor, gl.x_ref, gl.centre, control.anchor_disp,
+                                    control.anchor_strain, state_in.gel_x, state_in.gel_v],
+                                   [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error]))
             for u in self.updaters:
                 prog += u.ops(m, state_out, acc, dt)
             if len(self._programs) > 8:
@@ -64,7 +72,7 @@ class Solver:
             self._programs[key] = prog
         return prog
 
-    def step(self, state_in, state_out, acc: Accumulators, dt: float):
+    def step(self, state_in, state_out, control, dt: float):
         """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (population arrays shared)."""
-        for op in self.program(state_in, state_out, acc, dt):
+        for op in self.program(state_in, state_out, control, dt):
             op()

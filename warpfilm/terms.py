@@ -1,17 +1,40 @@
-"""Force terms and updaters: each declared effect is one small object with a launcher.
+"""Force terms, updaters and controls: each declared effect builds one small object, and that
+object is the only place where its parameters reach its kernels.
 
-A term's ``ops(model, state, acc, dt)`` returns the operations (argument-free callables: recorded
-Warp launches, grid builds) that add its forces [pN] and moments [pN·µm] on the cells of
-``state`` into the accumulators ``acc`` (and its implicit blocks: friction drag, Δt × own stiffness). An updater's
-``ops(model, state, acc, dt)`` changes the state after integration (growth, division).
-The solver records these once per buffer parity and replays them every step, so an ordinary
-step does no argument packing and no host synchronisation. Terms that are not declared are
-never built: nothing is allocated, compiled or launched.
+A term's ``bind(params, real, device, effects)`` builds the ``@wp.struct`` of its kernel
+parameters from ``Parameters`` (fields named as the parameter fields: ``shell_modulus``, not
+``e0``); the same object then provides every launch of those kernels:
+
+- ``ops(model, state, acc, dt)``: the operations (argument-free callables: recorded Warp
+  launches, grid builds) that add its forces [pN] and moments [pN·µm] on the cells and gel
+  particles of ``state`` into the solver's accumulators ``acc`` (and its implicit blocks:
+  friction drag, Δt × own stiffness);
+- ``virial(model, state, w_int, w_vis)`` (pair and substrate terms): its part of the per-cell
+  virial (MODEL.md eqs. 18–19), launched eagerly at frames (``warpfilm.stress``);
+- ``evaluate(...)`` (cell contact, substrate): the batch kernel of the evaluation API.
+
+An updater's ``ops(model, state, acc, dt)`` changes the state after integration (growth,
+division); a control's ``ops(model, state, control, dt)`` sets the time-varying inputs of the
+step (the compression ramp). The solver records these once per buffer parity and replays
+them every step, so an ordinary step does no argument packing and no host synchronisation.
+Effects that are not declared are never built: nothing is allocated, compiled or launched.
+``EFFECTS`` (the registry at the end) names each effect, what it needs, its object and its
+parameter section.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 import warp as wp
+
+from .kernels.contact import contact_kernels
+from .kernels.dynamics import dynamics_kernels
+from .kernels.gel import gel_kernels
+from .kernels.geometry import geometry
+from .kernels.substrate import substrate_kernels
+from .params import ParameterError, Parameters
 
 
 def launch(model, kernel, dim, inputs, outputs=()):
@@ -25,16 +48,30 @@ def named(name: str, fn):
     fn.op_name = name
     return fn
 
-from .kernels.contact import contact_kernels
-from .kernels.substrate import substrate_kernels
+
+def hertz_stiffness(p: Parameters, delta: float, r_eff: float | None = None) -> float:
+    """dF/dδ of eq. (1) at overlap δ [pN/µm] (the host mirror of ``geometry.hertz``)."""
+    c = p.cell
+    r = c.radius if r_eff is None else r_eff
+    if delta <= c.core_overlap:
+        return 3.75 * c.shell_modulus * math.sqrt(r) * math.sqrt(max(delta, 0.0))
+    return 3.75 * c.core_modulus * math.sqrt(r) * math.sqrt(delta - c.core_overlap)
+
+
+def gauss_legendre_unit(npts: int):
+    """Gauss–Legendre nodes and weights on [0, 1]."""
+    x, w = np.polynomial.legendre.leggauss(npts)
+    return 0.5 * (x + 1.0), 0.5 * w
 
 
 class Accumulators:
-    """Per-step scratch sized by capacity: ``f`` (capacity,) vec3 [pN], ``m`` (capacity,)
-    vec3 [pN·µm], the implicit blocks ``jac_uu``/``jac_uw``/``jac_ww`` (capacity,) mat33
-    (friction drag plus Δt × own contact stiffness, the 6×6 matrix of each cell),
-    ``energy`` (capacity,) [pN·µm] or shape (0,) when energies are not requested,
-    ``max_overlap`` (1,) [µm]; ``div_flag``/``div_offset`` for division."""
+    """The solver's per-step scratch. Cells, sized by capacity: ``f`` (capacity,) vec3 [pN],
+    ``m`` (capacity,) vec3 [pN·µm], the implicit blocks ``jac_uu``/``jac_uw``/``jac_ww``
+    (capacity,) mat33 (friction drag plus Δt × own contact stiffness, the 6×6 matrix of each
+    cell), ``energy`` (capacity,) [pN·µm] or shape (0,) when energies are not requested,
+    ``max_overlap`` (1,) [µm]; ``div_flag``/``div_offset`` for division. Gel particles (m =
+    ``model.gel.count``, 0 without a gel): ``gel_f`` (m,) vec3 [pN], ``gel_jac`` (m,) mat33
+    [pN/µm × s], ``gel_energy`` (m,) or (0,)."""
 
     def __init__(self, model, capacity: int, energy: bool = False):
         dev, vec, mat, real = model.device, model.vec, model.mat, model.real
@@ -47,161 +84,17 @@ class Accumulators:
         self.max_overlap = wp.zeros(1, dtype=real, device=dev)
         self.div_flag = wp.zeros(capacity, dtype=wp.int32, device=dev)
         self.div_offset = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        m = model.gel.count if model.gel is not None else 0
+        self.gel_f = wp.zeros(m, dtype=vec, device=dev)
+        self.gel_jac = wp.zeros(m, dtype=mat, device=dev)
+        self.gel_energy = wp.zeros(m if energy else 0, dtype=real, device=dev)
 
     def clear(self):
-        for a in (self.f, self.m, self.jac_uu, self.jac_uw, self.jac_ww):
+        for a in (self.f, self.m, self.jac_uu, self.jac_uw, self.jac_ww, self.gel_f, self.gel_jac):
             a.zero_()
-        if self.energy.shape[0]:
-            self.energy.zero_()
-
-
-class CellContact:
-    """Cell–cell Hertz contact, MODEL.md eqs. (1)–(2), over a cell list of the centres.
-
-    The list is rebuilt from the current centres at every evaluation (a key per slot, a radix
-    sort over the key bits, per-cell ranges: ``CellList``), with cell width and query radius
-    L_max + 2R, the largest centre distance of any touching pair, so no contact can be missed.
-    """
-
-    name = "cell_contact"
-
-    def __init__(self, model, capacity: int, gel=None):
-        self.k = contact_kernels(model.real)
-        self.cells = CellList(model, capacity, model.search_radius, model.grid_dims)
-
-    def resize(self, model, capacity: int):
-        self.cells = CellList(model, capacity, model.search_radius, model.grid_dims)
-
-    def ops(self, model, state, acc, dt: float = 0.0):
-        c, n = model.params.cell, model.params.numerics
-        return self.cells.ops(model, state.x, "cells") + [
-            launch(model, self.k.cell_contact, state.capacity,
-                   self.cells.args() + [model.search_radius, c.radius, c.shell_modulus, c.core_modulus,
-                                        c.radius - c.core_radius, n.parallel_tolerance, model.line_contact,
-                                        model.stiff_factor * dt, model.k_floor_cell,
-                                        state.count, state.x, state.n, state.length, state.cell_id],
-                   [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap]),
-        ]
-
-
-def gauss_legendre_unit(npts: int):
-    """Gauss–Legendre nodes and weights on [0, 1]."""
-    x, w = np.polynomial.legendre.leggauss(npts)
-    return 0.5 * (x + 1.0), 0.5 * w
-
-
-class Substrate:
-    """Rigid plane z = 0: elastic (7–9), adhesion (10–12), friction (15–16) by quadrature."""
-
-    name = "substrate"
-
-    def __init__(self, model, capacity: int, gel=None):
-        s = model.params.substrate
-        self.k = substrate_kernels(model.real)
-        u, w = gauss_legendre_unit(s.quadrature_points)
-        self.nodes = wp.array(u.astype(model.np_real), dtype=model.real, device=model.device)
-        self.weights = wp.array(w.astype(model.np_real), dtype=model.real, device=model.device)
-
-    def resize(self, model, capacity: int):
-        pass
-
-    def ops(self, model, state, acc, dt: float = 0.0):
-        c, s = model.params.cell, model.params.substrate
-        return [launch(model, self.k.substrate_forces, state.capacity,
-                       [c.radius, c.shell_modulus, c.core_modulus, c.radius - c.core_radius, s.adhesion,
-                        s.friction, s.adhesion_regularization, model.stiff_factor * dt,
-                        self.nodes, self.weights, state.count, state.x, state.n, state.length],
-                       [acc.f, acc.m, acc.energy, acc.jac_uu, acc.jac_uw, acc.jac_ww])]
-
-
-class Noise:
-    """Symmetry-breaking random force 10⁻⁷E₀R² and moment 10⁻⁷E₀R³ per step (MODEL.md §8)."""
-
-    name = "noise"
-
-    def __init__(self, model, capacity: int, gel=None):
-        pass
-
-    def resize(self, model, capacity: int):
-        pass
-
-    def ops(self, model, state, acc, dt: float = 0.0):
-        c, d = model.params.cell, model.params.dynamics
-        amp_f = d.noise * c.shell_modulus * c.radius**2
-        amp_m = d.noise * c.shell_modulus * c.radius**3
-        if amp_f == 0.0:
-            return []
-        return [launch(model, model.kernels.noise_forces, state.capacity,
-                       [d.seed, amp_f, amp_m, state.count, state.step, state.n, state.cell_id], [acc.f, acc.m])]
-
-
-class Growth:
-    """Growth ΔL = γ(4/3 R + L)Δt and division by prefix-scan compaction (MODEL.md §2)."""
-
-    name = "growth"
-
-    def __init__(self, model, capacity: int, gel=None):
-        pass
-
-    def resize(self, model, capacity: int):
-        pass
-
-    def ops(self, model, state, acc, dt):
-        c, d = model.params.cell, model.params.dynamics
-        k = model.kernels
-        flag, offset = acc.div_flag, acc.div_offset
-        return [
-            launch(model, k.grow, state.capacity,
-                   [c.radius, c.division_length, dt, state.count, state.gamma, state.error], [state.length, flag]),
-            named("array_scan(division)", lambda: wp.utils.array_scan(flag, offset, inclusive=False)),
-            launch(model, k.divide, state.capacity,
-                   [c.radius, c.division_length, d.seed, c.growth_rate, c.growth_rate_cv,
-                    state.count, state.next_id, flag, offset],
-                   [state.x, state.n, state.length, state.u, state.omega, state.gamma, state.cell_id, state.parent_id]),
-            launch(model, k.finish_division, 1,
-                   [state.capacity, flag, offset, state.count, state.next_id, state.overflow]),
-        ]
-
-
-class GelNetwork:
-    """Gel pair springs and angle springs (MODEL.md §5) on the gel's own accumulators."""
-
-    name = "gel"
-
-    def __init__(self, model, capacity: int, gel=None):
-        self.gel = gel
-
-    def resize(self, model, capacity: int):
-        pass
-
-    def ops(self, model, state, acc, dt: float = 0.0):
-        gl = self.gel
-        sdt = model.stiff_factor * dt
-        ops = [launch(model, gl.k.bond_forces, gl.count,
-                      [gl.k_unit, sdt, gl.bond_j, gl.bond_l0, gl.bond_n, gl.ymod, gl.x], [gl.f, gl.jac, gl.energy])]
-        if gl.k_angle > 0:
-            ops.append(launch(model, gl.k.angle_forces, gl.count,
-                              [gl.k_angle, gl.bond_j, gl.ang_ab, gl.ang_c0, gl.ang_n, gl.ymod, gl.x],
-                              [gl.f, gl.energy]))
-        return ops
-
-
-class GelSubstrate:
-    """Gel particles on the glass: Hertz E₁ and adhesion Σ₁ (MODEL.md §6, last paragraph)."""
-
-    name = "gel_substrate"
-
-    def __init__(self, model, capacity: int, gel=None):
-        self.gel = gel
-
-    def resize(self, model, capacity: int):
-        pass
-
-    def ops(self, model, state, acc, dt: float = 0.0):
-        gl, gp = self.gel, model.params.gel
-        return [launch(model, gl.k.gel_substrate, gl.count,
-                       [gp.particle_radius, gp.substrate_modulus, gp.substrate_adhesion,
-                        model.stiff_factor * dt, gl.x], [gl.f, gl.jac, gl.energy])]
+        for a in (self.energy, self.gel_energy):
+            if a.shape[0]:
+                a.zero_()
 
 
 class CellList:
@@ -227,10 +120,10 @@ class CellList:
         self.order = wp.zeros(2 * self.npoints, dtype=wp.int32, device=dev)
         self.start = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
         self.end = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
-
-    def args(self) -> list:
-        """The kernel arguments of a query: inv_width, dims, start, end, order."""
-        return [self.inv, self.dims, self.start, self.end, self.order]
+        grid = geometry(model.real).CellGrid()
+        grid.inv_width, grid.dims, grid.start, grid.end, grid.order = self.inv, self.dims, self.start, self.end, self.order
+        #: the query the kernels read (``geometry.CellGrid``)
+        self.grid = grid
 
     def ops(self, model, x, what: str) -> list:
         """Recorded operations rebuilding the list from the points ``x`` (npoints,)."""
@@ -247,11 +140,233 @@ class CellList:
             op()
 
 
-def gel_cell_list(model, gel, width: float) -> CellList:
+class CellContact:
+    """Cell–cell Hertz contact, MODEL.md eqs. (1)–(2), over a cell list of the centres.
+
+    The list is rebuilt from the current centres at every evaluation (a key per slot, a radix
+    sort over the key bits, per-cell ranges: ``CellList``), with cell width and query radius
+    ``cell.contact_range`` = L_max + 2R, the largest centre distance of any touching pair, so
+    no contact can be missed.
+    """
+
+    name = "cell_contact"
+
+    @staticmethod
+    def bind(p: Parameters, real, device=None, effects=()):
+        """``kernels.contact.CellContactParams`` of ``p``."""
+        c, n = p.cell, p.numerics
+        b = contact_kernels(real).CellContactParams()
+        b.radius = c.radius
+        b.shell_modulus = c.shell_modulus
+        b.core_modulus = c.core_modulus
+        b.core_overlap = c.core_overlap
+        b.parallel_tolerance = n.parallel_tolerance
+        b.line_contact = 1.0 if n.contact_law == "line" else 0.0
+        b.search_radius = c.contact_range
+        b.k_floor = hertz_stiffness(p, n.design_overlap)
+        return b
+
+    def __init__(self, model, capacity: int):
+        self.k = contact_kernels(model.real)
+        self.p = self.bind(model.params, model.real)
+        self.resize(model, capacity)
+
+    def resize(self, model, capacity: int):
+        self.cells = CellList(model, capacity, model.search_radius, model.grid_dims)
+
+    def _walk(self, model, kernel, state, stiff_dt, outputs):
+        return launch(model, kernel, state.capacity,
+                      [self.p, self.cells.grid, stiff_dt, state.count, state.x, state.n, state.length, state.cell_id],
+                      outputs)
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        none = wp.empty(0, dtype=model.mat, device=model.device)
+        return self.cells.ops(model, state.x, "cells") + [
+            self._walk(model, self.k.cell_contact, state, model.stiff_factor * dt,
+                       [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap, none])]
+
+    def virial(self, model, state, w_int, w_vis):
+        self.cells.build(model, state.x)
+        vec, real, dev = model.vec, model.real, model.device
+        e3, e33 = wp.empty(0, dtype=vec, device=dev), wp.empty(0, dtype=model.mat, device=dev)
+        self._walk(model, self.k.cell_virial, state, 0.0,
+                   [e3, e3, e33, e33, e33, wp.empty(0, dtype=real, device=dev), wp.empty(0, dtype=real, device=dev),
+                    w_int])()
+
+    @classmethod
+    def evaluate(cls, p: Parameters, real, device, x, n, length, energy, f, m):
+        """Every pair of each configuration (b, n) by brute force (evaluation API)."""
+        wp.launch(contact_kernels(real).cell_contact_batch, dim=x.shape, inputs=[cls.bind(p, real), x, n, length],
+                  outputs=[energy, f, m], device=device)
+
+
+class Substrate:
+    """Rigid plane z = 0: elastic (7–9), adhesion (10–12), friction (15–16) by quadrature."""
+
+    name = "substrate"
+    #: the parts of the evaluation API
+    PARTS = {"elastic": 0, "adhesion": 1, "friction": 2}
+
+    @staticmethod
+    def bind(p: Parameters, real, device=None, effects=()):
+        """``kernels.substrate.SubstrateParams`` of ``p`` (its quadrature rule on ``device``)."""
+        c, s = p.cell, p.substrate
+        npr = np.float64 if real == wp.float64 else np.float32
+        u, w = gauss_legendre_unit(s.quadrature_points)
+        b = substrate_kernels(real).SubstrateParams()
+        b.radius = c.radius
+        b.shell_modulus = c.shell_modulus
+        b.core_modulus = c.core_modulus
+        b.core_overlap = c.core_overlap
+        b.adhesion = s.adhesion
+        b.friction = s.friction
+        b.adhesion_regularization = s.adhesion_regularization
+        b.nodes = wp.array(u.astype(npr), dtype=real, device=device)
+        b.weights = wp.array(w.astype(npr), dtype=real, device=device)
+        return b
+
+    def __init__(self, model, capacity: int):
+        self.k = substrate_kernels(model.real)
+        self.p = self.bind(model.params, model.real, model.device)
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        return [launch(model, self.k.substrate_forces, state.capacity,
+                       [self.p, model.stiff_factor * dt, state.count, state.x, state.n, state.length],
+                       [acc.f, acc.m, acc.energy, acc.jac_uu, acc.jac_uw, acc.jac_ww])]
+
+    def virial(self, model, state, w_int, w_vis):
+        wp.launch(self.k.substrate_virial, dim=state.capacity,
+                  inputs=[self.p, state.count, state.x, state.n, state.length, state.u, state.omega],
+                  outputs=[w_int, w_vis], device=model.device)
+
+    @classmethod
+    def evaluate(cls, p: Parameters, real, device, part: str, x, n, length, u, omega, energy, f, m):
+        """One part (``PARTS``) of the substrate term for each cell independently (evaluation API)."""
+        wp.launch(substrate_kernels(real).substrate_batch, dim=x.shape[0],
+                  inputs=[cls.PARTS[part], cls.bind(p, real, device), x, n, length, u, omega],
+                  outputs=[energy, f, m], device=device)
+
+
+class Noise:
+    """Symmetry-breaking random force 10⁻⁷E₀R² and moment 10⁻⁷E₀R³ per step (MODEL.md §8)."""
+
+    name = "noise"
+
+    @staticmethod
+    def bind(p: Parameters, real=None, device=None, effects=()):
+        """(seed, force amplitude [pN], moment amplitude [pN·µm])."""
+        c, d = p.cell, p.dynamics
+        return d.seed, d.noise * c.shell_modulus * c.radius**2, d.noise * c.shell_modulus * c.radius**3
+
+    def __init__(self, model, capacity: int):
+        self.seed, self.amp_f, self.amp_m = self.bind(model.params)
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        if self.amp_f == 0.0:
+            return []
+        return [launch(model, model.kernels.noise_forces, state.capacity,
+                       [self.seed, self.amp_f, self.amp_m, state.count, state.step, state.n, state.cell_id],
+                       [acc.f, acc.m])]
+
+
+class Growth:
+    """Growth ΔL = γ(4/3 R + L)Δt and division by prefix-scan compaction (MODEL.md §2)."""
+
+    name = "growth"
+
+    def __init__(self, model, capacity: int):
+        c, d = model.params.cell, model.params.dynamics
+        self.radius, self.division_length = c.radius, c.division_length
+        self.seed, self.growth_rate, self.growth_rate_cv = d.seed, c.growth_rate, c.growth_rate_cv
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt):
+        k = model.kernels
+        flag, offset = acc.div_flag, acc.div_offset
+        return [
+            launch(model, k.grow, state.capacity,
+                   [self.radius, self.division_length, dt, state.count, state.gamma, state.error], [state.length, flag]),
+            named("array_scan(division)", lambda: wp.utils.array_scan(flag, offset, inclusive=False)),
+            launch(model, k.divide, state.capacity,
+                   [self.radius, self.division_length, self.seed, self.growth_rate, self.growth_rate_cv,
+                    state.count, state.next_id, flag, offset],
+                   [state.x, state.n, state.length, state.u, state.omega, state.gamma, state.cell_id, state.parent_id]),
+            launch(model, k.finish_division, 1,
+                   [state.capacity, flag, offset, state.count, state.next_id, state.overflow]),
+        ]
+
+
+class GelNetwork:
+    """Gel pair springs and angle springs (MODEL.md §5), on the gel particles of the state; the
+    network is the model's (``model.gel.net``)."""
+
+    name = "gel"
+
+    def __init__(self, model, capacity: int):
+        self.k = gel_kernels(model.real)
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        gl = model.gel
+        ops = [launch(model, self.k.bond_forces, gl.count, [gl.net, model.stiff_factor * dt, state.gel_x],
+                      [acc.gel_f, acc.gel_jac, acc.gel_energy])]
+        if gl.k_angle > 0:
+            ops.append(launch(model, self.k.angle_forces, gl.count, [gl.net, state.gel_x],
+                              [acc.gel_f, acc.gel_energy]))
+        return ops
+
+    @staticmethod
+    def particle_virial(model, state) -> np.ndarray:
+        """The network's virial per gel particle (m, 3, 3) float64 [pN·µm] (``kernels.gel.gel_virial``)."""
+        gl = model.gel
+        w = wp.zeros(gl.count, dtype=model.mat, device=model.device)
+        wp.launch(gel_kernels(model.real).gel_virial, dim=gl.count, inputs=[gl.net, state.gel_x], outputs=[w],
+                  device=model.device)
+        return w.numpy().astype(np.float64)
+
+
+class GelSubstrate:
+    """Gel particles on the glass: Hertz E₁ and adhesion Σ₁ (MODEL.md §6, last paragraph)."""
+
+    name = "gel_substrate"
+
+    @staticmethod
+    def bind(p: Parameters, real, device=None, effects=()):
+        """``kernels.gel.GelSubstrateParams`` of ``p``."""
+        gp = p.gel
+        b = gel_kernels(real).GelSubstrateParams()
+        b.particle_radius = gp.particle_radius
+        b.substrate_modulus = gp.substrate_modulus
+        b.substrate_adhesion = gp.substrate_adhesion
+        return b
+
+    def __init__(self, model, capacity: int):
+        self.k = gel_kernels(model.real)
+        self.p = self.bind(model.params, model.real)
+
+    def resize(self, model, capacity: int):
+        pass
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        return [launch(model, self.k.gel_substrate, model.gel.count, [self.p, model.stiff_factor * dt, state.gel_x],
+                       [acc.gel_f, acc.gel_jac, acc.gel_energy])]
+
+
+def gel_cell_list(model, width: float) -> CellList:
     """A cell list over the gel particles covering the box (+2 cells per axis, ≤ 256)."""
     box = model.box
     dims = [max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / width)) + 2)) for a in range(3)]
-    return CellList(model, gel.count, width, dims)
+    return CellList(model, model.gel.count, width, dims)
 
 
 class CellGel:
@@ -262,48 +377,149 @@ class CellGel:
 
     name = "cell_gel"
 
-    def __init__(self, model, capacity: int, gel=None):
-        self.gel = gel
-        w = model.params.cell.division_length / 2 + model.params.cell.radius + model.params.gel.particle_radius
-        self.search = w
-        self.cells = gel_cell_list(model, gel, w)  # queries visit ≤ 3 cells per axis: radius ≤ width
+    @staticmethod
+    def bind(p: Parameters, real, device=None, effects=()):
+        """``kernels.gel.CellGelParams`` of ``p``; the adhesion only with ``cell_gel_adhesion``."""
+        c, gp = p.cell, p.gel
+        b = gel_kernels(real).CellGelParams()
+        b.radius = c.radius
+        b.particle_radius = gp.particle_radius
+        b.shell_modulus = c.shell_modulus
+        b.core_modulus = c.core_modulus
+        b.core_overlap = c.core_overlap
+        b.cell_adhesion = gp.cell_adhesion if "cell_gel_adhesion" in effects else 0.0
+        b.search_radius = CellGel.search_radius(p)
+        r_eq = 2 * gp.particle_radius * c.radius / (c.radius + gp.particle_radius)
+        b.k_floor = hertz_stiffness(p, p.numerics.design_overlap, r_eq)
+        return b
+
+    @staticmethod
+    def search_radius(p: Parameters) -> float:
+        """L_div/2 + R + R_gel [µm]: the query radius, and the width of the gel cell list."""
+        return p.cell.division_length / 2 + p.cell.radius + p.gel.particle_radius
+
+    def __init__(self, model, capacity: int):
+        self.k = gel_kernels(model.real)
+        self.p = self.bind(model.params, model.real, effects=model.effects)
+        # queries visit ≤ 3 cells per axis: radius ≤ width
+        self.cells = gel_cell_list(model, self.search_radius(model.params))
 
     def resize(self, model, capacity: int):
         pass
 
+    def _walk(self, model, kernel, state, stiff_dt, outputs):
+        return launch(model, kernel, state.capacity,
+                      [self.p, self.cells.grid, stiff_dt, state.count, state.x, state.n, state.length, state.gel_x],
+                      outputs)
+
     def ops(self, model, state, acc, dt: float = 0.0):
-        gl, c, gp = self.gel, model.params.cell, model.params.gel
-        gamma = gp.cell_adhesion if model.has("cell_gel_adhesion") else 0.0
-        return self.cells.ops(model, gl.x, "gel") + [
-            launch(model, gl.k.cell_gel, state.capacity,
-                   self.cells.args() + [self.search, c.radius, gp.particle_radius, c.shell_modulus, c.core_modulus,
-                                        c.radius - c.core_radius, gamma, model.stiff_factor * dt, model.k_floor_gel,
-                                        state.count, state.x, state.n, state.length, gl.x],
-                   [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, gl.f, gl.jac, acc.energy]),
-        ]
+        none = wp.empty(0, dtype=model.mat, device=model.device)
+        return self.cells.ops(model, state.gel_x, "gel") + [
+            self._walk(model, self.k.cell_gel, state, model.stiff_factor * dt,
+                       [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.gel_f, acc.gel_jac, acc.energy, none])]
+
+    def virial(self, model, state, w_int, w_vis):
+        self.cells.build(model, state.gel_x)
+        vec, mat, dev = model.vec, model.mat, model.device
+        e3, e33 = wp.empty(0, dtype=vec, device=dev), wp.empty(0, dtype=mat, device=dev)
+        self._walk(model, self.k.cell_gel_virial, state, 0.0,
+                   [e3, e3, e33, e33, e33, e3, e33, wp.empty(0, dtype=model.real, device=dev), w_int])()
 
 
 class LateralCompression:
-    """Moves the lateral anchors by the biaxial strain ramp of MODEL.md §12 (one launch of
-    one thread per step, reading the device clock: no host work, graph-capturable). It runs
-    with the force terms, before integration, and sets the anchors' target for the end of the step."""
+    """A control, not a force: sets the anchors' strain (``control.anchor_strain``) by the
+    biaxial ramp of MODEL.md §12 for the end of the step being taken (one launch of one
+    thread per step, reading the device clock: no host work, graph-capturable)."""
 
     name = "lateral_compression"
 
-    def __init__(self, model, capacity: int, gel=None):
-        self.gel = gel
+    @staticmethod
+    def bind(p: Parameters, real, device=None, effects=()):
+        """``kernels.gel.CompressionParams`` of ``p``."""
+        cp = p.compression
+        b = gel_kernels(real).CompressionParams()
+        b.start = cp.start
+        b.ramp = cp.ramp
+        b.strain = cp.strain
+        return b
+
+    def __init__(self, model, capacity: int):
+        self.k = gel_kernels(model.real)
+        self.p = self.bind(model.params, model.real)
 
     def resize(self, model, capacity: int):
         pass
 
-    def ops(self, model, state, acc, dt: float = 0.0):
-        cp, gl = model.params.compression, self.gel
-        return [launch(model, gl.k.compression_ramp, 1, [cp.start, cp.ramp, cp.strain, dt, state.clock],
-                       [gl.anchor_strain])]
+    def ops(self, model, state, control, dt: float = 0.0):
+        return [launch(model, self.k.compression_ramp, 1, [self.p, dt, state.clock], [control.anchor_strain])]
 
 
-#: effect name → class; order is the order of evaluation
-FORCE_TERMS = {"cell_contact": CellContact, "substrate": Substrate, "noise": Noise,
-               "gel": GelNetwork, "gel_substrate": GelSubstrate, "cell_gel": CellGel,
-               "lateral_compression": LateralCompression}
-UPDATERS = {"growth": Growth}
+@dataclass(frozen=True)
+class Effect:
+    """One entry of the effect registry: ``name`` as scenes declare it, ``doc`` what it builds,
+    ``requires`` the effects it needs, ``term`` the object it builds (a force term, an updater
+    or a control; None: a switch read by another term or by the writer), ``kind`` of that
+    object, ``section`` its parameter section, ``owns`` the scene entries (a section or
+    ``section.field``) that may only be set when it is declared."""
+
+    name: str
+    doc: str
+    requires: tuple = ()
+    term: type | None = None
+    kind: str | None = None
+    section: str | None = None
+    owns: tuple = ()
+
+
+#: the effect registry; force terms are evaluated in this order
+EFFECTS = {e.name: e for e in (
+    Effect("cell_contact", "Hertz hard-core/soft-shell contacts between cells", term=CellContact, kind="force",
+           section="cell"),
+    Effect("growth", "cells grow at rate γ and divide at cell.division_length", term=Growth, kind="update",
+           section="cell"),
+    Effect("substrate", "the glass at z = 0: contact, adhesion and friction along each cell's axis", term=Substrate,
+           kind="force", section="substrate"),
+    Effect("noise", "random forces and moments (dynamics section)", term=Noise, kind="force", section="dynamics"),
+    Effect("gel", "the elastic particle network filling the box (gel section)", term=GelNetwork, kind="force",
+           section="gel", owns=("gel",)),
+    Effect("gel_substrate", "gel particles rest and adhere on the glass", requires=("gel", "substrate"),
+           term=GelSubstrate, kind="force", section="gel"),
+    Effect("cell_gel", "contact forces between cells and gel particles", requires=("gel",), term=CellGel,
+           kind="force", section="gel"),
+    Effect("cell_gel_adhesion", "JKR-type cell-gel adhesion", requires=("cell_gel",), section="gel"),
+    Effect("lateral_compression", "the gel's lateral boundaries move in (compression section)", requires=("gel",),
+           term=LateralCompression, kind="control", section="compression", owns=("compression",)),
+    Effect("patterned_stiffness", "a softer vertical cylinder in the gel (gel.soft_cylinder_radius, gel.soft_factor)",
+           requires=("gel",), section="gel", owns=("gel.soft_cylinder_radius", "gel.soft_factor")),
+    Effect("stress", "per-cell and per-gel-particle virial stress in every frame (what analyze reports)"),
+)}
+#: effects of a model built without a list: the colony on glass
+DEFAULT_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
+
+
+def check_effects(effects, data: dict | None = None) -> tuple:
+    """Validate a list of effect names (known, requirements declared) and, given a scene's
+    ``data``, that every section or field an effect owns is set only with that effect."""
+    effects = tuple(effects)
+    for e in effects:
+        if e not in EFFECTS:
+            raise ParameterError(f"effects: {e!r} is not an effect: expected any of {', '.join(EFFECTS)}")
+        for need in EFFECTS[e].requires:
+            if need not in effects:
+                raise ParameterError(f"effects: {e!r} needs {need!r}, which is not declared")
+    for eff in EFFECTS.values():
+        if data is None or eff.name in effects:
+            continue
+        for own in eff.owns:
+            sec, _, fld = own.partition(".")
+            if sec in data and (not fld or (isinstance(data[sec], dict) and fld in data[sec])):
+                what, where = (f"{sec} parameters", f"[{sec}]") if not fld else (own, own)
+                raise ParameterError(f"{own}: the scene sets {what} but does not declare the {eff.name!r} effect; "
+                                     f"add it to effects or remove {where}")
+    return effects
+
+
+def build_terms(model, capacity: int, kind: str) -> list:
+    """The objects of the declared effects of ``kind`` ("force", "update" or "control"), in
+    registry order."""
+    return [e.term(model, capacity) for e in EFFECTS.values() if e.kind == kind and model.has(e.name)]

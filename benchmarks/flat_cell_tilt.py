@@ -1,6 +1,6 @@
 """Tilt stiffness of a flat cell at its adhesive rest height, against Σ₀ and L (model property).
 
-With the lever-arm moments of MODEL.md §6 (Decision of 2026-12-15; docs/model.md §Substrate)
+With the lever-arm moments of docs/model.md §6 (Decision of 2026-12-15; docs/model.md §Substrate)
 a tilt by θ about a horizontal axis â = n̂ × ẑ gives the moment M·â = −k_θ θ + O(θ²), with
 k_θ = ∫ s² k(s) ds > 0 while the cell lies along its whole length (k the curvature of the
 integrands of (7) and (10)); this prints k_θ = −d(M·â)/dθ [pN·µm/rad] at θ = 0 by central

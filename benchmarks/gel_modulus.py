@@ -18,7 +18,7 @@ from warpfilm.stress import gel_stress
 
 def measure_modulus(params, size=(14.0, 14.0, 14.0), axis: int = 2, mode: str = "uniaxial", strain: float = 1e-3,
                     steps: int = 2500, device="cpu") -> dict:
-    """Load a gel block and measure its modulus from the interior (MODEL.md §5: measured, not assumed).
+    """Load a gel block and measure its modulus from the interior (docs/model.md §5: measured, not assumed).
 
     ``mode = "uniaxial"``: slabs 1.2 µm thick at both ends of ``axis`` are anchored along
     ``axis`` only (free to contract sideways), one is displaced by ``strain`` × length;

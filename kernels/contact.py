@@ -1,4 +1,4 @@
-"""Cell–cell hard-core/soft-shell Hertz contact, MODEL.md eqs. (1)–(2).
+"""Cell–cell hard-core/soft-shell Hertz contact, docs/model.md eqs. (1)–(2).
 
 Arrays are capacity-sized; ``count[0]`` is the live cell count on the device, threads with
 ``tid >= count[0]`` exit at once. Forces [pN] and moments [pN·µm] are accumulated per pair
@@ -20,7 +20,7 @@ def contact_kernels(real):
 
     @wp.func
     def line_law(delta: real, m: real, e0: real, ec: real, delta_c: real):
-        """Line-contact variant of (1) for near-parallel cells (MODEL.md §3, accuracy study):
+        """Line-contact variant of (1) for near-parallel cells (docs/model.md §3, accuracy study):
         F = π/4 E₀ m δ with contact length m, continued past δ_c with E_c like (1). Returns
         (U, |F|, dF/dδ); U = π/8 E₀ m δ² (+ the matching continuation)."""
         q = real(0.25 * math.pi) * m

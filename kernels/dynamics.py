@@ -1,6 +1,6 @@
 """Newton–Euler integration with implicit linear drag, noise, growth and division.
 
-MODEL.md eqs. (13)–(14) (ambient drag), (15)–(16) (substrate friction, as drag blocks from
+docs/model.md eqs. (13)–(14) (ambient drag), (15)–(16) (substrate friction, as drag blocks from
 ``substrate``), (17) (Newton–Euler), §2 (growth and division), §8 (noise).
 """
 
@@ -47,7 +47,7 @@ def dynamics_kernels(real):
 
     @wp.func
     def draw_growth_rate(seed: int, cell_id: int, gamma0: real, cv: real) -> real:
-        """γ ~ N(γ₀, cv·γ₀) truncated below at 0.05 γ₀ by rejection (MODEL.md §2)."""
+        """γ ~ N(γ₀, cv·γ₀) truncated below at 0.05 γ₀ by rejection (docs/model.md §2)."""
         st = rng_for(seed, -1, cell_id)
         gam = gamma0
         if cv > real(0.0):
@@ -75,7 +75,7 @@ def dynamics_kernels(real):
         m: wp.array(dtype=vec),
     ):
         """Random force of magnitude ``amp_f`` [pN] and moment ⟂ n̂ of ``amp_m`` [pN·µm] per
-        step (MODEL.md §8), keyed on (seed, step, id)."""
+        step (docs/model.md §8), keyed on (seed, step, id)."""
         i = wp.tid()
         if i >= count[0]:
             return
@@ -91,15 +91,24 @@ def dynamics_kernels(real):
         if lm > real(0.0):
             m[i] = m[i] + dm * (amp_m / lm)
 
+    @wp.struct
+    class IntegratorParams:
+        """The binding of the integrator (``warpfilm.solver.Solver.bind``), fields named as the
+        parameters: ``radius`` R [µm], ``density`` ρ [pN·s²/µm⁴], ``ambient_viscosity`` η₀
+        [pN·s/µm], ``max_displacement`` [µm] (guard), ``displacement_cap`` [µm] (trust region,
+        0 = off)."""
+
+        radius: real
+        density: real
+        ambient_viscosity: real
+        max_displacement: real
+        displacement_cap: real
+
     @wp.kernel
     def integrate(
         # Model:
-        radius: real,
-        density: real,
-        eta0: real,
+        p: IntegratorParams,
         dt: real,
-        max_disp: real,
-        disp_cap: real,
         # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -139,6 +148,11 @@ def dynamics_kernels(real):
         step leaves the state as it is (halted on the device, diagnosed by the host at its
         next check). ``f, m, jac_*`` are zeroed for the next step.
         """
+        radius = p.radius
+        density = p.density
+        eta0 = p.ambient_viscosity
+        max_disp = p.max_displacement
+        disp_cap = p.displacement_cap
         i = wp.tid()
         halted = error[0] > 0
         if i == 0 and not halted:
@@ -231,7 +245,7 @@ def dynamics_kernels(real):
         length: wp.array(dtype=real),
         div_flag: wp.array(dtype=wp.int32),
     ):
-        """ΔL = γ(4/3 R + L)Δt (MODEL.md §2), capped at L_max; flags L ≥ L_max. Nothing grows
+        """ΔL = γ(4/3 R + L)Δt (docs/model.md §2), capped at L_max; flags L ≥ L_max. Nothing grows
         once a guard has fired."""
         i = wp.tid()
         flag = int(0)
@@ -338,8 +352,7 @@ def dynamics_kernels(real):
     @wp.kernel
     def drag_virial(
         # Model:
-        radius: real,
-        eta0: real,
+        p: IntegratorParams,
         # State in:
         count: wp.array(dtype=wp.int32),
         n: wp.array(dtype=vec),
@@ -356,8 +369,8 @@ def dynamics_kernels(real):
         if i >= count[0]:
             return
         ni = n[i]
-        ell = length[i] + real(2.0) * radius
-        w_vis[i] = w_vis[i] - wp.outer(ni, wp.cross(omega[i], ni)) * (eta0 * ell * ell / real(12.0))
+        ell = length[i] + real(2.0) * p.radius
+        w_vis[i] = w_vis[i] - wp.outer(ni, wp.cross(omega[i], ni)) * (p.ambient_viscosity * ell * ell / real(12.0))
 
     @wp.kernel
     def cell_list_keys(
@@ -407,6 +420,7 @@ def dynamics_kernels(real):
         pass
 
     k = K()
+    k.IntegratorParams = IntegratorParams
     k.draw_growth_rate = draw_growth_rate
     k.noise_forces = noise_forces
     k.integrate = integrate

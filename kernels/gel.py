@@ -1,4 +1,4 @@
-"""The coarse-grained hydrogel, MODEL.md §4–5 and §6 last paragraph.
+"""The coarse-grained hydrogel, docs/model.md §4–5 and §6 last paragraph.
 
 Gel particles are points of radius R_gel (for contact only) joined by a fixed network:
 pair springs (ELL layout: ``bond_j[i, b]`` the b-th neighbour of particle i, ``bond_l0`` its
@@ -6,7 +6,7 @@ rest length; every bond is stored in both particles' rows, so forces are a per-p
 gather with no atomics) and angle springs (``ang_ab[i, a]`` packs the two bond slots
 (b₁, b₂) of the a-th angle at vertex i as b₁·64 + b₂, ``ang_c0`` its rest cosine; forces on
 the three particles by atomics). Rest lengths and angles are the initial ones, so the gel
-starts stress-free (MODEL.md §5 Decision). Units: µm, s, pN.
+starts stress-free (docs/model.md §5 Decision). Units: µm, s, pN.
 """
 import functools
 import math
@@ -154,7 +154,7 @@ def gel_kernels(real):
         ang_n: wp.array(dtype=wp.int32),
     ):
         """Angles at vertex i between pairs of its bonds shorter than ``cutoff3`` whose rest
-        angle is at most ``max_angle`` (keeps clear of ζ = π, MODEL.md §5); the first
+        angle is at most ``max_angle`` (keeps clear of ζ = π, docs/model.md §5); the first
         ``ang_ab.shape[1]`` such pairs in bond order are kept."""
         i = wp.tid()
         amax = ang_ab.shape[1]
@@ -198,7 +198,7 @@ def gel_kernels(real):
         jac: wp.array(dtype=mat),
         energy: wp.array(dtype=real),
     ):
-        """Pair springs E₂ = Σ k/2 (ξ − ξ₀)² (MODEL.md §5), k = k_unit·harmonic mean of the two
+        """Pair springs E₂ = Σ k/2 (ξ − ξ₀)² (docs/model.md §5), k = k_unit·harmonic mean of the two
         particles' modulus factors [pN/µm]. Gather: each particle sums its own bonds (adds to
         ``f``; own stiffness Δt·k êêᵀ added to ``jac``); energy (may be empty) gets half."""
         i = wp.tid()
@@ -225,7 +225,7 @@ def gel_kernels(real):
     def angle_term(rj: vec, rk: vec, c0: real, ka: real):
         """Angle spring in the cosine measure: E = k_ζ/(2 sin²ζ₀)(cos ζ − cos ζ₀)², which equals
         k_ζ/2 (ζ − ζ₀)² to second order about ζ₀ and, unlike it, is smooth for every ζ
-        including 0 and π (no 1/sin ζ, MODEL.md §5). Returns (E, F_j, F_k); F_i = −(F_j + F_k)."""
+        including 0 and π (no 1/sin ζ, docs/model.md §5). Returns (E, F_j, F_k); F_i = −(F_j + F_k)."""
         lj = wp.length(rj)
         lk = wp.length(rk)
         uj = rj / lj
@@ -248,7 +248,7 @@ def gel_kernels(real):
         f: wp.array(dtype=vec),
         energy: wp.array(dtype=real),
     ):
-        """Angle springs at each vertex i (MODEL.md §5, ``angle_term``), k_ζ = k_angle·y_i
+        """Angle springs at each vertex i (docs/model.md §5, ``angle_term``), k_ζ = k_angle·y_i
         [pN·µm/rad²], rest cosines ``ang_c0``. Atomics on the end particles. Their own
         stiffness is not put in the implicit blocks: k_ζ/ℓ² is ~1% of the pair springs',
         covered by the particles' numerical mass (docs/numerics.md §Gel)."""
@@ -284,7 +284,7 @@ def gel_kernels(real):
         energy: wp.array(dtype=real),
     ):
         """Gel particle on the plane z = 0: E = E₁R_gel^½δ^{5/2} − Σ₁πR_gel δ for δ = R_gel − z > 0
-        (MODEL.md §6, last paragraph)."""
+        (docs/model.md §6, last paragraph)."""
         i = wp.tid()
         r_gel = p.particle_radius
         e1 = p.substrate_modulus
@@ -483,7 +483,7 @@ def gel_kernels(real):
         # Control out:
         anchor_strain: wp.array(dtype=vec),
     ):
-        """Biaxial lateral compression (MODEL.md §12): anchor strain −strain·s(t) in x and y,
+        """Biaxial lateral compression (docs/model.md §12): anchor strain −strain·s(t) in x and y,
         s = clamp((t − start)/ramp, 0, 1) (a step when ramp = 0), at the end t = clock + Δt of
         the step being taken; t, start, ramp, Δt in s."""
         start = p.start
@@ -509,7 +509,7 @@ def gel_kernels(real):
     ):
         """Per-particle virial W_i = −Σ x_a ⊗ f_a of its share of the network forces [pN·µm]:
         half of each pair spring, and every angle spring at vertex i. σ = (1/V) Σ_i W_i is the
-        stress of the springs in a region of volume V (tension positive), MODEL.md eq. (18)."""
+        stress of the springs in a region of volume V (tension positive), docs/model.md eq. (18)."""
         i = wp.tid()
         xi = x[i]
         ymod = net.ymod

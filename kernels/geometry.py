@@ -60,7 +60,7 @@ def geometry(real):
         ``d1, d2`` are unit directors, ``h = L/2`` [µm]. Returns ``(dist, e, s_arm, t_arm)``:
         ``dist`` the exact minimum distance [µm] (continuous in the configuration), ``e`` the
         unit vector from cell 1 to cell 2 along it, and the arc-length coordinates
-        ``s_arm, t_arm`` [µm] of the contact point used as moment arms (MODEL.md eq. 2), and
+        ``s_arm, t_arm`` [µm] of the contact point used as moment arms (docs/model.md eq. 2), and
         ``arm_rate`` [µm/rad]: a bound on |∂s_arm/∂θ| + |∂t_arm/∂θ| for |d1×d2| < 2·par_tol
         (0 beyond), the torque stiffness per unit force that the implicit step needs.
 
@@ -129,7 +129,7 @@ def geometry(real):
 
     @wp.func
     def hertz(delta: real, sqrt_r: real, e0: real, ec: real, delta_c: real):
-        """Hard-core/soft-shell Hertz law, MODEL.md eq. (1).
+        """Hard-core/soft-shell Hertz law, docs/model.md eq. (1).
 
         ``delta`` overlap [µm], ``sqrt_r`` = R^½ [µm^½], ``e0``/``ec`` shell/core moduli [Pa],
         ``delta_c`` = R − R_c [µm]. Returns ``(U, F, k)``: energy [pN·µm], repulsive force

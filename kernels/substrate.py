@@ -1,4 +1,4 @@
-"""Cell–substrate interaction with the rigid plane z = 0, MODEL.md §6–7, eqs. (7)–(12), (15)–(16).
+"""Cell–substrate interaction with the rigid plane z = 0, docs/model.md §6–7, eqs. (7)–(12), (15)–(16).
 
 Along the centre line s ∈ [−L/2, L/2] the overlap δ(s) = R − z − s n_z is linear in s. The
 integrals of (7) and (10) run over the *contact interval* {s : δ(s) > 0}, which is found in
@@ -6,7 +6,7 @@ closed form; Gauss–Legendre points (a user setting) are placed on it in the va
 (``node``), in which the δ^{−1/2}, δ^{1/2}, δ^{3/2} and δ² integrands are polynomials: the
 singular end where the cell leaves the plane is integrated exactly.
 
-Forces and moments (MODEL.md §6, Decision of 2026-12-15): the force is the height gradient of
+Forces and moments (docs/model.md §6, Decision of 2026-12-15): the force is the height gradient of
 the energies, F = −∂E/∂z ẑ, written as the integral of a force density f(s) ẑ along the centre
 line; the moment is the lever-arm integral of that density, M = ∫ (s n̂) × f(s) ẑ ds =
 (n̂ × ẑ) ∫ s f(s) ds (eqs. 9, 12). The orientation weights |n_∥|² = 1 − n_z², n_z² of (7) and (10)
@@ -179,7 +179,7 @@ def substrate_kernels(real):
 
     @wp.func
     def substrate_load(z: real, c: real, h: real, sp: SubstrateParams):
-        """Energies and normal loads of one cell (MODEL.md §6).
+        """Energies and normal loads of one cell (docs/model.md §6).
 
         Returns (E_el, F_el, S_el, E_ad, F_ad, S_ad): the energies (7) and −Σ₀A (10) [pN·µm];
         the z-forces F = ∫ f(s) ds [pN], f the force density −∂/∂z of the integrand; and their

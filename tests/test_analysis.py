@@ -1,4 +1,4 @@
-"""Analysis with known answers (MODEL.md §10–11)."""
+"""Analysis with known answers (docs/model.md §10–11)."""
 import math
 
 import numpy as np
@@ -158,7 +158,7 @@ def test_analyze_of_a_compression_run_plots_stress_against_scaled_time(tmp_path)
     ov = ["box.lo=[-8.0, -8.0, 0.0]", "box.hi=[8.0, 8.0, 6.0]", "compression.start=1800.0", "compression.ramp=600.0",
           "run.frame_interval=600.0", "run.duration=3600.0"]
     scene = load_scene("lateral-compression-small", ov)
-    assert "stress" in scene.effects  # the scenario records tau_eq and alignment (MODEL.md §12)
+    assert "stress" in scene.effects  # the scenario records tau_eq and alignment (docs/model.md §12)
     start(scene, out, device="cpu", progress=False)
     r = subprocess.run([sys.executable, "-m", "warpfilm", "analyze", str(out), "-o", str(tmp_path / "a")],
                        capture_output=True, text=True, timeout=300)

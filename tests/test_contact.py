@@ -1,4 +1,4 @@
-"""Cell–cell Hertz contact, MODEL.md eqs. (1)–(2)."""
+"""Cell–cell Hertz contact, docs/model.md eqs. (1)–(2)."""
 import numpy as np
 import pytest
 
@@ -155,7 +155,7 @@ def _line_params():
 
 
 def test_line_contact_law_for_parallel_cells():
-    """numerics.contact_law = "line": parallel overlapping cells feel π/4 E₀ m δ (MODEL.md §3
+    """numerics.contact_law = "line": parallel overlapping cells feel π/4 E₀ m δ (docs/model.md §3
     variant), m the overlap length; past δ_c the core continues it; the point law is unchanged."""
     c = wf.CellParams()
     for offset, m in ((0.0, 2.0), (1.0, 1.0)):

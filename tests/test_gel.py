@@ -1,4 +1,4 @@
-"""The gel network (MODEL.md §4–5): gradients, symmetry, cut-offs, builder, stress-free, elastic."""
+"""The gel network (docs/model.md §4–5): gradients, symmetry, cut-offs, builder, stress-free, elastic."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""Growth and division (MODEL.md §2), capacity growth, ids, determinism."""
+"""Growth and division (docs/model.md §2), capacity growth, ids, determinism."""
 import numpy as np
 
 import warpfilm as wf

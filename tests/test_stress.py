@@ -1,4 +1,4 @@
-"""Virial stress (MODEL.md §10): a hand-computed pair, per-cell sum = global virial, sign and
+"""Virial stress (docs/model.md §10): a hand-computed pair, per-cell sum = global virial, sign and
 magnitude of pressure in a compressed packing, the substrate and drag parts."""
 import numpy as np
 

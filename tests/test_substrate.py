@@ -30,7 +30,7 @@ def pint(k, alpha, a, c, s1, s2):
 
 
 def closed_form(p, z, c, L, Rc=0.5, Ec=30e3):
-    """Closed forms on the contact interval (δ linear in s, no regularisation) of MODEL.md §6:
+    """Closed forms on the contact interval (δ linear in s, no regularisation) of docs/model.md §6:
     returns (E_el, F_el, S_el, E_ad, F_ad, S_ad) — energies (7) (hard core included) and
     −Σ₀A (10), z-forces ∫f ds and first moments ∫ s f ds of the force density, the Heaviside
     point force −Σ₀πR|n_z| at s₀ included in F_ad, S_ad."""
@@ -112,7 +112,7 @@ def random_cells(rng, count, zlo=-0.6):
 
 @pytest.mark.parametrize("points", [8, 32])
 def test_z_force_is_height_gradient(points, rng):
-    """MODEL.md §6 Decision (2026-12-15): F = −∂E/∂z ẑ. Reference: central differences of the
+    """docs/model.md §6 Decision (2026-12-15): F = −∂E/∂z ẑ. Reference: central differences of the
     closed-form energies (7) and (10) with the hard core (no regularisation). With the
     clustered rule the elastic part is exact to round-off at 32 points."""
     p = params(quadrature_points=points, adhesion_regularization=0.0)
@@ -194,7 +194,7 @@ def test_quadrature_converges_to_closed_form(th):
 
 def test_hard_core_continuous_in_value_and_slope():
     """Past δ_c = R − R_c the integrand of (7) continues with matching value and slope plus
-    the E_c form (MODEL.md §6 Decision, 2026-12-15): energy and force of a flat cell are
+    the E_c form (docs/model.md §6 Decision, 2026-12-15): energy and force of a flat cell are
     continuous at δ_c; past it the flat-cell force is 2E₀R δ_c L + 2E_c R (δ − δ_c) L."""
     L, dc = 2.0, R - 0.5
     p = params()

@@ -6,7 +6,7 @@ sweeps (no lattice, so no lattice anisotropy), minus a void around each seed cel
 (a hemisphere on glass, a sphere without). Bonds join every pair closer than
 R^c_gel,2 = ``gel.bond_cutoff`` × ρ^{-1/3}; angles join pairs of bonds shorter than
 R^c_gel,3 at a vertex; rest lengths and angles are the built ones, so the gel starts
-stress-free (MODEL.md §5 Decision). The spring constant is set from the requested Young's
+stress-free (docs/model.md §5 Decision). The spring constant is set from the requested Young's
 modulus Y by the affine estimate of the built network times a measured correction
 (``NONAFFINE``; docs/model.md §Gel). Building fills ``model.gel``; the particles' positions
 and velocities are the state's (``State.gel_x``, ``State.gel_v``), the anchors' prescribed

@@ -260,7 +260,7 @@ class RunWriter:
     """Writes frames and checkpoints of a ``Simulation`` into a run file.
 
     ``RunWriter(path, sim, scene=None, settings=None, overwrite=False)`` creates the file;
-    ``RunWriter.append(path, sim)`` reopens one (after ``prepare_resume``). ``settings`` are
+    ``_file``: a run file reopened by ``prepare_resume`` instead. ``settings`` are
     the run's cadence (duration [s], frame_interval [s], stop_count, checkpoint_every frames)."""
 
     def __init__(self, path, sim, scene=None, settings: dict | None = None, overwrite: bool = False, _file=None):
@@ -349,12 +349,6 @@ class RunWriter:
         os.replace(tmp, self.path)
         self.f = f
         self.nframes = 0
-
-    @classmethod
-    def append(cls, path, sim, settings: dict | None = None):
-        """Reopen a (prepared) run file for more frames."""
-        h5py = _h5()
-        return cls(path, sim, settings=settings, _file=h5py.File(path, "r+", libver="latest"))
 
     # -- frames
     def write_frame(self, sim=None):

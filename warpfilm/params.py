@@ -1,4 +1,4 @@
-"""Validated parameter objects (MODEL.md §13). Internal units: µm, s, pN (see ``units``).
+"""Validated parameter objects (docs/model.md §13). Internal units: µm, s, pN (see ``units``).
 
 Each field carries its unit and allowed range; a bad value raises ``ParameterError`` naming
 the parameter, the value and what is allowed. Values are physical inputs except in
@@ -84,7 +84,7 @@ class _Validated:
 
 @dataclass(frozen=True)
 class CellParams(_Validated):
-    """Cell geometry, mechanics and growth (MODEL.md §2–3)."""
+    """Cell geometry, mechanics and growth (docs/model.md §2–3)."""
 
     _section = "cell"
     radius: float = _p(0.8, units.LENGTH, 0.0, 10.0, lo_open=True, doc="R, cell + matrix radius")
@@ -92,7 +92,7 @@ class CellParams(_Validated):
     division_length: float = _p(3.6, units.LENGTH, 0.0, 100.0, lo_open=True, doc="L_max, cylinder length at division (> 2R)")
     shell_modulus: float = _p(300.0, units.MODULUS, 0.0, 1e7, lo_open=True, doc="E_0, soft-shell contact stiffness")
     core_modulus: float = _p(30e3, units.MODULUS, 0.0, 1e9, lo_open=True, doc="E_c, hard-core contact stiffness")
-    doubling_time: float = _p(3600.0, units.TIME, 1.0, 1e7, doc="t_double, sets γ₀ (MODEL.md §13 Decision)")
+    doubling_time: float = _p(3600.0, units.TIME, 1.0, 1e7, doc="t_double, sets γ₀ (docs/model.md §13 Decision)")
     growth_rate_cv: float = _p(0.2, "", 0.0, 1.0, doc="coefficient of variation of γ (0.2 in the model; 0 = identical cells)")
 
     def _check(self):
@@ -123,14 +123,14 @@ class CellParams(_Validated):
 
     @property
     def growth_rate(self) -> float:
-        """γ₀ [1/s] from t_double = (1/γ) ln((10R + 6L₀)/(4R + 3L₀)) (MODEL.md §2)."""
+        """γ₀ [1/s] from t_double = (1/γ) ln((10R + 6L₀)/(4R + 3L₀)) (docs/model.md §2)."""
         r, l0 = self.radius, self.newborn_length
         return math.log((10 * r + 6 * l0) / (4 * r + 3 * l0)) / self.doubling_time
 
 
 @dataclass(frozen=True)
 class SubstrateParams(_Validated):
-    """Rigid substrate z = 0 (MODEL.md §6–7)."""
+    """Rigid substrate z = 0 (docs/model.md §6–7)."""
 
     _section = "substrate"
     adhesion: float = _p(150.0, "pN/um", 0.0, 1e7, doc="Σ₀, cell–substrate adhesion energy (150 pN/µm = 1.5e-4 J/m²; see docs/model.md)")
@@ -141,7 +141,7 @@ class SubstrateParams(_Validated):
 
 @dataclass(frozen=True)
 class GelParams(_Validated):
-    """The hydrogel network and its contacts (MODEL.md §4–5, §6 last paragraph, §9)."""
+    """The hydrogel network and its contacts (docs/model.md §4–5, §6 last paragraph, §9)."""
 
     _section = "gel"
     modulus: float = _p(1e3, units.MODULUS, 0.0, 1e8, lo_open=True, doc="Y, Young's modulus the network is calibrated to")
@@ -178,7 +178,7 @@ class GelParams(_Validated):
 
 @dataclass(frozen=True)
 class CompressionParams(_Validated):
-    """Biaxial lateral compression of the gel (MODEL.md §12, effect ``lateral_compression``):
+    """Biaxial lateral compression of the gel (docs/model.md §12, effect ``lateral_compression``):
     from ``start`` the anchors at the x–y boundaries move affinely towards the box axis,
     reaching ΔL/L = ``strain`` in x and y after ``ramp`` (linear ramp)."""
 
@@ -191,10 +191,10 @@ class CompressionParams(_Validated):
 
 @dataclass(frozen=True)
 class DynamicsParams(_Validated):
-    """Drag and noise (MODEL.md §7–8)."""
+    """Drag and noise (docs/model.md §7–8)."""
 
     _section = "dynamics"
-    ambient_viscosity: float = _p(2.0, "pN*s/um", 0.0, 1e9, doc="η₀ (2e-6 Pa·s·m normalized, MODEL.md §13); 0 needs a mass")
+    ambient_viscosity: float = _p(2.0, "pN*s/um", 0.0, 1e9, doc="η₀ (2e-6 Pa·s·m normalized, docs/model.md §13); 0 needs a mass")
     noise: float = _p(1e-7, "", 0.0, 1.0, doc="noise force / (E₀R²) and moment / (E₀R³) per step (0 = off)")
     seed: int = _p(1, "", 0, 2**31 - 1, doc="seed of growth-rate draws and noise")
 
@@ -215,7 +215,7 @@ class NumericsParams(_Validated):
     density: float = _p(0.0, "pN*s^2/um^4", 0.0, 1e9, doc="numerical mass density ρ (mass scaling); 0 = overdamped")
     design_overlap: float = _p(0.3, units.LENGTH, 0.0, 10.0, lo_open=True, doc="cell–cell overlap δ at which the stiffness for Δt_crit is taken")
     contact_law: str = _p("point", "", choices=("point", "line"),
-                          doc="cell–cell law of near-parallel pairs: point (Hertz, MODEL.md §3) or line (π/4 E₀ m δ)")
+                          doc="cell–cell law of near-parallel pairs: point (Hertz, docs/model.md §3) or line (π/4 E₀ m δ)")
     parallel_tolerance: float = _p(0.02, "", 0.0, 0.5, lo_open=True, doc="|n_i×n_j| below which the contact point blends to the overlap midpoint")
     displacement_cap: float = _p(0.05, units.LENGTH, 0.0, 100.0,
                                  doc="implicit: trust region, no centre-line point moves further per step (0 = off)")

@@ -4,7 +4,7 @@ Order of one step (a fixed sequence of launches on capacity-sized arrays, no hos
 1. each declared control sets the step's inputs (the compression ramp: ``control.anchor_strain``);
 2. each declared force term adds into the solver's accumulators (cell contact, substrate,
    noise, gel network, gel on glass, cell–gel), all reading ``state_in``;
-3. ``integrate`` writes the cells of ``state_out`` (MODEL.md eq. 17 with implicit drag) and
+3. ``integrate`` writes the cells of ``state_out`` (docs/model.md eq. 17 with implicit drag) and
    ``gel_integrate`` its gel particles; both clear the accumulators for the next step;
 4. each declared updater changes ``state_out`` (growth, division).
 The caller swaps the two states. The sequence for a given (state_in, state_out, control, dt)
@@ -17,8 +17,22 @@ from .terms import Accumulators, build_terms, launch
 
 
 class Solver:
+    @staticmethod
+    def bind(model):
+        """``kernels.dynamics.IntegratorParams`` of the model: the integrator's binding (the
+        trust region only for the implicit scheme: ``model.displacement_cap``)."""
+        p = model.params
+        b = model.kernels.IntegratorParams()
+        b.radius = p.cell.radius
+        b.density = p.numerics.density
+        b.ambient_viscosity = p.dynamics.ambient_viscosity
+        b.max_displacement = p.numerics.max_displacement
+        b.displacement_cap = model.displacement_cap
+        return b
+
     def __init__(self, model, capacity: int, energy: bool = False):
         self.model = model
+        self.p = self.bind(model)
         if model.gel is None and model.has("gel"):
             raise ValueError("a model with the gel effect needs its gel network (warpfilm.gel.Gel.build)")
         self._energy = energy
@@ -47,7 +61,7 @@ class Solver:
         key = (id(state_in), id(state_out), id(control), id(acc), dt)
         prog = self._programs.get(key)
         if prog is None:
-            m, p = self.model, self.model.params
+            m = self.model
             prog = []
             for c in self.controls:
                 prog += c.ops(m, state_in, control, dt)
@@ -55,8 +69,7 @@ class Solver:
                 prog += t.ops(m, state_in, acc, dt)
             prog.append(launch(
                 m, m.kernels.integrate, state_in.capacity,
-                [p.cell.radius, p.numerics.density, p.dynamics.ambient_viscosity, dt, p.numerics.max_displacement,
-                 m.displacement_cap, state_in.count, state_in.x, state_in.n, state_in.length, state_in.u, state_in.omega],
+                [self.p, dt, state_in.count, state_in.x, state_in.n, state_in.length, state_in.u, state_in.omega],
                 [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, state_out.x, state_out.n, state_out.length, state_out.u, state_out.omega,
                  state_in.clock, state_in.step, state_in.error, state_in.capped]))
             gl = m.gel

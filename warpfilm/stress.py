@@ -1,4 +1,4 @@
-"""Per-cell virial stress, MODEL.md §10 eqs. (18)–(19), computed by kernels on the device.
+"""Per-cell virial stress, docs/model.md §10 eqs. (18)–(19), computed by kernels on the device.
 
 σ_i = (W_i^int + W_i^vis) / V_i [Pa = pN/µm²], V_i = 4/3 πR³ + πR²L. W^int sums r ⊗ F over the
 cell's contacts with the forces at their points of action (cell–cell, cell–gel, substrate
@@ -27,8 +27,7 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
         if hasattr(t, "virial"):
             t.virial(m, st, w_int, w_vis)
     if p.dynamics.ambient_viscosity > 0:  # the ambient drag is the integrator's, not a term's
-        wp.launch(m.kernels.drag_virial, dim=st.capacity,
-                  inputs=[p.cell.radius, p.dynamics.ambient_viscosity, st.count, st.n, st.length, st.omega],
+        wp.launch(m.kernels.drag_virial, dim=st.capacity, inputs=[sim.solver.p, st.count, st.n, st.length, st.omega],
                   outputs=[w_vis], device=dev)
     n = st.live_count()
     return w_int.numpy()[:n].astype(np.float64), w_vis.numpy()[:n].astype(np.float64)

@@ -10,7 +10,7 @@ parameters from ``Parameters`` (fields named as the parameter fields: ``shell_mo
   particles of ``state`` into the solver's accumulators ``acc`` (and its implicit blocks:
   friction drag, Δt × own stiffness);
 - ``virial(model, state, w_int, w_vis)`` (pair and substrate terms): its part of the per-cell
-  virial (MODEL.md eqs. 18–19), launched eagerly at frames (``warpfilm.stress``);
+  virial (docs/model.md eqs. 18–19), launched eagerly at frames (``warpfilm.stress``);
 - ``evaluate(...)`` (cell contact, substrate): the batch kernel of the evaluation API.
 
 An updater's ``ops(model, state, acc, dt)`` changes the state after integration (growth,
@@ -141,7 +141,7 @@ class CellList:
 
 
 class CellContact:
-    """Cell–cell Hertz contact, MODEL.md eqs. (1)–(2), over a cell list of the centres.
+    """Cell–cell Hertz contact, docs/model.md eqs. (1)–(2), over a cell list of the centres.
 
     The list is rebuilt from the current centres at every evaluation (a key per slot, a radix
     sort over the key bits, per-cell ranges: ``CellList``), with cell width and query radius
@@ -251,7 +251,7 @@ class Substrate:
 
 
 class Noise:
-    """Symmetry-breaking random force 10⁻⁷E₀R² and moment 10⁻⁷E₀R³ per step (MODEL.md §8)."""
+    """Symmetry-breaking random force 10⁻⁷E₀R² and moment 10⁻⁷E₀R³ per step (docs/model.md §8)."""
 
     name = "noise"
 
@@ -276,7 +276,7 @@ class Noise:
 
 
 class Growth:
-    """Growth ΔL = γ(4/3 R + L)Δt and division by prefix-scan compaction (MODEL.md §2)."""
+    """Growth ΔL = γ(4/3 R + L)Δt and division by prefix-scan compaction (docs/model.md §2)."""
 
     name = "growth"
 
@@ -305,7 +305,7 @@ class Growth:
 
 
 class GelNetwork:
-    """Gel pair springs and angle springs (MODEL.md §5), on the gel particles of the state; the
+    """Gel pair springs and angle springs (docs/model.md §5), on the gel particles of the state; the
     network is the model's (``model.gel.net``)."""
 
     name = "gel"
@@ -336,7 +336,7 @@ class GelNetwork:
 
 
 class GelSubstrate:
-    """Gel particles on the glass: Hertz E₁ and adhesion Σ₁ (MODEL.md §6, last paragraph)."""
+    """Gel particles on the glass: Hertz E₁ and adhesion Σ₁ (docs/model.md §6, last paragraph)."""
 
     name = "gel_substrate"
 
@@ -428,7 +428,7 @@ class CellGel:
 
 class LateralCompression:
     """A control, not a force: sets the anchors' strain (``control.anchor_strain``) by the
-    biaxial ramp of MODEL.md §12 for the end of the step being taken (one launch of one
+    biaxial ramp of docs/model.md §12 for the end of the step being taken (one launch of one
     thread per step, reading the device clock: no host work, graph-capturable)."""
 
     name = "lateral_compression"

@@ -1,6 +1,6 @@
 """Units: the one place where warpfilm converts.
 
-Internal units are **µm, s, pN** (MODEL.md §1). Then:
+Internal units are **µm, s, pN** (docs/model.md §1). Then:
 
 - 1 Pa = 1 pN/µm² exactly (moduli in Pa need no conversion);
 - 1 N/m (spring constant, surface energy) = 10⁶ pN/µm;
@@ -12,21 +12,10 @@ Multiply a value in the named SI unit by the constant to get internal units, div
 back: ``units.N_per_m * 5e-2`` is 5·10⁴ pN/µm.
 """
 
-um = 1.0
-s = 1.0
-pN = 1.0
-Pa = 1.0
-hour = 3600.0
 N_per_m = 1.0e6
-J_per_m2 = 1.0e6
 Pa_s_m = 1.0e6
-Pa_s = 1.0
-kg = 1.0e6
-kg_per_m3 = 1.0e-9
 
 #: unit strings of the internal system, used in parameter docs and HDF5 attributes
 LENGTH = "um"
 TIME = "s"
-FORCE = "pN"
-ENERGY = "pN*um"
 MODULUS = "Pa"

@@ -31,16 +31,15 @@ the same command then only runs what is missing); by default a fresh temporary o
 import argparse
 import json
 import math
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from warpfilm.study import diff_ci, read_table, run_study
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-from warpfilm.study import diff_ci, read_table, run_study  # noqa: E402
 
 OBS = ("count", "radius_um", "height_um", "S", "mean_pressure_Pa", "vertical_fraction", "onset_h")
 GEL_OBS = ("count", "radius_um", "height_um", "gel_displacement_um")

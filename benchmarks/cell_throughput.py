@@ -13,7 +13,6 @@ from datetime import date
 from pathlib import Path
 
 import numpy as np
-
 import warp as wp
 
 import warpfilm as wf

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
 import warpfilm as wf
 from warpfilm.gel import Gel
 from warpfilm.params import CompressionParams
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def profile(strain, ramp, t_end=3600.0):

@@ -18,9 +18,8 @@ from pathlib import Path
 import numpy as np
 
 import warpfilm as wf
-from warpfilm.testing import packed_colony as colony
 from warpfilm.gel import Gel
-
+from warpfilm.testing import packed_colony as colony
 
 CHECKS = (1, 10, 50, 400)
 

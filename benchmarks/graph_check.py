@@ -3,7 +3,6 @@
     python benchmarks/graph_check.py [SCENE] [--device cuda:0] [--steps 200] [--set k=v ...]
 """
 import argparse
-from pathlib import Path
 
 from warpfilm.scene import load_scene
 

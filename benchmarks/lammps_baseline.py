@@ -27,13 +27,13 @@ from datetime import date
 from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parent.parent
 import warp as wp
 
 import warpfilm as wf
 from warpfilm.gel import ANGLE_SLOTS, Gel
 from warpfilm.kernels.gel import ANG_PACK
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def lammps():

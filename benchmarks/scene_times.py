@@ -13,8 +13,9 @@ import time
 from datetime import date
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
 import warpfilm as wf
+
+ROOT = Path(__file__).resolve().parent.parent
 
 SMALL = ["colony", "g1-small", "g2-small", "lateral-compression-small", "patterned-gel-small"]
 

@@ -8,7 +8,6 @@ the first one that fails (CUDA errors are otherwise reported later, at some unre
 """
 import argparse
 import sys
-from pathlib import Path
 
 import warp as wp
 

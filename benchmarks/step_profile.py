@@ -8,7 +8,6 @@ time.
 """
 import argparse
 import time
-from pathlib import Path
 
 import warp as wp
 

@@ -12,7 +12,6 @@ import warp as wp
 from .geometry import geometry
 from .guards import ERR_DISPLACEMENT, ERR_NONFINITE_FORCE, ERR_NONFINITE_STATE
 
-
 _GOLDEN = wp.constant(wp.uint32(0x9E3779B9))
 _MUR1 = wp.constant(wp.uint32(0x85EBCA6B))
 _MUR2 = wp.constant(wp.uint32(0xC2B2AE35))

@@ -1,9 +1,9 @@
 """Cell–cell Hertz contact, docs/model.md eqs. (1)–(2)."""
 import numpy as np
 import pytest
+from conftest import fd_force_moment, rot
 
 import warpfilm as wf
-from conftest import fd_force_moment, rot
 
 P = wf.Parameters()
 R, RC, E0, EC = 0.8, 0.5, 300.0, 30e3

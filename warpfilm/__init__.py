@@ -17,8 +17,8 @@ from .io import open_run  # noqa: E402
 from .model import Box, Model, State, stability_estimate  # noqa: E402
 from .params import (  # noqa: E402
     CellParams,
-    GelParams,
     DynamicsParams,
+    GelParams,
     NumericsParams,
     ParameterError,
     Parameters,

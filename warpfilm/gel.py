@@ -21,7 +21,6 @@ import numpy as np
 import warp as wp
 
 from .kernels.gel import gel_kernels
-
 from .params import ParameterError
 
 #: Y_measured / Y_affine of the default network: mean of uniaxial loading of 14³ and 18³ µm³

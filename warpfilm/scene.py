@@ -25,7 +25,6 @@ from .model import Box, Model
 from .params import SECTIONS, ParameterError, Parameters
 from .terms import DEFAULT_EFFECTS, EFFECTS, check_effects
 
-
 _TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
 #: run fields: name → (type, unit, smallest allowed, default, meaning)
 _RUN = {

@@ -30,7 +30,6 @@ import numpy as np
 import warp as wp
 
 from .kernels.contact import contact_kernels
-from .kernels.dynamics import dynamics_kernels
 from .kernels.gel import gel_kernels
 from .kernels.geometry import geometry
 from .kernels.substrate import substrate_kernels

@@ -1,4 +1,4 @@
-"""Analysis of frames, MODEL.md §10–11: stress invariants, nematic order in cylindrical bins,
+"""Analysis of frames, docs/model.md §10–11: stress invariants, nematic order in cylindrical bins,
 the biofilm interface, bipolar order and its boundary layer, and shape.
 
 Objects in the style of freud: construct with parameters, ``.compute(frame)`` returns self,
@@ -9,6 +9,7 @@ anything with ``.cells`` (a mapping with ``position`` (n,3) µm, ``director`` (n
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -46,6 +47,18 @@ class _Result:
             raise RuntimeError(f"{type(self).__name__}: call .compute(frame) first")
 
 
+def _computed_property(fn):
+    """A result of ``.compute`` as a read-only property that raises until ``.compute`` has
+    run (freud's ``_computed_property``)."""
+
+    @functools.wraps(fn)
+    def get(self):
+        self._need()
+        return fn(self)
+
+    return property(get)
+
+
 def q_tensor(director: np.ndarray) -> np.ndarray:
     """Q_i = (3 n̂ ⊗ n̂ − I)/2 per cell, (n, 3, 3)."""
     d = np.asarray(director, dtype=np.float64)
@@ -68,7 +81,7 @@ def _axis_coords(pos, on_substrate: bool):
 
 
 class StressInvariants(_Result):
-    """Per-cell invariants of the virial stress σ (n,3,3) [Pa] (MODEL.md §10): pressure
+    """Per-cell invariants of the virial stress σ (n,3,3) [Pa] (docs/model.md §10): pressure
     p = −tr σ/3, τ_eq = √(3/2 s:s) (von Mises, s the deviator), principal stresses
     σ₁ ≥ σ₂ ≥ σ₃ of the symmetric part with directions n̂₁ (first, most tensile) and n̂₃,
     anisotropy α_σ = (σ₁ − σ₃)/(|σ₁| + |σ₃|) ∈ [0, 1], alignment |n̂₁ · n̂_c|."""
@@ -92,13 +105,40 @@ class StressInvariants(_Result):
         self._done = True
         return self
 
-    pressure = property(lambda self: (self._need(), _ro(self._p))[1], doc="(n,) Pa")
-    tau_eq = property(lambda self: (self._need(), _ro(self._tau))[1], doc="(n,) Pa")
-    principal = property(lambda self: (self._need(), _ro(self._principal))[1], doc="(n,3) σ₁ ≥ σ₂ ≥ σ₃ Pa")
-    n1 = property(lambda self: (self._need(), _ro(self._n1))[1], doc="(n,3) first principal direction")
-    n3 = property(lambda self: (self._need(), _ro(self._n3))[1], doc="(n,3) third principal direction")
-    anisotropy = property(lambda self: (self._need(), _ro(self._aniso))[1], doc="(n,) α_σ")
-    alignment = property(lambda self: (self._need(), _ro(self._align))[1], doc="(n,) |n̂₁·n̂_c|")
+    @_computed_property
+    def pressure(self):
+        """(n,) Pa"""
+        return _ro(self._p)
+
+    @_computed_property
+    def tau_eq(self):
+        """(n,) Pa"""
+        return _ro(self._tau)
+
+    @_computed_property
+    def principal(self):
+        """(n,3) σ₁ ≥ σ₂ ≥ σ₃ Pa"""
+        return _ro(self._principal)
+
+    @_computed_property
+    def n1(self):
+        """(n,3) first principal direction"""
+        return _ro(self._n1)
+
+    @_computed_property
+    def n3(self):
+        """(n,3) third principal direction"""
+        return _ro(self._n3)
+
+    @_computed_property
+    def anisotropy(self):
+        """(n,) α_σ"""
+        return _ro(self._aniso)
+
+    @_computed_property
+    def alignment(self):
+        """(n,) |n̂₁·n̂_c|"""
+        return _ro(self._align)
 
 
 def bin_rz(r, z, values, dr=1.0, dz=1.0, reduce="mean"):
@@ -123,7 +163,7 @@ def bin_rz(r, z, values, dr=1.0, dz=1.0, reduce="mean"):
 
 
 class Nematic(_Result):
-    """Q-tensor order (MODEL.md §11). Per cell Q_i; in cylindrical bins Δr, Δz [µm] and Δθ
+    """Q-tensor order (docs/model.md §11). Per cell Q_i; in cylindrical bins Δr, Δz [µm] and Δθ
     [rad] about the biofilm axis the azimuthally projected Q_p = Rᵀ(θ) Q R(θ) (cell frame
     rotated into (r̂, θ̂, ẑ)) is averaged over the Δθ sectors; S per bin is the largest
     eigenvalue of ⟨Q_p⟩ and its eigenvector the mean director (in (r, θ, z) components).
@@ -171,19 +211,51 @@ class Nematic(_Result):
         self._done = True
         return self
 
-    q = property(lambda self: (self._need(), _ro(self._q))[1], doc="(n,3,3) Q per cell")
-    order = property(lambda self: (self._need(), float(self._S))[1], doc="S of the whole biofilm")
-    director = property(lambda self: (self._need(), _ro(self._dir))[1], doc="mean director (3,)")
-    order_projected = property(lambda self: (self._need(), float(self._Sp))[1], doc="S of ⟨Q_p⟩")
-    r_edges = property(lambda self: (self._need(), _ro(self._r_edges))[1])
-    z_edges = property(lambda self: (self._need(), _ro(self._z_edges))[1])
-    order_rz = property(lambda self: (self._need(), _ro(self._Sbin))[1], doc="(nr, nz) S per bin, NaN if empty")
-    director_rz = property(lambda self: (self._need(), _ro(self._dirbin))[1], doc="(nr, nz, 3) (r, θ, z) components")
-    count_rz = property(lambda self: (self._need(), _ro(self._count))[1])
+    @_computed_property
+    def q(self):
+        """(n,3,3) Q per cell"""
+        return _ro(self._q)
+
+    @_computed_property
+    def order(self):
+        """S of the whole biofilm"""
+        return float(self._S)
+
+    @_computed_property
+    def director(self):
+        """mean director (3,)"""
+        return _ro(self._dir)
+
+    @_computed_property
+    def order_projected(self):
+        """S of ⟨Q_p⟩"""
+        return float(self._Sp)
+
+    @_computed_property
+    def r_edges(self):
+        return _ro(self._r_edges)
+
+    @_computed_property
+    def z_edges(self):
+        return _ro(self._z_edges)
+
+    @_computed_property
+    def order_rz(self):
+        """(nr, nz) S per bin, NaN if empty"""
+        return _ro(self._Sbin)
+
+    @_computed_property
+    def director_rz(self):
+        """(nr, nz, 3) (r, θ, z) components"""
+        return _ro(self._dirbin)
+
+    @_computed_property
+    def count_rz(self):
+        return _ro(self._count)
 
 
 class Interface(_Result):
-    """The biofilm–gel interface reconstructed from the outermost cells (MODEL.md §11).
+    """The biofilm–gel interface reconstructed from the outermost cells (docs/model.md §11).
 
     Method (each step inspectable): (1) directions from the biofilm centre are binned on an
     (n_polar × n_azimuth) grid of equal solid angle; in each bin the cell centre farthest from
@@ -255,18 +327,49 @@ class Interface(_Result):
         rad = max(float(np.mean(np.linalg.norm(pts, axis=1))), 1e-6)
         return np.eye(3) / rad**2, np.zeros(3)
 
-    surface = property(lambda self: (self._need(), _ro(self._surface))[1], doc="indices of the surface cells")
-    centre = property(lambda self: (self._need(), _ro(self._centre))[1], doc="(3,) µm")
-    axes = property(lambda self: (self._need(), _ro(self._axes))[1], doc="(3,) semi-axes, descending, µm")
-    rotation = property(lambda self: (self._need(), _ro(self._rot))[1], doc="(3,3) columns = axis directions")
-    level = property(lambda self: (self._need(), _ro(self._lambda))[1], doc="(n,) λ_i")
-    depth = property(lambda self: (self._need(), _ro(self._depth))[1], doc="(n,) µm below the interface")
-    normal = property(lambda self: (self._need(), _ro(self._normal))[1], doc="(n,3) local outward normal")
-    outer = property(lambda self: (self._need(), _ro(self._outer))[1], doc="(n,) bool, outermost layers")
+    @_computed_property
+    def surface(self):
+        """indices of the surface cells"""
+        return _ro(self._surface)
+
+    @_computed_property
+    def centre(self):
+        """(3,) µm"""
+        return _ro(self._centre)
+
+    @_computed_property
+    def axes(self):
+        """(3,) semi-axes, descending, µm"""
+        return _ro(self._axes)
+
+    @_computed_property
+    def rotation(self):
+        """(3,3) columns = axis directions"""
+        return _ro(self._rot)
+
+    @_computed_property
+    def level(self):
+        """(n,) λ_i"""
+        return _ro(self._lambda)
+
+    @_computed_property
+    def depth(self):
+        """(n,) µm below the interface"""
+        return _ro(self._depth)
+
+    @_computed_property
+    def normal(self):
+        """(n,3) local outward normal"""
+        return _ro(self._normal)
+
+    @_computed_property
+    def outer(self):
+        """(n,) bool, outermost layers"""
+        return _ro(self._outer)
 
 
 class BipolarOrder(_Result):
-    """Bipolar order S_b (MODEL.md §11): for each cell, n̂ and its position r (from the
+    """Bipolar order S_b (docs/model.md §11): for each cell, n̂ and its position r (from the
     interface centre) are projected onto the local tangent plane (normal from ``Interface``),
     s_b = ½(3|n̂′·r̂′| − 1) with unit projections; S_b is the mean over the outer layers. Where
     r′ vanishes (a near-spherical interface, |r′| < ``degenerate`` |r|), r̂′ is the meridian
@@ -315,9 +418,20 @@ class BipolarOrder(_Result):
         self._done = True
         return self
 
-    per_cell = property(lambda self: (self._need(), _ro(self._sb))[1], doc="(n,) s_b per cell")
-    order = property(lambda self: (self._need(), self._Sb)[1], doc="S_b over the outer layers")
-    boundary_layer = property(lambda self: (self._need(), self._thick)[1], doc="thickness [µm]")
+    @_computed_property
+    def per_cell(self):
+        """(n,) s_b per cell"""
+        return _ro(self._sb)
+
+    @_computed_property
+    def order(self):
+        """S_b over the outer layers"""
+        return self._Sb
+
+    @_computed_property
+    def boundary_layer(self):
+        """thickness [µm]"""
+        return self._thick
 
 
 class Shape(_Result):
@@ -352,12 +466,32 @@ class Shape(_Result):
         self._done = True
         return self
 
-    count = property(lambda self: (self._need(), self._n)[1])
-    radius = property(lambda self: (self._need(), self._radius)[1], doc="µm")
-    height = property(lambda self: (self._need(), self._height)[1], doc="µm")
-    aspect_ratio = property(lambda self: (self._need(), self._aspect)[1])
-    contact_angle = property(lambda self: (self._need(), self._angle)[1], doc="deg")
-    vertical_fraction = property(lambda self: (self._need(), self._vfrac)[1])
+    @_computed_property
+    def count(self):
+        return self._n
+
+    @_computed_property
+    def radius(self):
+        """µm"""
+        return self._radius
+
+    @_computed_property
+    def height(self):
+        """µm"""
+        return self._height
+
+    @_computed_property
+    def aspect_ratio(self):
+        return self._aspect
+
+    @_computed_property
+    def contact_angle(self):
+        """deg"""
+        return self._angle
+
+    @_computed_property
+    def vertical_fraction(self):
+        return self._vfrac
 
 
 class Fields(_Result):
@@ -378,10 +512,23 @@ class Fields(_Result):
         self._done = True
         return self
 
-    r_edges = property(lambda self: (self._need(), _ro(self._r_edges))[1])
-    z_edges = property(lambda self: (self._need(), _ro(self._z_edges))[1])
-    density = property(lambda self: (self._need(), _ro(self._density))[1], doc="(nr, nz) cells/µm³")
-    rotation_speed = property(lambda self: (self._need(), _ro(self._rotation))[1], doc="(nr, nz) rad/h")
+    @_computed_property
+    def r_edges(self):
+        return _ro(self._r_edges)
+
+    @_computed_property
+    def z_edges(self):
+        return _ro(self._z_edges)
+
+    @_computed_property
+    def density(self):
+        """(nr, nz) cells/µm³"""
+        return _ro(self._density)
+
+    @_computed_property
+    def rotation_speed(self):
+        """(nr, nz) rad/h"""
+        return _ro(self._rotation)
 
 
 #: fewest cells for which a shape or order quantity describes a biofilm rather than a few

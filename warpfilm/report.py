@@ -5,7 +5,7 @@ Files: ``timeseries.csv`` (one row per frame, ``TimeSeries.COLUMNS``), ``profile
 τ_eq, alignment, density, rotation speed with their bin edges), and the figures
 ``count_order.png``, ``radial_stress.png``, ``rz_maps.png``, ``bipolar.png``, ``contact_angle.png``, and
 for lateral-compression runs ``compression.png`` (mean τ_eq and alignment against (t − t₀)/T_double,
-MODEL.md §12).
+docs/model.md §12).
 
 Small colonies: S, S_b, the boundary layer, aspect ratio, contact angle and vertical fraction
 mean little below ``analysis.MIN_CELLS`` cells (S of 2 cells is 1, the cap through a few flat

@@ -18,11 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from warpfilm.scene import load_scene
+from warpfilm.simulation import build_scene
 
 
 def run(modulus, seed, hours, sample, device):
     scene = load_scene("g2-small", [f"gel.modulus={modulus}", f"dynamics.seed={seed}", "run.stop_count=100000"])
-    model, sim = scene.build(device=device)
+    model, sim = build_scene(scene, device=device)
     c = model.params.cell
     rows, t, t0 = [], 0.0, time.perf_counter()
     while True:

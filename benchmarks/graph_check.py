@@ -5,6 +5,7 @@
 import argparse
 
 from warpfilm.scene import load_scene
+from warpfilm.simulation import build_scene
 
 ap = argparse.ArgumentParser()
 ap.add_argument("scene", nargs="?", default="g2-small")
@@ -12,7 +13,7 @@ ap.add_argument("--device", default="cuda:0")
 ap.add_argument("--steps", type=int, default=200)
 ap.add_argument("--set", action="append", default=[])
 a = ap.parse_args()
-model, sim = load_scene(a.scene, a.set).build(device=a.device)
+model, sim = build_scene(load_scene(a.scene, a.set), device=a.device)
 sim.step(a.steps)
 sim.check()
 print(f"{a.scene} on {a.device}, graphs {sim.use_graphs}: {a.steps} steps ok, {sim.state.live_count()} cells")

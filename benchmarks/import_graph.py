@@ -1,7 +1,7 @@
 """Import graph of the ``warpfilm`` package (module-level and function-level imports alike),
 read with ``ast``: each module's internal imports, and the longest import chain.
 
-    python benchmarks/import_graph.py [ROOT]     # ROOT: a checkout (default: this one)
+    python benchmarks/import_graph.py [ROOT] [--exclude PREFIX ...]   # ROOT: a checkout (default: this one)
 
 Nodes are the modules of ``warpfilm/`` (``warpfilm.kernels`` and the old top-level
 ``kernels`` counted as one node ``kernels``). Depth = modules on the longest chain.
@@ -81,8 +81,15 @@ def longest_chain(g: dict[str, set[str]]) -> list[str]:
 
 
 def main(argv=None):
-    root = Path(argv[0] if argv else Path(__file__).resolve().parent.parent)
-    g = graph(root)
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("root", nargs="?", default=str(Path(__file__).resolve().parent.parent))
+    ap.add_argument("--exclude", nargs="*", default=[], help="leave out modules with these name prefixes")
+    a = ap.parse_args(argv)
+    g = graph(Path(a.root))
+    drop = {n for n in g if any(n == p or n.startswith(p + ".") for p in a.exclude)}
+    g = {n: {d for d in deps if d not in drop} for n, deps in g.items() if n not in drop}
     for n in sorted(g):
         print(f"{n:32s} -> {', '.join(sorted(g[n])) or '-'}")
     c = longest_chain(g)

@@ -26,9 +26,10 @@ def main():
     from step_profile import name_of
 
     from warpfilm.scene import load_scene
+    from warpfilm.simulation import build_scene
 
     sc = load_scene(a.scene, a.set + ['numerics.graph="off"'])
-    model, sim = sc.build(device=a.device)
+    model, sim = build_scene(sc, device=a.device)
     wp.synchronize_device(model.device)
     print(f"scene {a.scene} on {a.device} ({model.params.numerics.precision}): built", flush=True)
     probe = wp.zeros(1, dtype=wp.int32, device=model.device)

@@ -12,6 +12,7 @@ import time
 import warp as wp
 
 from warpfilm.scene import load_scene
+from warpfilm.simulation import build_scene
 
 
 def name_of(op):
@@ -29,7 +30,7 @@ def main():
     ap.add_argument("--set", action="append", default=[])
     a = ap.parse_args()
     sc = load_scene(a.scene, a.set)
-    model, sim = sc.build(device=a.device)
+    model, sim = build_scene(sc, device=a.device)
     sim.step(10)
     prog = sim.solver.program(sim.states[0], sim.states[1], sim.control, model.dt)
     print(f"scene {a.scene} on {a.device}: {sim.state.live_count()} cells"

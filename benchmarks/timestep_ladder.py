@@ -12,6 +12,7 @@ from pathlib import Path
 
 import warpfilm as wf
 from warpfilm.scene import load_scene
+from warpfilm.simulation import build_scene
 
 
 def restart(s, effects, box, **num):
@@ -24,7 +25,7 @@ def restart(s, effects, box, **num):
 
 def main():
     sc = load_scene("colony", ["run.stop_count=40"])
-    model, sim = sc.build(device="cpu")
+    model, sim = build_scene(sc, device="cpu")
     sim.run(40000, stop_count=40)
     s = sim.state.to_numpy()
     est = wf.stability_estimate(wf.Parameters(numerics=wf.NumericsParams(integrator="explicit")), model.effects)

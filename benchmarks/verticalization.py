@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from warpfilm.scene import load_scene
+from warpfilm.simulation import build_scene
 from warpfilm.stress import cell_stress
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,7 +51,7 @@ def sample(sim, radius):
 
 def grow(seed, cells, sample_dt, device, overrides, recent):
     scene = load_scene("colony", [f"dynamics.seed={seed}", "run.stop_count=100000000", *overrides])
-    model, sim = scene.build(device=device)
+    model, sim = build_scene(scene, device=device)
     p = model.params
     r = p.cell.radius
     reach = p.cell.division_length + 2 * r

@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 
 from warpfilm.scene import load_scene
+from warpfilm.simulation import build_scene
 
 
 def _run(name, overrides, graph, duration):
-    _, sim = load_scene(name, [*overrides, f'numerics.graph="{graph}"']).build(device="cpu")
+    _, sim = build_scene(load_scene(name, [*overrides, f'numerics.graph="{graph}"']), device="cpu")
     sim.run(duration)
     out = sim.state.to_numpy()
     if sim.gel is not None:
@@ -37,7 +38,7 @@ def test_no_hash_grid_rebuilt_in_a_step():
     in one graph get the same descriptor (seen on an H200: an illegal memory access in every
     cells+gel scene). The steps use warpfilm's own cell lists instead; keep it that way."""
     for name in ("g2-small", "lateral-compression-small", "colony"):
-        model, sim = load_scene(name, []).build(device="cpu")
+        model, sim = build_scene(load_scene(name, []), device="cpu")
         ops = sim.launches_per_step()
         assert not any("hash_grid" in o for o in ops), (name, ops)
         assert sum(o.startswith("radix_sort") for o in ops) == (2 if model.has("cell_gel") else 1), ops

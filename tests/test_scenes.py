@@ -9,13 +9,14 @@ import pytest
 import warpfilm as wf
 from warpfilm.params import ParameterError
 from warpfilm.scene import builtin_scenes, load_scene
+from warpfilm.simulation import build_scene
 
 SMALL = ["colony", "g1-small", "g2-small", "lateral-compression-small", "patterned-gel-small"]
 FULL = ["g1", "g2", "lateral-compression", "patterned-gel"]
 
 
 def _launches(name, overrides=()):
-    model, sim = load_scene(name, list(overrides)).build(device="cpu")
+    model, sim = build_scene(load_scene(name, list(overrides)), device="cpu")
     return sim.launches_per_step(), sim
 
 
@@ -36,7 +37,8 @@ def test_a_scene_without_gel_builds_no_gel_kernels():
     """Run the colony in a fresh interpreter: the gel kernel family is never even defined
     (nothing compiled, nothing allocated)."""
     code = ("import warpfilm, warpfilm.kernels.gel as g; from warpfilm.scene import load_scene;"
-            "m, s = load_scene('colony').build(device='cpu'); s.step(20); s.check();"
+            "from warpfilm.simulation import build_scene;"
+            "m, s = build_scene(load_scene('colony'), device='cpu'); s.step(20); s.check();"
             "print(g.gel_kernels.cache_info().currsize, s.gel is None)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -62,7 +64,7 @@ def test_scenes_command_lists_every_builtin():
 
 def test_g1_small_grows_inside_the_gel():
     scene = load_scene("g1-small", ["run.stop_count=8", "box.lo=[-8.0, -8.0, -8.0]", "box.hi=[8.0, 8.0, 8.0]"])
-    model, sim = scene.build(device="cpu")
+    model, sim = build_scene(scene, device="cpu")
     x0 = sim.state.gel_x.numpy().astype(np.float64)
     sim.run(4 * 3600, stop_count=8)
     s = sim.state.to_numpy()
@@ -77,7 +79,7 @@ def test_g1_small_grows_inside_the_gel():
 def test_lateral_compression_moves_the_anchors_by_the_ramp():
     ov = ["compression.start=360.0", "compression.ramp=1200.0", "run.stop_count=4",
           "box.lo=[-12.0, -12.0, 0.0]", "box.hi=[12.0, 12.0, 10.0]"]
-    model, sim = load_scene("lateral-compression-small", ov).build(device="cpu")
+    model, sim = build_scene(load_scene("lateral-compression-small", ov), device="cpu")
     g = sim.gel
     xr = g.x_ref.numpy().astype(np.float64)
     anch = g.anchor.numpy() != 0
@@ -97,12 +99,12 @@ def test_lateral_compression_moves_the_anchors_by_the_ramp():
 
 def test_patterned_stiffness_softens_only_the_cylinder():
     ov = ["box.lo=[-12.0, -12.0, 0.0]", "box.hi=[12.0, 12.0, 10.0]", "run.stop_count=4"]
-    _, sim = load_scene("patterned-gel-small", ov).build(device="cpu")
+    _, sim = build_scene(load_scene("patterned-gel-small", ov), device="cpu")
     x = sim.state.gel_x.numpy().astype(np.float64)
     y = sim.gel.ymod.numpy()
     r = np.hypot(x[:, 0], x[:, 1])
     assert np.all(y[r < 6.0] == np.float32(0.1)) and np.all(y[r >= 6.0] == 1.0)
-    _, plain = load_scene("g2-small", ov + ["gel.modulus=20000.0"]).build(device="cpu")
+    _, plain = build_scene(load_scene("g2-small", ov + ["gel.modulus=20000.0"]), device="cpu")
     assert np.all(plain.gel.ymod.numpy() == 1.0)
     sim.run(1800.0)
     assert np.all(np.isfinite(sim.state.gel_x.numpy()))

@@ -20,9 +20,10 @@ def packed(precision="float32", **num):
 @pytest.fixture(scope="module")
 def grown_colony():
     from warpfilm.scene import load_scene
+    from warpfilm.simulation import build_scene
 
     scene = load_scene("colony", ["run.stop_count=40"])
-    model, sim = scene.build(device="cpu")
+    model, sim = build_scene(scene, device="cpu")
     sim.run(40000, stop_count=40)
     return model, sim.state.to_numpy()
 

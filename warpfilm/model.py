@@ -18,8 +18,8 @@ import warp as wp
 
 from .kernels.dynamics import dynamics_kernels
 from .kernels.geometry import mat_type, vec_type
-from .params import ParameterError, Parameters
-from .terms import DEFAULT_EFFECTS, check_effects, hertz_stiffness
+from .params import Box, ParameterError, Parameters
+from .terms import DEFAULT_EFFECTS, check_effects, flat_equilibrium_overlap, hertz_stiffness
 
 __all__ = ["Box", "Control", "DEFAULT_EFFECTS", "Model", "State", "StabilityEstimate", "flat_equilibrium_overlap",
            "hertz_stiffness", "stability_estimate"]
@@ -66,30 +66,6 @@ class StabilityEstimate:
             f"dt = {self.dt:.4g} s ({crit}); "
             f"relaxation time {self.relaxation_time:.3g} s = {self.relaxation_ratio:.2e} x doubling time"
         )
-
-
-def flat_equilibrium_overlap(p: Parameters) -> float:
-    """δ of a flat cell where elastic (8) balances adhesion (11) [µm]: δ^{3/2} = Σ₀/(4E₀R^½) in
-    the soft shell; past δ_c = R − R_c the hard core's 2E_cR(δ − δ_c) joins the elastic load
-    (solved by bisection); below δ_reg the regularised adhesion of docs/model.md."""
-    c, s = p.cell, p.substrate
-    r, e0, ec, dc, dreg = c.radius, c.shell_modulus, c.core_modulus, c.core_overlap, s.adhesion_regularization
-    if s.adhesion <= 0:
-        return 0.0
-
-    def excess(d):  # elastic push minus adhesive pull per unit length [pN/µm]
-        el = 2.0 * r * (e0 * min(d, dc) + ec * max(d - dc, 0.0))
-        g1 = 0.5 / math.sqrt(d) if d >= dreg else 1.5 / math.sqrt(dreg) - d / dreg**1.5
-        return el - s.adhesion * math.sqrt(r) * g1
-
-    d = (s.adhesion / (4.0 * e0 * math.sqrt(r))) ** (2.0 / 3.0)
-    if dreg <= d <= dc:
-        return d
-    lo, hi = 0.0, r
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if excess(mid) < 0 else (lo, mid)
-    return 0.5 * (lo + hi)
 
 
 def cell_volume(radius: float, length: float) -> float:
@@ -145,19 +121,6 @@ def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
         mk = 4.0 * k * m_max
         tau = 2.0 * m_max / (eta + dt * k) if (eta + dt * k) ** 2 < mk else (eta + m_max / dt) / k + dt
     return StabilityEstimate(k, m_min, eta, dt_crit, dt_explicit, dt, tau, c.doubling_time)
-
-
-@dataclass(frozen=True)
-class Box:
-    """Simulation domain [µm]: cells may leave it (results stay correct), it sizes the grid."""
-
-    lo: tuple[float, float, float] = (-100.0, -100.0, 0.0)
-    hi: tuple[float, float, float] = (100.0, 100.0, 40.0)
-
-    def __post_init__(self):
-        for a in range(3):
-            if not self.hi[a] > self.lo[a]:
-                raise ParameterError(f"box: hi[{a}] = {self.hi[a]!r} must exceed lo[{a}] = {self.lo[a]!r} um")
 
 
 class Model:

@@ -226,6 +226,19 @@ class NumericsParams(_Validated):
 
 
 @dataclass(frozen=True)
+class Box:
+    """Simulation domain [µm]: cells may leave it (results stay correct), it sizes the grid."""
+
+    lo: tuple[float, float, float] = (-100.0, -100.0, 0.0)
+    hi: tuple[float, float, float] = (100.0, 100.0, 40.0)
+
+    def __post_init__(self):
+        for a in range(3):
+            if not self.hi[a] > self.lo[a]:
+                raise ParameterError(f"box: hi[{a}] = {self.hi[a]!r} must exceed lo[{a}] = {self.lo[a]!r} um")
+
+
+@dataclass(frozen=True)
 class Parameters:
     """All parameters of a run."""
 

@@ -235,6 +235,7 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
     ``progress_interval`` [s]: progress as one line per interval (default: a redrawn bar on a
     terminal, a line every ``PROGRESS_INTERVAL`` s otherwise)."""
     from .io import RunWriter, WriterLock
+    from .simulation import build_scene
 
     t0 = time.perf_counter()
     settings = scene.settings(duration)
@@ -245,7 +246,7 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
             stream.write(f"warpfilm: {lock.note}\n")
         if not overwrite and Path(out).exists():
             raise FileExistsError(f"{out} exists: choose another --out or pass --overwrite")
-        model, sim = scene.build(device=dev, progress=stream if progress else None)
+        model, sim = build_scene(scene, device=dev, progress=stream if progress else None)
         stream.write(f"warpfilm run {scene.name}: {model.describe()}\n")
         if sim.gel is not None:
             stream.write(sim.gel.describe() + "\n")
@@ -288,6 +289,7 @@ def resume(path, device=None, duration=None, progress=True, stream=sys.stderr, w
     new total ``duration`` [s] from t = 0). Frames after that checkpoint are dropped and
     recomputed; on the same device the continuation is bit-identical on the CPU."""
     from .io import RunWriter, WriterLock, open_run, prepare_resume, restore
+    from .simulation import build_scene
 
     t0 = time.perf_counter()
     with open_run(path) as run:  # a file that is not a whole run file fails here, before the lock
@@ -312,7 +314,7 @@ def resume(path, device=None, duration=None, progress=True, stream=sys.stderr, w
                                      f"give the new total simulated time from t = 0, > {t_ck:.6g} s")
             settings["duration"] = float(duration)
         dev = pick_device(device, scene, settings, what="resume")
-        model, sim = scene.build(device=dev, gel_network=network)
+        model, sim = build_scene(scene, device=dev, gel_network=network)
         if model.dt != dt_file:
             raise ParameterError(f"{path}: time step {dt_file} s in the file, {model.dt} s rebuilt: not the same model")
         restore(sim, ck)

@@ -21,9 +21,8 @@ else:  # pragma: no cover
 
 import numpy as np
 
-from .model import Box, Model
-from .params import SECTIONS, ParameterError, Parameters
-from .terms import DEFAULT_EFFECTS, EFFECTS, check_effects
+from .params import SECTIONS, Box, ParameterError, Parameters
+from .terms import DEFAULT_EFFECTS, EFFECTS, check_effects, flat_equilibrium_overlap
 
 _TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
 #: run fields: name → (type, unit, smallest allowed, default, meaning)
@@ -55,23 +54,6 @@ class Scene:
     run: dict
     text: str
     data: dict
-
-    def build(self, device=None, gel_network: dict | None = None, progress=None):
-        """Model and a Simulation with the seed cells placed (``gel_network``: the stored gel
-        of a run file, used instead of building a new one)."""
-        from .gel import Gel
-        from .simulation import Simulation
-
-        model = Model(self.params, self.effects, self.box, device=device)
-        if model.has("gel"):
-            if gel_network is None:
-                Gel.build(model, void_centres=self.seeds["position"], progress=progress)
-            else:
-                net = dict(gel_network)
-                Gel(model, net.pop("x_ref"), net.pop("anchor"), net.pop("ymod"), network=net)
-        sim = Simulation(model, capacity=self.run.get("capacity", 64))
-        sim.add_cells(self.seeds["position"], self.seeds["director"], self.seeds["length"])
-        return model, sim
 
     def settings(self, duration: float | None = None) -> dict:
         """The run cadence as run: duration [s], frame_interval [s], stop_count, checkpoint_every."""
@@ -246,8 +228,6 @@ def _check_geometry(box: Box, seeds: dict, params: Parameters, effects):
 
 
 def _seed_cells(seed: dict, params: Parameters, substrate: bool) -> dict:
-    from .model import flat_equilibrium_overlap
-
     for k in seed:
         if k not in _SEED:
             raise ParameterError(f"seed.{k} is not a seed field: expected one of {', '.join(_SEED)}")

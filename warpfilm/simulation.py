@@ -14,6 +14,7 @@ import time as _time
 
 import numpy as np
 
+from .gel import Gel
 from .kernels.guards import ERR_DISPLACEMENT, ERR_NONFINITE_FORCE, ERR_NONFINITE_GEL, ERR_NONFINITE_STATE
 from .model import Model, State
 from .solver import Solver
@@ -265,3 +266,20 @@ class Simulation:
         wall = _time.perf_counter() - t0
         return {"steps": done, "wall_s": wall, "cells": count, "stopped": stopped, "wall_limited": wall_limited,
                 "cell_steps_per_s": cell_steps / wall if wall > 0 else float("nan")}
+
+
+def build_scene(scene, device=None, gel_network: dict | None = None, progress=None):
+    """The model of a scene (``warpfilm.scene.Scene``) and a Simulation with its seed cells
+    placed: ``model, sim = build_scene(load_scene("colony"), device="cpu")``. With a gel the
+    builder fills ``model.gel`` first (``gel_network``: the stored network of a run file,
+    used instead of building a new one; ``progress``: a stream for the builder's progress)."""
+    model = Model(scene.params, scene.effects, scene.box, device=device)
+    if model.has("gel"):
+        if gel_network is None:
+            Gel.build(model, void_centres=scene.seeds["position"], progress=progress)
+        else:
+            net = dict(gel_network)
+            Gel(model, net.pop("x_ref"), net.pop("anchor"), net.pop("ymod"), network=net)
+    sim = Simulation(model, capacity=scene.run.get("capacity", 64))
+    sim.add_cells(scene.seeds["position"], scene.seeds["director"], scene.seeds["length"])
+    return model, sim

@@ -57,6 +57,30 @@ def hertz_stiffness(p: Parameters, delta: float, r_eff: float | None = None) -> 
     return 3.75 * c.core_modulus * math.sqrt(r) * math.sqrt(delta - c.core_overlap)
 
 
+def flat_equilibrium_overlap(p: Parameters) -> float:
+    """δ of a flat cell where elastic (8) balances adhesion (11) [µm]: δ^{3/2} = Σ₀/(4E₀R^½) in
+    the soft shell; past δ_c = R − R_c the hard core's 2E_cR(δ − δ_c) joins the elastic load
+    (solved by bisection); below δ_reg the regularised adhesion of docs/model.md."""
+    c, s = p.cell, p.substrate
+    r, e0, ec, dc, dreg = c.radius, c.shell_modulus, c.core_modulus, c.core_overlap, s.adhesion_regularization
+    if s.adhesion <= 0:
+        return 0.0
+
+    def excess(d):  # elastic push minus adhesive pull per unit length [pN/µm]
+        el = 2.0 * r * (e0 * min(d, dc) + ec * max(d - dc, 0.0))
+        g1 = 0.5 / math.sqrt(d) if d >= dreg else 1.5 / math.sqrt(dreg) - d / dreg**1.5
+        return el - s.adhesion * math.sqrt(r) * g1
+
+    d = (s.adhesion / (4.0 * e0 * math.sqrt(r))) ** (2.0 / 3.0)
+    if dreg <= d <= dc:
+        return d
+    lo, hi = 0.0, r
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def gauss_legendre_unit(npts: int):
     """Gauss–Legendre nodes and weights on [0, 1]."""
     x, w = np.polynomial.legendre.leggauss(npts)

@@ -5,10 +5,11 @@ every dataset of two sets of run files exactly (h5py + numpy, NaNs equal where b
     python benchmarks/frames_identical.py compare A B    # exit 1 on the first difference
 
 Scenes: ``colony`` to 64 cells (cell contact, substrate, noise, growth, stress), ``g2-small`` for
-900 s with stress and the gel in every frame (gel network, gel on glass, cell–gel contact and
-adhesion), ``lateral-compression-small`` with the ramp moved to t = 300 s (compression). The
-run files are compared dataset by dataset; attributes that record wall time, software versions
-or the host (``_VOLATILE``) are skipped, everything else must be equal bit for bit.
+1800 s with stress, the gel in every frame and a seed void of 1.5 µm so that the cell presses on
+the gel from the start (gel network, gel on glass, cell–gel contact and adhesion, their
+virials), ``lateral-compression-small`` the same with the ramp moved to t = 300 s (the
+compression control). Every dataset (frames, gel, network, checkpoints) and every attribute
+of the run files must be equal bit for bit.
 """
 from __future__ import annotations
 
@@ -22,16 +23,14 @@ import numpy as np
 
 RUNS = {
     "colony": ["colony", "--set", "run.stop_count=64"],
-    "g2-small": ["g2-small", "--duration", "900", "--set", "run.frame_interval=180", "--set", "run.gel_every=1",
+    "g2-small": ["g2-small", "--duration", "1800", "--set", "run.frame_interval=360", "--set", "run.gel_every=1",
+                 "--set", "gel.void_radius=1.5",
                  "--set", 'effects=["cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", '
                           '"cell_gel", "cell_gel_adhesion", "stress"]'],
     "lateral-compression-small": ["lateral-compression-small", "--duration", "1200", "--set", "run.frame_interval=240",
-                                  "--set", "run.gel_every=1", "--set", "compression.start=300",
-                                  "--set", "compression.ramp=600"],
+                                  "--set", "run.gel_every=1", "--set", "gel.void_radius=1.5",
+                                  "--set", "compression.start=300", "--set", "compression.ramp=600"],
 }
-#: attributes that differ between any two runs of the same code (time, host, versions, paths)
-_VOLATILE = ("wall", "time_s", "created", "host", "version", "software", "command", "path", "elapsed", "heartbeat",
-             "rate", "steps_per_s")
 
 
 def run(out: Path):
@@ -43,10 +42,6 @@ def run(out: Path):
         subprocess.run(cmd, check=True)
 
 
-def _volatile(key: str) -> bool:
-    return any(v in key.lower() for v in _VOLATILE)
-
-
 def compare_files(a: Path, b: Path) -> list[str]:
     diffs, n = [], [0]
     with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
@@ -56,11 +51,12 @@ def compare_files(a: Path, b: Path) -> list[str]:
                 return
             other = fb[name]
             for k, v in obj.attrs.items():
-                if _volatile(k):
-                    continue
                 w = other.attrs.get(k)
                 if not np.array_equal(np.asarray(v), np.asarray(w)):
                     diffs.append(f"{name} attribute {k}: {v!r} != {w!r}")
+            for k in other.attrs:
+                if k not in obj.attrs:
+                    diffs.append(f"{name} attribute {k}: only in {b}")
             if isinstance(obj, h5py.Dataset):
                 x, y = obj[()], other[()]
                 n[0] += 1
@@ -69,6 +65,9 @@ def compare_files(a: Path, b: Path) -> list[str]:
                 if not same:
                     diffs.append(f"{name}: differs (shape {x.shape}/{y.shape}, dtype {x.dtype}/{y.dtype})")
 
+        for k in set(fa.attrs) | set(fb.attrs):  # the root's attributes (parameters, scene, ...)
+            if k not in fa.attrs or k not in fb.attrs or not np.array_equal(np.asarray(fa.attrs[k]), np.asarray(fb.attrs[k])):
+                diffs.append(f"/ attribute {k} differs")
         fa.visititems(visit)
         fb.visititems(lambda name, obj: diffs.append(f"{name}: only in {b}") if name not in fa else None)
     print(f"{a.name}: {n[0]} datasets compared, {len(diffs)} differences")

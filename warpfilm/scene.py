@@ -22,7 +22,7 @@ else:  # pragma: no cover
 import numpy as np
 
 from .params import SECTIONS, Box, ParameterError, Parameters
-from .terms import DEFAULT_EFFECTS, EFFECTS, check_effects, flat_equilibrium_overlap
+from .terms import DEFAULT_EFFECTS, EFFECTS, check_effects, check_owned, flat_equilibrium_overlap
 
 _TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
 #: run fields: name → (type, unit, smallest allowed, default, meaning)
@@ -171,7 +171,7 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
     effects = data.get("effects", list(DEFAULT_EFFECTS))
     if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
         raise ParameterError(f"effects = {effects!r} is not allowed: expected a list of names from {', '.join(EFFECTS)}")
-    check_effects(effects, data)
+    check_effects(effects)
     for k in SECTIONS:
         if k in data and not isinstance(data[k], dict):
             raise ParameterError(f"{k} = {data[k]!r} is not allowed: expected a section [{k}] of parameters")
@@ -197,6 +197,7 @@ def scene_from_dict(data: dict, text: str = "") -> Scene:
         if v < lo:
             raise ParameterError(f"run.{k} = {v!r} is out of range: allowed >= {lo} {unit}")
         run[k] = typ(v)
+    check_owned(effects, data)
     seeds = _seed_cells(data.get("seed", {}), params, "substrate" in effects)
     _check_geometry(box, seeds, params, effects)
     return Scene(data.get("name", "scene"), data.get("description", ""), params, tuple(effects), box, seeds, run, text,

@@ -520,9 +520,8 @@ EFFECTS = {e.name: e for e in (
 DEFAULT_EFFECTS = ("cell_contact", "growth", "substrate", "noise")
 
 
-def check_effects(effects, data: dict | None = None) -> tuple:
-    """Validate a list of effect names (known, requirements declared) and, given a scene's
-    ``data``, that every section or field an effect owns is set only with that effect."""
+def check_effects(effects) -> tuple:
+    """Validate a list of effect names: known, and what each needs declared."""
     effects = tuple(effects)
     for e in effects:
         if e not in EFFECTS:
@@ -530,8 +529,14 @@ def check_effects(effects, data: dict | None = None) -> tuple:
         for need in EFFECTS[e].requires:
             if need not in effects:
                 raise ParameterError(f"effects: {e!r} needs {need!r}, which is not declared")
+    return effects
+
+
+def check_owned(effects, data: dict):
+    """Every section or field of a scene's ``data`` that an effect owns is set only with that
+    effect declared."""
     for eff in EFFECTS.values():
-        if data is None or eff.name in effects:
+        if eff.name in effects:
             continue
         for own in eff.owns:
             sec, _, fld = own.partition(".")
@@ -539,7 +544,6 @@ def check_effects(effects, data: dict | None = None) -> tuple:
                 what, where = (f"{sec} parameters", f"[{sec}]") if not fld else (own, own)
                 raise ParameterError(f"{own}: the scene sets {what} but does not declare the {eff.name!r} effect; "
                                      f"add it to effects or remove {where}")
-    return effects
 
 
 def build_terms(model, capacity: int, kind: str) -> list:

@@ -1,8 +1,9 @@
 """warpfilm: bacterial biofilms growing in a hydrogel, on NVIDIA Warp kernels.
 
-Public API: ``Parameters`` (and its sections), ``Model``, ``Box``, ``State``, ``Simulation``,
-``evaluate`` (per-term energies, forces and moments for given configurations),
-``open_run`` (read a run file), ``units``.
+Public API: ``Parameters`` (and its sections), ``Box``, ``Model`` (with ``model.gel``, built by
+``warpfilm.gel.Gel.build``), ``State``, ``Control``, ``Simulation``, ``build_scene`` (a scene's
+model and simulation), ``evaluate`` (per-term energies, forces and moments for given
+configurations), ``open_run`` (read a run file), ``units``.
 """
 __version__ = "0.1.0"
 
@@ -14,7 +15,7 @@ _wp.config.log_level = max(_wp.config.log_level, _wp.LOG_WARNING)  # no per-modu
 from . import units  # noqa: E402
 from .evaluate import evaluate_cell_contact, evaluate_substrate  # noqa: E402
 from .io import open_run  # noqa: E402
-from .model import Box, Model, State, stability_estimate  # noqa: E402
+from .model import Box, Control, Model, State, stability_estimate  # noqa: E402
 from .params import (  # noqa: E402
     CellParams,
     DynamicsParams,
@@ -24,10 +25,10 @@ from .params import (  # noqa: E402
     Parameters,
     SubstrateParams,
 )
-from .simulation import Simulation, SimulationError  # noqa: E402
+from .simulation import Simulation, SimulationError, build_scene  # noqa: E402
 
 __all__ = [
-    "Box", "CellParams", "DynamicsParams", "GelParams", "Model", "NumericsParams", "ParameterError", "Parameters",
+    "Box", "CellParams", "Control", "DynamicsParams", "GelParams", "Model", "NumericsParams", "ParameterError", "Parameters",
     "Simulation", "SimulationError", "State", "SubstrateParams", "evaluate_cell_contact",
-    "evaluate_substrate", "open_run", "stability_estimate", "units",
+    "build_scene", "evaluate_substrate", "open_run", "stability_estimate", "units",
 ]

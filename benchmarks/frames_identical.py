@@ -2,7 +2,8 @@
 every dataset of two sets of run files exactly (h5py + numpy, NaNs equal where both are NaN).
 
     python benchmarks/frames_identical.py run DIR        # with the code to test (e.g. PYTHONPATH=checkout)
-    python benchmarks/frames_identical.py compare A B    # exit 1 on the first difference
+    python benchmarks/frames_identical.py compare A B [--out JSON --label-a REV --label-b REV]
+                                                         # exit 1 on any difference
 
 Scenes: ``colony`` to 64 cells (cell contact, substrate, noise, growth, stress), ``g2-small`` for
 1800 s with stress, the gel in every frame and a seed void of 1.5 µm so that the cell presses on
@@ -71,7 +72,7 @@ def compare_files(a: Path, b: Path) -> list[str]:
         fa.visititems(visit)
         fb.visititems(lambda name, obj: diffs.append(f"{name}: only in {b}") if name not in fa else None)
     print(f"{a.name}: {n[0]} datasets compared, {len(diffs)} differences")
-    return diffs
+    return n[0], diffs
 
 
 def main(argv=None):
@@ -82,16 +83,28 @@ def main(argv=None):
     c = sub.add_parser("compare")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
+    c.add_argument("--out", type=Path, default=None, help="write the result as JSON")
+    c.add_argument("--label-a", default="", help="what A ran (e.g. a commit)")
+    c.add_argument("--label-b", default="", help="what B ran")
     args = ap.parse_args(argv)
     if args.cmd == "run":
         run(args.dir)
         return 0
-    bad = []
+    bad, rows = [], {}
     for name in RUNS:
-        bad += compare_files(args.a / f"{name}.h5", args.b / f"{name}.h5")
+        n, d = compare_files(args.a / f"{name}.h5", args.b / f"{name}.h5")
+        rows[name] = {"command": "warpfilm run " + " ".join(RUNS[name]) + " --device cpu", "datasets": n,
+                      "differences": d}
+        bad += d
     for d in bad:
         print("  " + d)
     print("bit-identical" if not bad else f"{len(bad)} differences")
+    if args.out is not None:
+        import json
+
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"a": args.label_a, "b": args.label_b, "bit_identical": not bad, "runs": rows},
+                                       indent=1))
     return 1 if bad else 0
 
 

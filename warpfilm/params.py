@@ -10,7 +10,10 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from . import units
+#: unit labels of the internal system (``warpfilm.units``: µm, s, pN) in parameter docs
+LENGTH = "um"
+TIME = "s"
+MODULUS = "Pa"
 
 
 class ParameterError(ValueError):
@@ -87,12 +90,12 @@ class CellParams(_Validated):
     """Cell geometry, mechanics and growth (docs/model.md §2–3)."""
 
     _section = "cell"
-    radius: float = _p(0.8, units.LENGTH, 0.0, 10.0, lo_open=True, doc="R, cell + matrix radius")
-    core_radius: float = _p(0.5, units.LENGTH, 0.0, 10.0, lo_open=True, doc="R_c, hard-core radius (< R)")
-    division_length: float = _p(3.6, units.LENGTH, 0.0, 100.0, lo_open=True, doc="L_max, cylinder length at division (> 2R)")
-    shell_modulus: float = _p(300.0, units.MODULUS, 0.0, 1e7, lo_open=True, doc="E_0, soft-shell contact stiffness")
-    core_modulus: float = _p(30e3, units.MODULUS, 0.0, 1e9, lo_open=True, doc="E_c, hard-core contact stiffness")
-    doubling_time: float = _p(3600.0, units.TIME, 1.0, 1e7, doc="t_double, sets γ₀ (docs/model.md §13 Decision)")
+    radius: float = _p(0.8, LENGTH, 0.0, 10.0, lo_open=True, doc="R, cell + matrix radius")
+    core_radius: float = _p(0.5, LENGTH, 0.0, 10.0, lo_open=True, doc="R_c, hard-core radius (< R)")
+    division_length: float = _p(3.6, LENGTH, 0.0, 100.0, lo_open=True, doc="L_max, cylinder length at division (> 2R)")
+    shell_modulus: float = _p(300.0, MODULUS, 0.0, 1e7, lo_open=True, doc="E_0, soft-shell contact stiffness")
+    core_modulus: float = _p(30e3, MODULUS, 0.0, 1e9, lo_open=True, doc="E_c, hard-core contact stiffness")
+    doubling_time: float = _p(3600.0, TIME, 1.0, 1e7, doc="t_double, sets γ₀ (docs/model.md §13 Decision)")
     growth_rate_cv: float = _p(0.2, "", 0.0, 1.0, doc="coefficient of variation of γ (0.2 in the model; 0 = identical cells)")
 
     def _check(self):
@@ -136,7 +139,7 @@ class SubstrateParams(_Validated):
     adhesion: float = _p(150.0, "pN/um", 0.0, 1e7, doc="Σ₀, cell–substrate adhesion energy (150 pN/µm = 1.5e-4 J/m²; see docs/model.md)")
     friction: float = _p(2e5, "Pa*s", 0.0, 1e12, doc="η₁, substrate friction viscosity")
     quadrature_points: int = _p(8, "", 1, 64, doc="Gauss–Legendre points on the contact interval")
-    adhesion_regularization: float = _p(0.01, units.LENGTH, 0.0, 1.0, doc="δ_reg: √δ replaced by a quadratic below it (0 = off)")
+    adhesion_regularization: float = _p(0.01, LENGTH, 0.0, 1.0, doc="δ_reg: √δ replaced by a quadratic below it (0 = off)")
 
 
 @dataclass(frozen=True)
@@ -144,20 +147,20 @@ class GelParams(_Validated):
     """The hydrogel network and its contacts (docs/model.md §4–5, §6 last paragraph, §9)."""
 
     _section = "gel"
-    modulus: float = _p(1e3, units.MODULUS, 0.0, 1e8, lo_open=True, doc="Y, Young's modulus the network is calibrated to")
-    lattice_constant: float = _p(1.15, units.LENGTH, 0.1, 20.0, doc="BCC lattice constant a: number density 2/a³ (resolution knob)")
-    particle_radius: float = _p(1.0, units.LENGTH, 0.0, 20.0, lo_open=True, doc="R_gel, contact radius of a gel particle")
+    modulus: float = _p(1e3, MODULUS, 0.0, 1e8, lo_open=True, doc="Y, Young's modulus the network is calibrated to")
+    lattice_constant: float = _p(1.15, LENGTH, 0.1, 20.0, doc="BCC lattice constant a: number density 2/a³ (resolution knob)")
+    particle_radius: float = _p(1.0, LENGTH, 0.0, 20.0, lo_open=True, doc="R_gel, contact radius of a gel particle")
     bond_cutoff: float = _p(1.5, "", 1.0, 3.0, doc="R^c_gel,2 as a multiple of the mean spacing ρ^(-1/3)")
     angle_cutoff: float = _p(1.15, "", 0.0, 3.0, doc="R^c_gel,3 as a multiple of the mean spacing (0 = no angles)")
     angle_stiffness: float = _p(0.01, "", 0.0, 1.0, doc="k_ζ / (k_r ξ₀²), k_ζ ≪ k_r")
     max_rest_angle: float = _p(160.0, "deg", 90.0, 179.0, doc="angles with larger rest angle are not springs (keeps clear of 180°)")
     drag: float = _p(0.02, "pN*s/um", 0.0, 1e9, doc="η_gel, Stokes drag per particle (2e-8 Pa·s·m normalized)")
-    substrate_modulus: float = _p(5e3, units.MODULUS, 0.0, 1e9, doc="E₁, gel–substrate contact stiffness")
+    substrate_modulus: float = _p(5e3, MODULUS, 0.0, 1e9, doc="E₁, gel–substrate contact stiffness")
     substrate_adhesion: float = _p(50.0, "pN/um", 0.0, 1e9, doc="Σ₁, gel–substrate adhesion (5e-5 J/m²; see docs)")
     cell_adhesion: float = _p(50.0, "pN/um", 0.0, 1e9, doc="γ_cg = Γ, cell–gel adhesion energy per area (5e-5 J/m²)")
-    void_radius: float = _p(3.0, units.LENGTH, 0.0, 1e4, doc="radius of the empty void around the seed cell")
-    anchor_width: float = _p(1.5, units.LENGTH, 0.0, 1e4, doc="particles this close to the x–y boundaries are anchors")
-    soft_cylinder_radius: float = _p(20.0, units.LENGTH, 0.0, 1e4,
+    void_radius: float = _p(3.0, LENGTH, 0.0, 1e4, doc="radius of the empty void around the seed cell")
+    anchor_width: float = _p(1.5, LENGTH, 0.0, 1e4, doc="particles this close to the x–y boundaries are anchors")
+    soft_cylinder_radius: float = _p(20.0, LENGTH, 0.0, 1e4,
                                      doc="patterned_stiffness: radius of the vertical softer cylinder through the seed")
     soft_factor: float = _p(0.1, "", 0.0, 1.0, lo_open=True, doc="patterned_stiffness: modulus inside the cylinder / modulus")
     packing_iterations: int = _p(60, "", 0, 10000, doc="soft-sphere relaxation sweeps of the random packing")
@@ -183,9 +186,9 @@ class CompressionParams(_Validated):
     reaching ΔL/L = ``strain`` in x and y after ``ramp`` (linear ramp)."""
 
     _section = "compression"
-    start: float = _p(36000.0, units.TIME, 0.0, 1e8, doc="t₀, time the compression begins")
+    start: float = _p(36000.0, TIME, 0.0, 1e8, doc="t₀, time the compression begins")
     strain: float = _p(0.2, "", 0.0, 0.9, doc="ΔL_x/L_x = ΔL_y/L_y at the end of the ramp")
-    ramp: float = _p(1800.0, units.TIME, 0.0, 1e8,
+    ramp: float = _p(1800.0, TIME, 0.0, 1e8,
                      doc="duration of the linear ramp (0 = a step; faster than ~0.5 h folds the network, docs/model.md)")
 
 
@@ -207,19 +210,19 @@ class NumericsParams(_Validated):
     precision: str = _p("float32", "", choices=("float32", "float64"), doc="floating-point type of all kernels")
     integrator: str = _p("implicit", "", choices=("implicit", "explicit"),
                          doc="implicit: drag and each cell's own contact stiffness implicit; explicit: drag only")
-    time_step: float = _p(0.0, units.TIME, 0.0, 1e4, doc="Δt; 0 = automatic (see docs/numerics.md)")
+    time_step: float = _p(0.0, TIME, 0.0, 1e4, doc="Δt; 0 = automatic (see docs/numerics.md)")
     implicit_factor: float = _p(2.0, "", 0.5, 100.0,
                                 doc="implicit: own stiffness enters as factor × Δt × K_ii (2 = no overshoot of pair modes)")
     steps_per_doubling: float = _p(1e4, "", 10.0, 1e9, doc="implicit: automatic Δt = t_double / this")
     safety: float = _p(0.5, "", 0.0, 1.0, lo_open=True, doc="explicit: automatic Δt = safety × Δt_crit")
     density: float = _p(0.0, "pN*s^2/um^4", 0.0, 1e9, doc="numerical mass density ρ (mass scaling); 0 = overdamped")
-    design_overlap: float = _p(0.3, units.LENGTH, 0.0, 10.0, lo_open=True, doc="cell–cell overlap δ at which the stiffness for Δt_crit is taken")
+    design_overlap: float = _p(0.3, LENGTH, 0.0, 10.0, lo_open=True, doc="cell–cell overlap δ at which the stiffness for Δt_crit is taken")
     contact_law: str = _p("point", "", choices=("point", "line"),
                           doc="cell–cell law of near-parallel pairs: point (Hertz, docs/model.md §3) or line (π/4 E₀ m δ)")
     parallel_tolerance: float = _p(0.02, "", 0.0, 0.5, lo_open=True, doc="|n_i×n_j| below which the contact point blends to the overlap midpoint")
-    displacement_cap: float = _p(0.05, units.LENGTH, 0.0, 100.0,
+    displacement_cap: float = _p(0.05, LENGTH, 0.0, 100.0,
                                  doc="implicit: trust region, no centre-line point moves further per step (0 = off)")
-    max_displacement: float = _p(0.2, units.LENGTH, 0.0, 100.0, lo_open=True, doc="guard: a step moving a cell further stops the run")
+    max_displacement: float = _p(0.2, LENGTH, 0.0, 100.0, lo_open=True, doc="guard: a step moving a cell further stops the run")
     check_interval: int = _p(50, "", 1, 100000, doc="steps between host checks (count, capacity, guards)")
     graph: str = _p("auto", "", choices=("auto", "on", "off"),
                     doc="replay the steps between checks as one captured graph (auto: on, falling back to launches if capture fails)")

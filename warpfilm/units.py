@@ -9,13 +9,9 @@ Internal units are **µm, s, pN** (docs/model.md §1). Then:
 - mass unit pN·s²/µm = 10⁻⁶ kg; 1 kg/m³ = 10⁻⁹ pN·s²/µm⁴.
 
 Multiply a value in the named SI unit by the constant to get internal units, divide to go
-back: ``units.N_per_m * 5e-2`` is 5·10⁴ pN/µm.
+back: ``units.N_per_m * 5e-2`` is 5·10⁴ pN/µm. The unit labels of the parameters are
+``warpfilm.params.LENGTH``, ``TIME`` and ``MODULUS``.
 """
 
 N_per_m = 1.0e6
 Pa_s_m = 1.0e6
-
-#: unit strings of the internal system, used in parameter docs and HDF5 attributes
-LENGTH = "um"
-TIME = "s"
-MODULUS = "Pa"

@@ -17,12 +17,13 @@ done points and resumes interrupted ones from their checkpoints; a failing point
 its error and the others go on.
 
 Modules: ``spec`` (study files → points), ``point`` (one point on a worker: run, resume,
-observe), ``workspace`` (its files and ``--status``), ``run`` (Dask: cluster, submission,
-progress), ``table`` (Parquet/CSV), ``stats`` (t intervals), ``report`` (figures).
+observe), ``status`` (a point's status file), ``workspace`` (its files and ``--status``),
+``run`` (Dask: cluster, submission, progress), ``table`` (Parquet/CSV), ``stats`` (t
+intervals), ``report`` (figures).
 """
 from __future__ import annotations
 
-from .point import _break_foreign_lock, effective_state, observe_run, read_status, run_point  # noqa: F401
+from .point import _break_foreign_lock, observe_run, run_point  # noqa: F401
 from .report import report
 from .run import StudyResult, gpu_count, local_cluster, run_study
 from .spec import (  # noqa: F401
@@ -39,6 +40,7 @@ from .spec import (  # noqa: F401
                    studies_dir,
 )
 from .stats import diff_ci, mean_ci, t_cdf, t_quantile
+from .status import effective_state, read_status  # noqa: F401
 from .table import read_table, table_rows, write_table
 from .workspace import format_status, open_workspace, prepare_workspace, status_table
 

@@ -13,27 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .spec import HEARTBEAT_S, MIN_CELLS_BIPOLAR, OBSERVABLES, STALE_S, scene_toml
-
-
-def _write_json(path: Path, obj):
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}.{threading.get_ident()}")
-    tmp.write_text(json.dumps(obj, indent=1, default=float))
-    os.replace(tmp, path)
-
-
-def read_status(pdir: Path) -> dict:
-    try:
-        return json.loads((Path(pdir) / "status.json").read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
-        return {"state": "left"}
-
-
-def effective_state(status: dict, now: float | None = None) -> str:
-    """done, failed, running (heartbeat fresh), interrupted (a dead worker's run) or left."""
-    s = status.get("state", "left")
-    if s == "running" and (now or time.time()) - status.get("heartbeat", 0) > STALE_S:
-        return "interrupted"
-    return s
+from .status import _write_json, read_status
 
 
 def _frames_at(frames, times, settings):

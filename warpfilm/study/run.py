@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from ..params import ParameterError
-from .point import _write_json, effective_state, read_status, run_point
+from .point import run_point
 from .spec import Point
+from .status import _write_json, effective_state, read_status
 from .table import write_table
 from .workspace import open_workspace, prepare_workspace, status_table
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .point import effective_state, read_status
 from .spec import OBSERVABLES, Study
+from .status import effective_state, read_status
 
 
 def table_rows(ws: Path, st: Study) -> list:

@@ -7,8 +7,8 @@ import time
 from pathlib import Path
 
 from ..params import ParameterError
-from .point import _write_json, effective_state, read_status
 from .spec import Study, builtin_studies, load_study
+from .status import _write_json, effective_state, read_status
 
 
 def _workspace_study(ws: Path) -> Study:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from warpfilm.scene import load_scene
+from warpfilm.simulation import build_scene
 
 FRAME = 300.0  # s between the samples
 
@@ -21,7 +22,7 @@ def grow(scene_name, overrides, until_count, max_time):
     """Frames (every FRAME s of simulated time) of a scene on the CPU until ``until_count``
     cells exist or ``max_time`` [s] has passed."""
     scene = load_scene(scene_name, overrides)
-    model, sim = scene.build(device="cpu")
+    model, sim = build_scene(scene, device="cpu")
     frames = []
     t = 0.0
     while True:

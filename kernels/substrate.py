@@ -3,7 +3,7 @@
 Along the centre line s ∈ [−L/2, L/2] the overlap δ(s) = R − z − s n_z is linear in s. The
 integrals of (7) and (10) run over the *contact interval* {s : δ(s) > 0}, which is found in
 closed form; Gauss–Legendre points (a user setting) are placed on it in the variable √δ
-(``node``), in which the δ^{−1/2}, δ^{1/2}, δ^{3/2} and δ² integrands are polynomials: the
+(``part_map``), in which the δ^{−1/2}, δ^{1/2}, δ^{3/2} and δ² integrands are polynomials: the
 singular end where the cell leaves the plane is integrated exactly.
 
 Forces and moments (docs/model.md §6, Decision of 2026-12-15): the force is the height gradient of
@@ -135,26 +135,32 @@ def substrate_kernels(real):
         return sa, sm, sb
 
     @wp.func
-    def node(
-        sa: real, sm: real, sb: real, a0: real, c: real, dc: real, k: int,
-        nodes: wp.array(dtype=real), weights: wp.array(dtype=real),
-    ):
-        """Quadrature point k of the split contact interval: points 0..nq−1 on [sa, sm],
-        nq..2nq−1 on [sm, sb] (δ(s) = a0 − c s). On each part the integration variable is
-        w = √x, x = δ (soft part) or δ − δ_c (core part), x linear in s: the δ^{−1/2}, δ^{1/2},
-        δ^{3/2}, δ² integrands of (7)–(12) and their first moments are then polynomials in w,
-        so the Gauss–Legendre rule in w (nodes u on [0, 1]) is exact for them whatever the
-        interval. Written without cancellation: the distance from the end of smaller x is
-        J u (2√x₀ + Δw u)/(√x₀ + √x₁), Δw = √x₁ − √x₀ — plain Gauss–Legendre in s when x is
-        constant (a flat cell). Returns (s, weight); the weight is 0 on an empty part."""
-        nq = nodes.shape[0]
+    def part_range(sa: real, sm: real, sb: real):
+        """The non-empty parts of the split contact interval, as a range: part 0 is [sa, sm],
+        part 1 is [sm, sb]; an interval that is not split costs one part."""
+        p0 = int(0)
+        p1 = int(2)
+        if sm <= sa:
+            p0 = 1
+        if sm >= sb:
+            p1 = 1
+        return p0, p1
+
+    @wp.func
+    def part_map(sa: real, sm: real, sb: real, a0: real, c: real, dc: real, part: int):
+        """The map of Gauss–Legendre nodes u ∈ [0, 1] onto one part of the contact interval
+        (δ(s) = a0 − c s). On each part the integration variable is w = √x, x = δ (soft part) or
+        δ − δ_c (core part), x linear in s: the δ^{−1/2}, δ^{1/2}, δ^{3/2}, δ² integrands of
+        (7)–(12) and their first moments are then polynomials in w, so the rule in w is exact for
+        them whatever the interval. Written without cancellation: the distance from the end of
+        smaller x is t = J u (2√x₀ + Δw u)/(√x₀ + √x₁), Δw = √x₁ − √x₀ — plain Gauss–Legendre in s
+        when x is constant (a flat cell). Returns (base, sign, J, a = J/(√x₀ + √x₁) or 0, √x₀, Δw):
+        s = base + sign·t (``node``)."""
         lo = sa
         hi = sm
-        kk = k
-        if k >= nq:
+        if part == 1:
             lo = sm
             hi = sb
-            kk = k - nq
         jac = wp.max(hi - lo, real(0.0))
         dl = a0 - c * lo
         dh = a0 - c * hi
@@ -166,16 +172,25 @@ def substrate_kernels(real):
         r0 = wp.sqrt(wp.min(xl, xh))
         r1 = wp.sqrt(wp.max(xl, xh))
         den = r0 + r1
-        u = nodes[kk]
-        t = jac * u
-        wt = weights[kk] * jac
+        a = real(0.0)
         if den > real(0.0):
-            t = jac * u * (real(2.0) * r0 + (r1 - r0) * u) / den
-            wt = weights[kk] * real(2.0) * jac * (r0 + (r1 - r0) * u) / den
-        s = lo + t
+            a = jac / den
+        base = lo
+        sign = real(1.0)
         if xl > xh:
-            s = hi - t
-        return s, wt
+            base = hi
+            sign = real(-1.0)
+        return base, sign, jac, a, r0, r1 - r0
+
+    @wp.func
+    def node(base: real, sign: real, jac: real, a: real, r0: real, dw: real, u: real, w: real):
+        """Quadrature point of node u (weight w) on a part mapped by ``part_map``: (s, weight)."""
+        t = jac * u
+        wt = w * jac
+        if a > real(0.0):
+            t = a * u * (real(2.0) * r0 + dw * u)
+            wt = w * real(2.0) * a * (r0 + dw * u)
+        return base + sign * t, wt
 
     @wp.func
     def substrate_load(z: real, c: real, h: real, sp: SubstrateParams):
@@ -206,19 +221,22 @@ def substrate_kernels(real):
             p = real(1.0) - c * c  # |n_par|^2
             q = c * c
             a0 = radius - z
-            for k in range(2 * nodes.shape[0]):
-                s, wj = node(sa, sm, sb, a0, c, dc, k, nodes, weights)
-                if wj > real(0.0):
-                    d = wp.max(a0 - c * s, real(0.0))
-                    e, f = shell_core(d, dc, e0, ec, sqrt_r, p, q)
-                    gv, gd = adhesion_g(d, dreg)
-                    fa = -sigma0 * sqrt_r * p * gd
-                    e_el += wj * e
-                    f_el += wj * f
-                    s_el += wj * s * f
-                    e_ad += -wj * sigma0 * sqrt_r * p * gv
-                    f_ad += wj * fa
-                    s_ad += wj * s * fa
+            p0, p1 = part_range(sa, sm, sb)
+            for part in range(p0, p1):
+                base, sign, jac, am, r0, dw = part_map(sa, sm, sb, a0, c, dc, part)
+                for k in range(nodes.shape[0]):
+                    s, wj = node(base, sign, jac, am, r0, dw, nodes[k], weights[k])
+                    if wj > real(0.0):
+                        d = wp.max(a0 - c * s, real(0.0))
+                        e, f = shell_core(d, dc, e0, ec, sqrt_r, p, q)
+                        gv, gd = adhesion_g(d, dreg)
+                        fa = -sigma0 * sqrt_r * p * gd
+                        e_el += wj * e
+                        f_el += wj * f
+                        s_el += wj * s * f
+                        e_ad += -wj * sigma0 * sqrt_r * p * gv
+                        f_ad += wj * fa
+                        s_ad += wj * s * fa
             # the πR n_z² H(δ) part of (10): ∫H ds = sb − sa exactly; its z-gradient is a point
             # force where the contact ends on the centre line
             pir = real(math.pi) * radius
@@ -274,22 +292,25 @@ def substrate_kernels(real):
             npn = nx * pn
             ez = vec(real(0.0), real(0.0), real(1.0))
             dfloor = real(1.0e-3) * radius
-            for k in range(2 * nodes.shape[0]):
-                s, wj = node(sa, sm, sb, a0, c, dc, k, nodes, weights)
-                if wj > real(0.0):
-                    d = wp.max(a0 - c * s, real(0.0))
-                    wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
-                    cuu += proj * wt
-                    cuw += pn * (-wt * s)
-                    cww += npn * (-wt * s * s)
-                    if stiff_dt > real(0.0):
-                        kel = shell_core_stiffness(d, dc, e0, ec, sqrt_r, p, q, dfloor)
-                        df = wp.max(d, dfloor)
-                        dr = wp.max(dreg, df)
-                        kad = sigma0 * sqrt_r * p * real(0.25) / (dr * wp.sqrt(dr))
-                        if df < dreg:
-                            kad = sigma0 * sqrt_r * p / (dreg * wp.sqrt(dreg))
-                        cuu, cuw, cww = g.add_rank1(cuu, cuw, cww, stiff_dt * wj * (kel + kad), ez, n * s)
+            p0, p1 = part_range(sa, sm, sb)
+            for part in range(p0, p1):
+                base, sign, jac, am, r0, dw = part_map(sa, sm, sb, a0, c, dc, part)
+                for k in range(nodes.shape[0]):
+                    s, wj = node(base, sign, jac, am, r0, dw, nodes[k], weights[k])
+                    if wj > real(0.0):
+                        d = wp.max(a0 - c * s, real(0.0))
+                        wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
+                        cuu += proj * wt
+                        cuw += pn * (-wt * s)
+                        cww += npn * (-wt * s * s)
+                        if stiff_dt > real(0.0):
+                            kel = shell_core_stiffness(d, dc, e0, ec, sqrt_r, p, q, dfloor)
+                            df = wp.max(d, dfloor)
+                            dr = wp.max(dreg, df)
+                            kad = sigma0 * sqrt_r * p * real(0.25) / (dr * wp.sqrt(dr))
+                            if df < dreg:
+                                kad = sigma0 * sqrt_r * p / (dreg * wp.sqrt(dreg))
+                            cuu, cuw, cww = g.add_rank1(cuu, cuw, cww, stiff_dt * wj * (kel + kad), ez, n * s)
         return cuu, cuw, cww
 
     @wp.kernel
@@ -415,14 +436,17 @@ def substrate_kernels(real):
             a0 = radius - xi[2]
             ui = u[i]
             wi = omega[i]
-            for k in range(2 * nodes.shape[0]):
-                s, wj = node(sa, sm, sb, a0, c, dc, k, nodes, weights)
-                if wj > real(0.0):
-                    d = wp.max(a0 - c * s, real(0.0))
-                    wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
-                    v = ui + wp.cross(wi, ni * s)
-                    ft = vec(v[0], v[1], real(0.0)) * (-wt)
-                    acc += wp.outer(vec(s * ni[0], s * ni[1], -xi[2]), ft)
+            p0, p1 = part_range(sa, sm, sb)
+            for part in range(p0, p1):
+                base, sign, jac, am, r0, dw = part_map(sa, sm, sb, a0, c, dc, part)
+                for k in range(nodes.shape[0]):
+                    s, wj = node(base, sign, jac, am, r0, dw, nodes[k], weights[k])
+                    if wj > real(0.0):
+                        d = wp.max(a0 - c * s, real(0.0))
+                        wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
+                        v = ui + wp.cross(wi, ni * s)
+                        ft = vec(v[0], v[1], real(0.0)) * (-wt)
+                        acc += wp.outer(vec(s * ni[0], s * ni[1], -xi[2]), ft)
         w_vis[i] = w_vis[i] + acc
 
     class K:

@@ -162,7 +162,7 @@ def _check_scene(scene, device, settings):
     print(f"scene {scene.name}: valid. {model.describe()}")
     if model.has("gel"):
         m = estimate_particles(model)
-        print(f"gel: about {m:.3g} particles, about {m * 548 / 1e9:.2f} GB of device memory (548 B/particle)")
+        print(f"gel: about {m:.3g} particles, about {m * 572 / 1e9:.2f} GB of device memory (572 B/particle in float32)")
     est = estimate_wall(scene, settings)
     print(f"estimated wall time for {est['steps']} steps of {est['dt']:.3g} s ({est['steps'] * est['dt'] / 3600:.3g} h "
           f"simulated, about {est['cells_end']:.0f} cells at the end):")

@@ -257,15 +257,12 @@ def substrate_kernels(real):
         return eta1 * (sqrt_r * p * gv + real(math.pi) * radius * q) / radius
 
     @wp.func
-    def substrate_blocks(z: real, n: vec, h: real, sp: SubstrateParams, stiff_dt: real):
-        """Implicit blocks of the substrate on (u, ω): friction (15)–(16) as a linear drag
-        F = −(Cuu u + Cuw ω), M = −(Cuwᵀ u + Cww ω) with weights η₁ a(s)/R (a(s) the integrand
-        of (10)), plus ``stiff_dt`` × the normal stiffness of the load density,
-        K = ∫ k(s) g gᵀ ds, g = (ẑ, s n̂ × ẑ), k = −∂f/∂z the curvature of the integrands of
-        (7) (hard core included) and (10) (δ floored at 10⁻³R inside k only). K is the exact
-        Jacobian of the lever-arm force and moment with respect to the normal displacement of
-        each point of the centre line at fixed weights (docs/numerics.md). Returns
-        (Juu, Juw, Jww) [pN·s/µm, pN·s, pN·s·µm], symmetric positive semi-definite."""
+    def substrate_moments(z: real, c: real, h: real, sp: SubstrateParams, stiff: int):
+        """Moments of the friction density ζ(s) = η₁ a(s)/R (a(s) the integrand of (10)) and,
+        when ``stiff`` is set, of the normal stiffness k(s) = −∂f/∂z of the load density (the
+        curvature of the integrands of (7), hard core included, and (10); δ floored at 10⁻³R
+        inside k only) along the contact interval: (∫ζ, ∫sζ, ∫s²ζ, ∫k, ∫sk, ∫s²k). Everything
+        the friction (15)–(16), its virial and the implicit blocks need is bilinear in these."""
         radius = sp.radius
         e0 = sp.shell_modulus
         ec = sp.core_modulus
@@ -275,22 +272,18 @@ def substrate_kernels(real):
         dreg = sp.adhesion_regularization
         nodes = sp.nodes
         weights = sp.weights
-        c = n[2]
-        cuu = mat()
-        cuw = mat()
-        cww = mat()
+        m0 = real(0.0)
+        m1 = real(0.0)
+        m2 = real(0.0)
+        k0 = real(0.0)
+        k1 = real(0.0)
+        k2 = real(0.0)
         sa, sm, sb = contact_segments(z, c, h, radius, dc)
         if sb > sa:
             sqrt_r = wp.sqrt(radius)
             p = real(1.0) - c * c
             q = c * c
             a0 = radius - z
-            proj = wp.identity(n=3, dtype=real)
-            proj[2, 2] = real(0.0)
-            nx = g.cross_matrix(n)
-            pn = proj * nx
-            npn = nx * pn
-            ez = vec(real(0.0), real(0.0), real(1.0))
             dfloor = real(1.0e-3) * radius
             p0, p1 = part_range(sa, sm, sb)
             for part in range(p0, p1):
@@ -300,17 +293,46 @@ def substrate_kernels(real):
                     if wj > real(0.0):
                         d = wp.max(a0 - c * s, real(0.0))
                         wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
-                        cuu += proj * wt
-                        cuw += pn * (-wt * s)
-                        cww += npn * (-wt * s * s)
-                        if stiff_dt > real(0.0):
+                        m0 += wt
+                        m1 += wt * s
+                        m2 += wt * s * s
+                        if stiff != 0:
                             kel = shell_core_stiffness(d, dc, e0, ec, sqrt_r, p, q, dfloor)
                             df = wp.max(d, dfloor)
                             dr = wp.max(dreg, df)
                             kad = sigma0 * sqrt_r * p * real(0.25) / (dr * wp.sqrt(dr))
                             if df < dreg:
                                 kad = sigma0 * sqrt_r * p / (dreg * wp.sqrt(dreg))
-                            cuu, cuw, cww = g.add_rank1(cuu, cuw, cww, stiff_dt * wj * (kel + kad), ez, n * s)
+                            kw = wj * (kel + kad)
+                            k0 += kw
+                            k1 += kw * s
+                            k2 += kw * s * s
+        return m0, m1, m2, k0, k1, k2
+
+    @wp.func
+    def substrate_blocks(z: real, n: vec, h: real, sp: SubstrateParams, stiff_dt: real):
+        """Implicit blocks of the substrate on (u, ω): friction (15)–(16) as a linear drag
+        F = −(Cuu u + Cuw ω), M = −(Cuwᵀ u + Cww ω) with weights η₁ a(s)/R (a(s) the integrand
+        of (10)), plus ``stiff_dt`` × the normal stiffness of the load density,
+        K = ∫ k(s) g gᵀ ds, g = (ẑ, s n̂ × ẑ), k = −∂f/∂z the curvature of the integrands of
+        (7) (hard core included) and (10). K is the exact Jacobian of the lever-arm force and
+        moment with respect to the normal displacement of each point of the centre line at fixed
+        weights (docs/numerics.md). Both from the moments of ``substrate_moments``. Returns
+        (Juu, Juw, Jww) [pN·s/µm, pN·s, pN·s·µm], symmetric positive semi-definite."""
+        stiff = int(0)
+        if stiff_dt > real(0.0):
+            stiff = 1
+        m0, m1, m2, k0, k1, k2 = substrate_moments(z, n[2], h, sp, stiff)
+        proj = wp.identity(n=3, dtype=real)
+        proj[2, 2] = real(0.0)
+        nx = g.cross_matrix(n)
+        pn = proj * nx
+        npn = nx * pn
+        ez = vec(real(0.0), real(0.0), real(1.0))
+        a = wp.cross(n, ez)
+        cuu = proj * m0 + wp.outer(ez, ez) * (stiff_dt * k0)
+        cuw = pn * (-m1) + wp.outer(ez, a) * (stiff_dt * k1)
+        cww = npn * (-m2) + wp.outer(a, a) * (stiff_dt * k2)
         return cuu, cuw, cww
 
     @wp.kernel
@@ -407,7 +429,8 @@ def substrate_kernels(real):
         r(s) = (s n_x, s n_y, −z) from the centre. Elastic + adhesion (18): the normal load
         density f(s) ẑ with ∫f = F_z and ∫s f = S (the moment's magnitude, Heaviside point
         force at s₀ included), so W = S n_∥ ⊗ ẑ − z F_z ẑ ⊗ ẑ. Friction (19, viscous): the drag
-        density −η₁ a(s)/R · P(u + ω × s n̂) at each quadrature point (P: tangential projector)."""
+        density −η₁ a(s)/R · P(u + ω × s n̂) (P: tangential projector) at r(s), bilinear in s, so
+        summed exactly through the density's moments (``substrate_moments``)."""
         i = wp.tid()
         if i >= count[0]:
             return
@@ -415,38 +438,18 @@ def substrate_kernels(real):
         ni = n[i]
         h = real(0.5) * length[i]
         e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, sp)
-        radius = sp.radius
-        dc = sp.core_overlap
-        eta1 = sp.friction
-        dreg = sp.adhesion_regularization
-        nodes = sp.nodes
-        weights = sp.weights
         fz = f_el + f_ad
         mu = s_el + s_ad
         ez = vec(real(0.0), real(0.0), real(1.0))
         npar = vec(ni[0], ni[1], real(0.0))
         w_int[i] = w_int[i] + wp.outer(npar * mu - ez * (xi[2] * fz), ez)
-        c = ni[2]
-        sa, sm, sb = contact_segments(xi[2], c, h, radius, dc)
-        acc = mat()
-        if sb > sa and eta1 > real(0.0):
-            sqrt_r = wp.sqrt(radius)
-            p = real(1.0) - c * c
-            q = c * c
-            a0 = radius - xi[2]
-            ui = u[i]
-            wi = omega[i]
-            p0, p1 = part_range(sa, sm, sb)
-            for part in range(p0, p1):
-                base, sign, jac, am, r0, dw = part_map(sa, sm, sb, a0, c, dc, part)
-                for k in range(nodes.shape[0]):
-                    s, wj = node(base, sign, jac, am, r0, dw, nodes[k], weights[k])
-                    if wj > real(0.0):
-                        d = wp.max(a0 - c * s, real(0.0))
-                        wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
-                        v = ui + wp.cross(wi, ni * s)
-                        ft = vec(v[0], v[1], real(0.0)) * (-wt)
-                        acc += wp.outer(vec(s * ni[0], s * ni[1], -xi[2]), ft)
+        m0, m1, m2, k0, k1, k2 = substrate_moments(xi[2], ni[2], h, sp, 0)
+        # the drag density −ζ(s) P(u + s ω × n̂) acting at r(s) = s n_∥ − z ẑ, summed through its moments
+        pu = vec(u[i][0], u[i][1], real(0.0))
+        wn = wp.cross(omega[i], ni)
+        pw = vec(wn[0], wn[1], real(0.0))
+        rz = ez * (-xi[2])
+        acc = -(wp.outer(rz, pu) * m0 + (wp.outer(npar, pu) + wp.outer(rz, pw)) * m1 + wp.outer(npar, pw) * m2)
         w_vis[i] = w_vis[i] + acc
 
     class K:

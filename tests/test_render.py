@@ -170,7 +170,8 @@ def test_pictures_show_the_glass_and_a_scale_bar(colony_run, tmp_path):
         lo, hi = fr.cells["position"].min(0), fr.cells["position"].max(0)
         assert glass.bounds[0] < lo[0] and glass.bounds[1] > hi[0]
         b, label = kinds["scale bar"][0].bounds, kinds["scale bar"][1]
-        assert label == f"{b[1] - b[0]:g} um" and (b[1] - b[0]) == nice_length(max(hi[0] - lo[0], hi[1] - lo[1]))
+        bar = nice_length(max(hi[0] - lo[0], hi[1] - lo[1]))
+        assert label == f"{bar:g} um" and np.isclose(b[1] - b[0], bar, rtol=1e-5)  # mesh bounds are float32
         render_frame(run, tmp_path / "c.png", color="height", size=(400, 300))
     im = np.asarray(Image.open(tmp_path / "c.png").convert("RGB")).reshape(-1, 3).astype(int)
     glass_px = np.all(np.abs(im - np.array(GLASS_RGB)) <= 3, axis=1).mean()

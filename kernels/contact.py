@@ -10,7 +10,7 @@ import math
 
 import warp as wp
 
-from .geometry import geometry
+from .geometry import ARM_RATE, geometry
 
 
 @functools.cache
@@ -53,58 +53,126 @@ def contact_kernels(real):
         k_floor: real
 
     @wp.func
+    def magnitude_law(delta: real, m: real, sqrt_r: real, p: CellContactParams):
+        """(U, |F|, dF/dδ) of a contact of overlap δ: Hertz (1), or the line law of length m
+        when ``p.line_contact`` is on and m > 0."""
+        u, fm, k = g.hertz(delta, sqrt_r, p.shell_modulus, p.core_modulus, p.core_overlap)
+        if p.line_contact > real(0.0) and m > real(0.0) and delta > real(0.0):
+            u, fm, k = line_law(delta, m, p.shell_modulus, p.core_modulus, p.core_overlap)
+        return u, fm, k
+
+    @wp.func
     def cell_pair(
         xi: vec, ni: vec, hi: real, idi: int,
         xj: vec, nj: vec, hj: real, idj: int,
         p: CellContactParams, sqrt_r: real,
     ):
-        """One pair: returns ``(U, F_i, M_i, M_j, delta, k, e, r_i, r_j, k_rot)``; F_j = −F_i
-        (eqs. 1–2); k = dF/dδ [pN/µm], e the unit normal i→j, r_i, r_j the moment arms [µm],
-        k_rot = |F|·arm_rate [pN·µm/rad], the torque stiffness of the near-parallel blend.
-        ``p.line_contact`` = 1 blends in the line-contact law for |n̂_i × n̂_j| below
-        ``p.parallel_tolerance`` (fully line below half of it, point above it; m = overlap of
-        the two segments along the mean axis; a pair with m = 0 stays a point contact); 0 =
-        point contact everywhere."""
+        """One pair: returns ``(U, F_i, M_i, M_j, delta, k, e, r_i, r_j, k_rot, W_i, W_j)``;
+        F_j = −F_i. ``delta`` the overlap of the exact closest points [µm] (> 0: in contact),
+        k = dF/dδ [pN/µm], e the unit normal i→j, r_i, r_j the moment arms and k_rot [pN·µm/rad]
+        the torque stiffness that the implicit blocks use (``segment_contact``); W_i, W_j each
+        cell's part of the virial (18) [pN·µm] (W_i + W_j = (x_j − x_i) ⊗ F_i).
+
+        The energy (docs/model.md §3, near-parallel contacts) is
+        U = w U_pt + (1 − w) U_mid, w = smoothstep(tol/2, tol, |n̂_i × n̂_j|): U_pt = U(δ) of
+        eq. (1) at the exact closest points, U_mid the same law at δ_mid = 2R − |P_j − P_i|,
+        P the overlap midpoints of ``overlap_midpoints`` (the contact point of parallel rods,
+        continuous under tilt). Forces and moments are the exact negative gradient of U: the
+        point part acts at the closest points; the mid part differentiates δ_mid through the
+        midpoints' dependence on (c, f, b); the blend adds the couple
+        ±(U_pt − U_mid) w′ (n̂_i·n̂_j) k̂, k̂ = n̂_i × n̂_j / |n̂_i × n̂_j|. U depends only on the
+        relative configuration, so linear and angular momentum are conserved exactly
+        (M_i + M_j + (x_i − x_j) × F_i = 0). Outside the band (w = 1) this is the point contact
+        of eqs. (1)–(2). ``p.line_contact`` = 1 uses the line law for U_mid where the two
+        segments overlap along the mean axis (m > 0); m is not differentiated."""
         par_tol = p.parallel_tolerance
-        line = p.line_contact
-        e0 = p.shell_modulus
-        ec = p.core_modulus
-        delta_c = p.core_overlap
+        radius = p.radius
         tie = real(1.0)
         if idi > idj:
             tie = real(-1.0)
-        dist, e, s_arm, t_arm, arm_rate = g.segment_contact(xi, ni, hi, xj, nj, hj, par_tol, tie)
-        delta = real(2.0) * p.radius - dist
-        u, fm, k = g.hertz(delta, sqrt_r, e0, ec, delta_c)
-        if line > real(0.0) and delta > real(0.0):
-            sin_t = wp.length(wp.cross(ni, nj))
-            if sin_t < par_tol:
-                sg = real(1.0)
-                if wp.dot(ni, nj) < real(0.0):
-                    sg = real(-1.0)
-                ax = wp.normalize(ni + nj * sg)
-                ci = wp.dot(xi, ax)
-                cj = wp.dot(xj, ax)
-                hj_ax = hj * wp.abs(wp.dot(nj, ax))
-                hi_ax = hi * wp.abs(wp.dot(ni, ax))
-                m = wp.min(ci + hi_ax, cj + hj_ax) - wp.max(ci - hi_ax, cj - hj_ax)
-                if m > real(0.0):
-                    w = line * (real(1.0) - g.smoothstep(real(0.5) * par_tol, par_tol, sin_t))
-                    ul, fl, kl = line_law(delta, m, e0, ec, delta_c)
-                    u = w * ul + (real(1.0) - w) * u
-                    fm = w * fl + (real(1.0) - w) * fm
-                    k = w * kl + (real(1.0) - w) * k
-        fi = e * (-fm)  # pushes i away from j
-        ri = ni * s_arm
-        rj = nj * t_arm
-        mi = wp.cross(ri, fi)
-        mj = wp.cross(rj, -fi)
-        return u, fi, mi, mj, delta, k, e, ri, rj, fm * arm_rate
+        zero = vec(real(0.0), real(0.0), real(0.0))
+        dist, e, s, t = g.segment_closest(xi, ni, hi, xj, nj, hj, tie)
+        delta = real(2.0) * radius - dist
+        cr = wp.cross(ni, nj)
+        sin_t = wp.length(cr)
+        w = g.smoothstep(real(0.5) * par_tol, par_tol, sin_t)
+        u = real(0.0)
+        k = real(0.0)
+        fi = zero
+        mi = zero
+        mj = zero
+        wi = mat()
+        wj = mat()
+        ri = ni * s
+        rj = nj * t
+        krot = real(0.0)
+        if delta > real(0.0):
+            u_pt, fm_pt, k_pt = g.hertz(delta, sqrt_r, p.shell_modulus, p.core_modulus, p.core_overlap)
+            if w > real(0.0):
+                fpt = e * (-fm_pt)  # pushes i away from j
+                u = w * u_pt
+                k = w * k_pt
+                fi = fpt * w
+                mi = wp.cross(ri, fpt) * w
+                mj = wp.cross(rj, -fpt) * w
+                a = e * (radius - real(0.5) * delta)
+                wi = wp.outer(ri + a, fpt) * w
+                wj = wp.outer(rj - a, -fpt) * w
+            r = xi - xj
+            b = wp.dot(ni, nj)
+            s_mid, t_mid, ds, dt = g.overlap_midpoints(wp.dot(ni, r), wp.dot(nj, r), b, hi, hj)
+            if w < real(1.0):
+                dvec = nj * t_mid - (r + ni * s_mid)  # P_j − P_i
+                dm = wp.length(dvec)
+                um = e
+                if dm > real(1.0e-9) * (real(1.0) + hi + hj):
+                    um = dvec / dm
+                delta_m = real(2.0) * radius - dm
+                u_m = real(0.0)
+                if delta_m > real(0.0):
+                    m_len = real(0.0)
+                    if p.line_contact > real(0.0):
+                        sg = real(1.0)
+                        if b < real(0.0):
+                            sg = real(-1.0)
+                        ax = wp.normalize(ni + nj * sg)
+                        ci = wp.dot(xi, ax)
+                        cj = wp.dot(xj, ax)
+                        hj_ax = hj * wp.abs(wp.dot(nj, ax))
+                        hi_ax = hi * wp.abs(wp.dot(ni, ax))
+                        m_len = wp.min(ci + hi_ax, cj + hj_ax) - wp.max(ci - hi_ax, cj - hj_ax)
+                    u_m, fm_m, k_m = magnitude_law(delta_m, m_len, sqrt_r, p)
+                    # ∂d_mid = u·(∂P_j − ∂P_i), P_i = x_i + s n̂_i, P_j = x_j + t n̂_j, (s, t)(c, f, b)
+                    gq = ds * (-wp.dot(um, ni)) + dt * wp.dot(um, nj)  # ∂d/∂(c, f, b) through (s, t)
+                    gx = -um + ni * gq[0] + nj * gq[1]  # ∂d/∂x_i
+                    gni = um * (-s_mid) + r * gq[0] + nj * gq[2]  # ∂d/∂n̂_i
+                    gnj = um * t_mid + r * gq[1] + ni * gq[2]  # ∂d/∂n̂_j
+                    om = real(1.0) - w
+                    fmid = gx * fm_m  # −∂U/∂x_i = |F| ∂d/∂x_i
+                    u += om * u_m
+                    k += om * k_m
+                    fi += fmid * om
+                    mi += wp.cross(ni, gni) * (fm_m * om)
+                    mj += wp.cross(nj, gnj) * (fm_m * om)
+                    a = um * (radius - real(0.5) * delta_m)
+                    wi += wp.outer(ni * s_mid + a, fmid) * om
+                    wj += wp.outer(nj * t_mid - a, -fmid) * om
+                if w > real(0.0):
+                    # the blend weight's own gradient: a couple, ∂σ/∂n̂_i = n̂_j × k̂
+                    cpl = cr * ((u_pt - u_m) * g.smoothstep_slope(real(0.5) * par_tol, par_tol, sin_t) * b / sin_t)
+                    mi += cpl
+                    mj -= cpl
+            # arms and torque stiffness of the implicit blocks
+            ri = ni * (w * s + (real(1.0) - w) * s_mid)
+            rj = nj * (w * t + (real(1.0) - w) * t_mid)
+            if sin_t < real(2.0) * par_tol:
+                krot = fm_pt * (real(ARM_RATE) / par_tol) * (wp.abs(s - s_mid) + wp.abs(t - t_mid))
+        return u, fi, mi, mj, delta, k, e, ri, rj, krot, wi, wj
 
     def pair_walk(virial: bool):
-        """The cell-list pair loop, compiled in two modes from this one body (``wp.static``):
-        forces (each unordered pair once, by the lower slot; ``w`` unused) or the per-cell
-        virial (every ordered pair; only ``w`` written)."""
+        """The cell-list pair loop, compiled in two modes from this one body (``wp.static``),
+        each unordered pair once, by the lower slot: forces (``w`` unused) or the per-cell
+        virial (only ``w`` written, both cells' parts)."""
 
         def walk(
             # Model:
@@ -154,22 +222,19 @@ def contact_kernels(real):
                 while q < q_end:
                     j = grid.order[q]
                     q += 1
-                    if wp.static(virial):
-                        if j == i or j >= nlive:
-                            continue
-                    else:
-                        if j <= i or j >= nlive:
-                            continue
+                    if j <= i or j >= nlive:
+                        continue
                     hj = real(0.5) * length[j]
                     xj = x[j]
                     if wp.length(xj - xi) >= hi + hj + two_r:
                         continue
-                    u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
+                    u, fij, mi, mj, delta, kc, e, ri, rj, krot, wi, wj = cell_pair(
                         xi, ni, hi, cell_id[i], xj, n[j], hj, cell_id[j], p, sqrt_r
                     )
                     if delta > real(0.0):
                         if wp.static(virial):
-                            acc += wp.outer(ri + e * (radius - real(0.5) * delta), fij)
+                            acc += wi
+                            wp.atomic_add(w, j, wj)
                         else:
                             fi_sum += fij
                             mi_sum += mi
@@ -192,7 +257,7 @@ def contact_kernels(real):
                                 wp.atomic_add(jac_uw, j, buw)
                                 wp.atomic_add(jac_ww, j, bw)
             if wp.static(virial):
-                w[i] = w[i] + acc
+                wp.atomic_add(w, i, acc)
             else:
                 wp.atomic_add(f, i, fi_sum)
                 wp.atomic_add(m, i, mi_sum)
@@ -215,8 +280,9 @@ def contact_kernels(real):
     #: overshooting; docs/numerics.md).
     cell_contact = pair_walk(False)
     #: per-cell contact virial of (18), W_i = Σ_j r_ij ⊗ F_ij [pN·µm] added into ``w``: r_ij from
-    #: the centre of i to the contact point (midway through the overlap), F_ij the force on i;
-    #: σ_i = W_i / V_i, and Σ_i W_i is the global pair virial.
+    #: the centre of i to the contact point (midway through the overlap; in the near-parallel
+    #: band each part of the force at its own contact point, ``cell_pair``), F_ij the force on
+    #: i; σ_i = W_i / V_i, and Σ_i W_i is the global pair virial Σ (x_j − x_i) ⊗ F_ij.
     cell_virial = pair_walk(True)
 
     @wp.kernel
@@ -239,7 +305,7 @@ def contact_kernels(real):
         ncell = x.shape[1]
         sqrt_r = wp.sqrt(p.radius)
         for j in range(i + 1, ncell):
-            u, fij, mi, mj, delta, kc, e, ri, rj, krot = cell_pair(
+            u, fij, mi, mj, delta, kc, e, ri, rj, krot, wi, wj = cell_pair(
                 x[b, i], n[b, i], real(0.5) * length[b, i], i,
                 x[b, j], n[b, j], real(0.5) * length[b, j], j, p, sqrt_r
             )

@@ -7,6 +7,11 @@ import functools
 
 import warp as wp
 
+#: torque stiffness bound of the near-parallel contact energy per unit force and unit arm jump
+#: |s − s_mid| + |t − t_mid|, times ``numerics.parallel_tolerance`` (``segment_contact``): measured
+#: largest 10.9 over tilts through the band of 40 random overlapping pairs (tests/test_contact.py)
+ARM_RATE = 12.0
+
 
 def vec_type(real):
     """The 3-vector type of a scalar type (``wp.vec3`` or ``wp.vec3d``)."""
@@ -52,46 +57,83 @@ def geometry(real):
         return p
 
     @wp.func
-    def segment_contact(
-        p1: vec, d1: vec, h1: real, p2: vec, d2: vec, h2: real, par_tol: real, tie: real
-    ):
-        """Shortest vector between centre lines ``p1 + s d1`` (|s| ≤ h1) and ``p2 + t d2`` (|t| ≤ h2).
+    def smoothstep_slope(edge0: real, edge1: real, x: real) -> real:
+        """d smoothstep / dx."""
+        t = wp.clamp((x - edge0) / (edge1 - edge0), real(0.0), real(1.0))
+        return real(6.0) * t * (real(1.0) - t) / (edge1 - edge0)
 
-        ``d1, d2`` are unit directors, ``h = L/2`` [µm]. Returns ``(dist, e, s_arm, t_arm)``:
-        ``dist`` the exact minimum distance [µm] (continuous in the configuration), ``e`` the
-        unit vector from cell 1 to cell 2 along it, and the arc-length coordinates
-        ``s_arm, t_arm`` [µm] of the contact point used as moment arms (docs/model.md eq. 2), and
-        ``arm_rate`` [µm/rad]: a bound on |∂s_arm/∂θ| + |∂t_arm/∂θ| for |d1×d2| < 2·par_tol
-        (0 beyond), the torque stiffness per unit force that the implicit step needs.
+    @wp.func
+    def midpoint_one_sided(c: real, f: real, b: real, h1: real, h2: real):
+        """Arc-length coordinates (s, t) of the midpoint of the axial overlap of two segments,
+        seen from segment 1, and their derivatives with respect to (c, f, b) as vectors
+        (∂/∂c, ∂/∂f, ∂/∂b). c = d₁·r, f = d₂·r, b = d₁·d₂, r = p₁ − p₂: the midpoint of the
+        overlap of [−h₁, h₁] with the projection of segment 2, projected onto segment 2 and back
+        (each step clamped to the segments). Piecewise linear in (c, f) and |b|."""
+        z = vec(real(0.0), real(0.0), real(0.0))
+        sg = real(1.0)
+        if b < real(0.0):
+            sg = real(-1.0)
+        bh = wp.abs(b) * h2
+        lo = -h1
+        dlo = z
+        if -c - bh > -h1:
+            lo = -c - bh
+            dlo = vec(real(-1.0), real(0.0), -sg * h2)
+        hi = h1
+        dhi = z
+        if -c + bh < h1:
+            hi = -c + bh
+            dhi = vec(real(-1.0), real(0.0), sg * h2)
+        s0 = real(0.5) * (lo + hi)
+        ds0 = (dlo + dhi) * real(0.5)
+        if s0 < -h1 or s0 > h1:
+            s0 = wp.clamp(s0, -h1, h1)
+            ds0 = z
+        t = b * s0 + f
+        dt = vec(b * ds0[0], b * ds0[1] + real(1.0), s0 + b * ds0[2])
+        if t < -h2 or t > h2:
+            t = wp.clamp(t, -h2, h2)
+            dt = z
+        s = b * t - c
+        ds = vec(b * dt[0] - real(1.0), b * dt[1], t + b * dt[2])
+        if s < -h1 or s > h1:
+            s = wp.clamp(s, -h1, h1)
+            ds = z
+        return s, t, ds, dt
 
-        Robustness (docs/model.md §Contact geometry):
-        - closest points by Ericson's clamped solve in centred coordinates (no large
-          absolute coordinates enter the difference);
-        - near-parallel rods (|d1×d2| < ``par_tol``): the moment arms blend smoothly to the
-          midpoint of the axial overlap, so the contact point is continuous under tilt
-          instead of jumping a rod length; the distance and normal stay exact;
-        - zero distance (crossing, collinear-overlapping or identical segments): the normal
-          is ``d1×d2`` for crossing rods and a canonical perpendicular of ``d1`` otherwise,
-          oriented by ``tie`` (+1 or −1, from the two cells' persistent ids), so it is
-          deterministic and independent of array order.
-        """
+    @wp.func
+    def overlap_midpoints(c: real, f: real, b: real, h1: real, h2: real):
+        """The contact point of near-parallel rods (docs/model.md §3): the mean of
+        ``midpoint_one_sided`` seen from either segment, so it does not depend on which cell is
+        called 1. Returns (s, t, ∂s/∂(c, f, b), ∂t/∂(c, f, b)); see ``midpoint_one_sided``."""
+        s1, t1, ds1, dt1 = midpoint_one_sided(c, f, b, h1, h2)
+        # seen from segment 2: r' = −r, so c' = −f and f' = −c
+        t2, s2, dt2, ds2 = midpoint_one_sided(-f, -c, b, h2, h1)
+        ds = (ds1 + vec(-ds2[1], -ds2[0], ds2[2])) * real(0.5)
+        dt = (dt1 + vec(-dt2[1], -dt2[0], dt2[2])) * real(0.5)
+        return real(0.5) * (s1 + s2), real(0.5) * (t1 + t2), ds, dt
+
+    @wp.func
+    def segment_closest(p1: vec, d1: vec, h1: real, p2: vec, d2: vec, h2: real, tie: real):
+        """Exact closest points of centre lines ``p1 + s d1`` (|s| ≤ h1) and ``p2 + t d2`` (|t| ≤ h2).
+
+        ``d1, d2`` unit directors, ``h = L/2`` [µm]. Returns ``(dist, e, s, t)``: the minimum
+        distance [µm], the unit vector from cell 1 to cell 2 along it and the arc-length
+        coordinates of the closest points. Ericson's clamped solve in centred coordinates (no
+        large absolute coordinates enter the difference); for (numerically) parallel rods the
+        overlap midpoint, an exact minimiser. Zero distance (crossing, collinear-overlapping
+        or identical segments): the normal is ``d1×d2`` for crossing rods and a canonical
+        perpendicular of ``d1`` otherwise, oriented by ``tie`` (+1 or −1, from the two cells'
+        persistent ids), so it is deterministic and independent of array order."""
         r = p1 - p2
         b = wp.dot(d1, d2)
         c = wp.dot(d1, r)
         f = wp.dot(d2, r)
         cr = wp.cross(d1, d2)
         sin2 = wp.dot(cr, cr)
-        # -- midpoint of the axial overlap (exact minimiser for parallel rods)
-        bh = wp.abs(b) * h2
-        lo = wp.max(-h1, -c - bh)
-        hi = wp.min(h1, -c + bh)
-        s_mid = wp.clamp(real(0.5) * (lo + hi), -h1, h1)
-        t_mid = wp.clamp(b * s_mid + f, -h2, h2)
-        s_mid = wp.clamp(b * t_mid - c, -h1, h1)
-        # -- Ericson's clamped closest points
-        s = s_mid
-        t = t_mid
         tiny = real(1.0e-12)
+        s = real(0.0)
+        t = real(0.0)
         if sin2 > tiny:
             s = wp.clamp((b * f - c) / sin2, -h1, h1)
             t = b * s + f
@@ -101,30 +143,45 @@ def geometry(real):
             elif t > h2:
                 t = h2
                 s = wp.clamp(b * t - c, -h1, h1)
-        dvec = (r + d1 * s) - d2 * t  # from Q(t) to P(s)
-        dvec = -dvec  # from P(s) (cell 1) to Q(t) (cell 2)
+        else:
+            s, t, ds, dt = midpoint_one_sided(c, f, b, h1, h2)
+        dvec = d2 * t - (r + d1 * s)  # from P(s) (cell 1) to Q(t) (cell 2)
         dist = wp.length(dvec)
-        # -- moment arms: blend to the overlap midpoint for near-parallel rods
-        sin_t = wp.sqrt(sin2)
-        w = smoothstep(real(0.5) * par_tol, par_tol, sin_t)
-        s_arm = w * s + (real(1.0) - w) * s_mid
-        t_arm = w * t + (real(1.0) - w) * t_mid
-        # the blend's largest slope, 3/par_tol, over a neighbourhood of the band, so that a step
-        # from outside cannot jump across it (the torque changes by |F|·|s − s_mid| there)
-        arm_rate = real(0.0)
-        if sin_t < real(2.0) * par_tol:
-            arm_rate = (real(3.0) / par_tol) * (wp.abs(s - s_mid) + wp.abs(t - t_mid))
-        # -- normal
         e = vec(real(0.0), real(0.0), real(0.0))
         eps_len = real(1.0e-9) * (real(1.0) + h1 + h2)
         if dist > eps_len:
             e = dvec / dist
         elif sin2 > tiny:
-            e = cr / sin_t
+            e = cr / wp.sqrt(sin2)
             if wp.dot(e, -r) < real(0.0):
                 e = -e
         else:
             e = canonical_perp(d1) * tie
+        return dist, e, s, t
+
+    @wp.func
+    def segment_contact(
+        p1: vec, d1: vec, h1: real, p2: vec, d2: vec, h2: real, par_tol: real, tie: real
+    ):
+        """``segment_closest`` plus the moment arms of the implicit blocks: returns ``(dist, e,
+        s_arm, t_arm, arm_rate)``. For near-parallel rods (|d1×d2| < ``par_tol``) the arms blend
+        by the weight of the contact energy (smoothstep between tol/2 and tol, docs/model.md §3)
+        to the overlap midpoints (``overlap_midpoints``), so they are continuous under tilt
+        instead of jumping a rod length; the distance and normal stay exact. ``arm_rate``
+        [µm/rad]: ``ARM_RATE``/par_tol × (|s − s_mid| + |t − t_mid|) for |d1×d2| < 2·par_tol (0
+        beyond), a bound on the torque stiffness per unit force of the blended contact energy,
+        which the implicit step needs (docs/numerics.md)."""
+        dist, e, s, t = segment_closest(p1, d1, h1, p2, d2, h2, tie)
+        r = p1 - p2
+        b = wp.dot(d1, d2)
+        s_mid, t_mid, ds, dt = overlap_midpoints(wp.dot(d1, r), wp.dot(d2, r), b, h1, h2)
+        sin_t = wp.length(wp.cross(d1, d2))
+        w = smoothstep(real(0.5) * par_tol, par_tol, sin_t)
+        s_arm = w * s + (real(1.0) - w) * s_mid
+        t_arm = w * t + (real(1.0) - w) * t_mid
+        arm_rate = real(0.0)
+        if sin_t < real(2.0) * par_tol:
+            arm_rate = (real(ARM_RATE) / par_tol) * (wp.abs(s - s_mid) + wp.abs(t - t_mid))
         return dist, e, s_arm, t_arm, arm_rate
 
     @wp.func
@@ -262,6 +319,9 @@ def geometry(real):
     g.smoothstep = smoothstep
     g.canonical_perp = canonical_perp
     g.segment_contact = segment_contact
+    g.segment_closest = segment_closest
+    g.overlap_midpoints = overlap_midpoints
+    g.smoothstep_slope = smoothstep_slope
     g.hertz = hertz
     g.cross_matrix = cross_matrix
     g.rotate = rotate

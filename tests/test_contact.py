@@ -191,3 +191,138 @@ def test_line_contact_blends_to_the_point_law_outside_the_band():
     a = wf.evaluate_cell_contact(x, [[1, 0, 0], n2], [2.0, 2.0], _line_params()).force
     b = wf.evaluate_cell_contact(x, [[1, 0, 0], n2], [2.0, 2.0]).force
     np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+# -- near-parallel contacts (docs/model.md §3): U = w U_pt + (1 − w) U_mid inside the band
+TOL = wf.NumericsParams().parallel_tolerance
+
+
+def _tilted(x2, tilt, plane):
+    """Cell 1 along x at the origin, cell 2 at x2 tilted by ``tilt`` [rad] towards ``plane``."""
+    d = np.array([np.cos(tilt), 0.0, 0.0]) + np.sin(tilt) * np.asarray(plane, float)
+    return np.array([[0.0, 0, 0], x2]), np.array([[1.0, 0, 0], d])
+
+
+def band_configs(rng, k, lo=0.0, hi=2 * TOL):
+    """Random overlapping pairs with |n̂₁ × n̂₂| uniform in [lo, hi] (inside, across and just
+    outside the blend band), tilted in a random plane."""
+    out = []
+    while len(out) < k:
+        ln = rng.uniform(0.8, 3.6, 2)
+        x2 = [rng.uniform(-1.5, 1.5), rng.uniform(1.15, 1.58), rng.uniform(-0.2, 0.2)]
+        phi = rng.uniform(0, 2 * np.pi)
+        x, n = _tilted(x2, np.arcsin(rng.uniform(lo, hi)), [0, np.cos(phi), np.sin(phi)])
+        if wf.evaluate_cell_contact(x, n, ln).energy.sum() > 0:
+            out.append((x, n, ln))
+    return out
+
+
+def _net_torque(x, ev):
+    return ev.moment[0] + ev.moment[1] + np.cross(x[1] - x[0], ev.force[1])
+
+
+def test_issue_example_balances_torque():
+    """The configuration of issue 19: net torque was 0.053 pN·µm for |F| = 21.2 pN."""
+    x, n = np.array([[0.0, 0, 0], [0.5, 1.5, 0]]), np.array([[1, 0, 0], [np.cos(0.01), 0, np.sin(0.01)]])
+    ev = wf.evaluate_cell_contact(x, n, [3.0, 3.0])
+    assert np.linalg.norm(ev.force[0]) > 20
+    np.testing.assert_allclose(_net_torque(x, ev), 0, atol=1e-12 * np.linalg.norm(ev.force[0]))
+
+
+def test_torque_balance_inside_and_outside_the_band(rng):
+    """M_i + M_j + (x_j − x_i) × F_j = 0 to round-off: U depends only on the relative configuration."""
+    for x, n, ln in band_configs(rng, 40) + configs(rng, 10):
+        for precision, rtol in (("float64", 1e-12), ("float32", 1e-5)):
+            ev = wf.evaluate_cell_contact(x, n, ln, precision=precision)
+            scale = np.abs(ev.force).max() * (1 + ln.max())
+            np.testing.assert_allclose(ev.force[0], -ev.force[1], atol=rtol * scale)
+            np.testing.assert_allclose(_net_torque(x, ev), 0, atol=rtol * scale)
+
+
+def test_near_parallel_force_and_moment_are_the_energy_gradient(rng):
+    """Inside the band, across it and outside: force and moment = −∇U by central differences."""
+    for x, n, ln in band_configs(rng, 30):
+        ev = wf.evaluate_cell_contact(x, n, ln)
+        scale = max(1.0, np.abs(ev.force).max())
+        for i in range(2):
+            def e_of(xi, ni, i=i):
+                xx, nn = x.copy(), n.copy()
+                xx[i], nn[i] = xi, ni
+                return pair_energy(xx, nn, ln)
+
+            f, m = fd_force_moment(e_of, x[i], n[i], h=1e-7, ha=1e-7)
+            np.testing.assert_allclose(ev.force[i], f, atol=2e-6 * scale)
+            np.testing.assert_allclose(ev.moment[i], m, atol=2e-6 * scale * 3)
+
+
+@pytest.mark.parametrize("edge", [0.5 * TOL, TOL])
+def test_continuous_across_the_band_edges(rng, edge):
+    """Energy, force and moment continuous at |n̂₁ × n̂₂| = tol/2 and tol (the smoothstep's ends)."""
+    eps = 1e-10
+    for _ in range(10):
+        ln = rng.uniform(0.8, 3.6, 2)
+        x2 = [rng.uniform(-1.5, 1.5), rng.uniform(1.15, 1.5), 0.0]
+        phi = rng.uniform(0, 2 * np.pi)
+        plane = [0, np.cos(phi), np.sin(phi)]
+        a = [wf.evaluate_cell_contact(*_tilted(x2, np.arcsin(edge + sg * eps), plane), ln) for sg in (-1, 1)]
+        scale = max(1.0, np.abs(a[0].force).max()) * (1 + ln.max())
+        np.testing.assert_allclose(a[0].energy, a[1].energy, atol=1e-7 * scale)
+        np.testing.assert_allclose(a[0].force, a[1].force, atol=1e-6 * scale)
+        np.testing.assert_allclose(a[0].moment, a[1].moment, atol=1e-6 * scale)
+
+
+def test_moment_continuous_through_parallel():
+    """Tilting cell 2 in the plane of both axes through 0: the point contact's closest point jumps
+    from one end to the other (torque ±|F| L/2); the contact energy's moment stays continuous —
+    its largest change between samples shrinks with the sample spacing (no jump)."""
+    steps = []
+    for k in (401, 1601):
+        tilts = np.linspace(-2 * TOL, 2 * TOL, k)
+        cfg = [_tilted([0.3, 1.4, 0.0], t, [0, 1, 0]) for t in tilts]
+        ev = wf.evaluate_cell_contact(np.stack([c[0] for c in cfg]), np.stack([c[1] for c in cfg]),
+                                      np.full((k, 2), 3.0))
+        assert np.all(np.linalg.norm(ev.force[:, 1], axis=1) > 10)
+        steps.append(np.abs(np.diff(ev.moment[:, 1, 2])).max())
+    # a jump keeps its size under refinement; a continuous, Lipschitz moment steps 4x less
+    assert steps[1] < 0.3 * steps[0], steps
+
+
+def test_torque_stiffness_bound_of_the_implicit_blocks(rng):
+    """|dM/dθ| across the band stays below k_rot = |F| ARM_RATE/tol (|s − s_mid| + |t − t_mid|),
+    the torque stiffness the implicit step adds (docs/numerics.md §Integrator)."""
+    import warp as wp
+
+    from warpfilm.kernels.geometry import geometry
+
+    g = geometry(wp.float64)
+
+    @wp.kernel
+    def rate(x2: wp.array(dtype=wp.vec3d), n2: wp.array(dtype=wp.vec3d), h1: wp.float64, h2: wp.float64,
+             tol: wp.float64, out: wp.array(dtype=wp.float64)):
+        i = wp.tid()
+        z = wp.float64(0.0)
+        dist, e, s, t, r = g.segment_contact(wp.vec3d(z, z, z), wp.vec3d(wp.float64(1.0), z, z), h1, x2[i], n2[i], h2,
+                                             tol, wp.float64(1.0))
+        out[i] = r
+
+    tilts = np.linspace(-2 * TOL, 2 * TOL, 401)
+    worst = 0.0
+    for _ in range(8):
+        ln = rng.uniform(1.0, 3.6, 2)
+        x2 = [rng.uniform(-1.5, 1.5), rng.uniform(1.2, 1.55), 0.0]
+        phi = rng.uniform(0, 2 * np.pi)
+        plane = np.array([0, np.cos(phi), np.sin(phi)])
+        cfg = [_tilted(x2, t, plane) for t in tilts]
+        xb, nb = np.stack([c[0] for c in cfg]), np.stack([c[1] for c in cfg])
+        ev = wf.evaluate_cell_contact(xb, nb, np.tile(ln, (len(tilts), 1)))
+        m = ev.moment[:, 1] @ np.cross([1, 0, 0], plane)
+        f = np.linalg.norm(ev.force[:, 1], axis=1)
+        out = wp.zeros(len(tilts), dtype=wp.float64)
+        wp.launch(rate, len(tilts), inputs=[wp.array(xb[:, 1], dtype=wp.vec3d), wp.array(nb[:, 1], dtype=wp.vec3d),
+                                            ln[0] / 2, ln[1] / 2, TOL, out])
+        bound = f * out.numpy()
+        dm = np.abs(np.diff(m) / np.diff(tilts))
+        inside = np.minimum(bound[1:], bound[:-1])
+        assert np.all(dm[inside == 0] < 1e-9 + 1e3 * f.max())  # outside the band: ordinary Hertz
+        worst = max(worst, (dm[inside > 0] / np.maximum(bound[1:], bound[:-1])[inside > 0]).max())
+    assert 0.05 < worst < 1.0, worst

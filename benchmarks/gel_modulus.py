@@ -55,7 +55,7 @@ def measure_modulus(params, size=(14.0, 14.0, 14.0), axis: int = 2, mode: str = 
     fit, *_ = np.linalg.lstsq(np.c_[x0[inner], np.ones(inner.sum())], (x - x0)[inner], rcond=None)
     grad = fit[:3].T
     eps = 0.5 * (grad + grad.T)
-    sig = gel_stress(model, sim.state)[inner].mean(0)
+    sig = gel_stress(sim)[inner].mean(0)
     b = (axis + 1) % 3
     out = {"particles": gel.count, "residual_velocity": float(np.abs(sim.state.gel_v.numpy()).max()), "strain": eps,
            "stress": sig}

@@ -354,6 +354,7 @@ def gel_kernels(real):
             energy: wp.array(dtype=real),
             # Out (virial):
             w: wp.array(dtype=mat),
+            wg: wp.array(dtype=mat),
         ):
             i = wp.tid()
             if i >= count[0]:
@@ -383,7 +384,11 @@ def gel_kernels(real):
                                                             p.core_modulus, p.core_overlap, p.cell_adhesion)
                     if delta > real(0.0):
                         if wp.static(virial):
+                            # both ends of the pair at the contact point (R − δ/2 from the
+                            # centre line, R_gel − δ/2 from the particle): W_c + W_g = (x_g − x_c) ⊗ F_c
                             acc += wp.outer(ni * s + e * (radius - real(0.5) * delta), -fgel)
+                            if wg.shape[0] > 0:
+                                wp.atomic_add(wg, j, wp.outer(e * (real(0.5) * delta - r_gel), fgel))
                         else:
                             fi -= fgel
                             mi += wp.cross(ni * s, -fgel)
@@ -394,7 +399,8 @@ def gel_kernels(real):
                                 ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
                                 wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
             if wp.static(virial):
-                w[i] = w[i] + acc
+                if w.shape[0] > 0:
+                    w[i] = w[i] + acc
             else:
                 f[i] = f[i] + fi
                 m[i] = m[i] + mi
@@ -411,9 +417,10 @@ def gel_kernels(real):
     #: with every gel particle within R + R_gel of its centre line; equal and opposite forces on
     #: the particle, moment s n̂ × F on the cell; own stiffness blocks Δt·max(k, k_floor) for both.
     cell_gel = pair_walk(False)
-    #: cell–gel part of (18) per cell [pN·µm] added into ``w``: r from the cell centre to the
-    #: contact point (on the centre line at arm s, then R − δ/2 towards the particle), F the force
-    #: on the cell.
+    #: cell–gel part of (18) [pN·µm]: per cell into ``w`` (r from the cell centre to the contact
+    #: point, on the centre line at arm s, then R − δ/2 towards the particle; F the force on the
+    #: cell) and per gel particle into ``wg`` (r from the particle to the same point, R_gel − δ/2
+    #: towards the cell; F the force on the particle); either may be empty (shape 0).
     cell_gel_virial = pair_walk(True)
 
     @wp.kernel
@@ -507,9 +514,10 @@ def gel_kernels(real):
         # Out:
         w: wp.array(dtype=mat),
     ):
-        """Per-particle virial W_i = −Σ x_a ⊗ f_a of its share of the network forces [pN·µm]:
-        half of each pair spring, and every angle spring at vertex i. σ = (1/V) Σ_i W_i is the
-        stress of the springs in a region of volume V (tension positive), docs/model.md eq. (18)."""
+        """Per-particle virial W_i = −Σ x_a ⊗ f_a of its share of the network forces [pN·µm],
+        added into ``w``: half of each pair spring, and every angle spring at vertex i.
+        σ = (1/V) Σ_i W_i is the stress of the springs in a region of volume V (tension
+        positive), docs/model.md eq. (18)."""
         i = wp.tid()
         xi = x[i]
         ymod = net.ymod
@@ -526,7 +534,7 @@ def gel_kernels(real):
             rk = x[bond_j[i, code % ANG_PACK]] - xi
             e, fj, fk = angle_term(rj, rk, net.ang_c0[i, a], ka)
             acc -= wp.outer(rj, fj) + wp.outer(rk, fk)
-        w[i] = acc
+        w[i] = w[i] + acc
 
     class K:
         pass

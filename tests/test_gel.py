@@ -175,13 +175,13 @@ def test_initial_gel_on_glass_is_stress_free_and_stays_put():
     model = small_model(effects=("gel", "substrate", "gel_substrate"), box=((-6, -6, 0), (6, 6, 8)))
     gel = Gel.build(model, void_centres=[[0, 0, 0.75]])
     sim = wf.Simulation(model, capacity=2)
-    sig = gel_stress(model, sim.state).mean(0)
+    sig = gel_stress(sim).mean(0)
     assert abs(np.trace(sig) / 3) < 10.0  # Pa: below 0.01 kPa
     x0 = gel.x_ref.numpy().copy()
     sim.step(200)
     drift = np.abs(sim.state.gel_x.numpy() - x0).max()
     assert drift < 1e-6, drift
-    assert abs(np.trace(gel_stress(model, sim.state).mean(0)) / 3) < 10.0
+    assert abs(np.trace(gel_stress(sim).mean(0)) / 3) < 10.0
 
 
 @pytest.mark.parametrize("modulus", [10.0, 1e3, 1e5])

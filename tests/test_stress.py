@@ -99,3 +99,53 @@ def test_substrate_friction_virial_of_a_sliding_cell():
     assert fx < 0
     np.testing.assert_allclose(wv[0][2, 0], -z * fx, rtol=1e-9)
     assert abs(wv[0][0, 0]) < 1e-9 * abs(fx)
+
+
+def test_cells_plus_gel_virials_are_the_global_pair_virial():
+    """Cells touching each other and a loaded gel: Σ_cells W_i + Σ_gel W_a = Σ_pairs (x_j − x_i) ⊗ F_ij
+    = −Σ_bodies x ⊗ F (no external force: no glass), with cell–cell (two of them near-parallel),
+    cell–gel (with adhesion) and gel–gel forces all present; the gel side of each cell–gel pair
+    carries the other end of it (docs/model.md §10)."""
+    from warpfilm.gel import Gel
+    from warpfilm.stress import gel_virials
+
+    p = wf.Parameters(numerics=wf.NumericsParams(precision="float64"), gel=wf.GelParams(void_radius=0.0))
+    eff = ("cell_contact", "gel", "cell_gel", "cell_gel_adhesion")
+    m = wf.Model(p, effects=eff, box=wf.Box((-5, -5, -5), (5, 5, 5)), device="cpu")
+    gel = Gel.build(m)
+    s = wf.Simulation(m, capacity=8)
+    rng = np.random.default_rng(3)
+    xg = gel.x_ref.numpy().astype(np.float64)
+    s.state.gel_x.assign(xg + rng.normal(scale=0.05, size=xg.shape))  # springs loaded
+    t = 0.012  # inside the near-parallel band
+    x = np.array([[0.0, 0, 0], [0.4, 1.4, 0], [-0.3, 0.2, 1.45]])
+    n = np.array([[1.0, 0, 0], [np.cos(t), np.sin(t), 0], [np.cos(2 * t), 0, np.sin(2 * t)]])
+    s.add_cells(x, n, [2.5, 2.0, 3.0])
+    s.solver.eval_forces(s.state)
+    fc, fg = s.acc.f.numpy()[:3].astype(np.float64), s.acc.gel_f.numpy().astype(np.float64)
+    xg = s.state.gel_x.numpy().astype(np.float64)
+    glob = -np.einsum("ia,ib->ab", x, fc) - np.einsum("ia,ib->ab", xg, fg)
+    wc, _ = cell_virials(s)
+    wgel = gel_virials(s)
+    # every kind of pair is present
+    cc = wf.evaluate_cell_contact(x, n, [2.5, 2.0, 3.0], p)
+    assert np.abs(cc.force).max() > 10
+    assert np.abs(fc - cc.force).max() > 1  # the gel pushes the cells too
+    assert np.abs(fg).max() > 1
+    scale = np.abs(glob).max()
+    assert scale > 10
+    np.testing.assert_allclose(wc.sum(0) + wgel.sum(0), glob, atol=1e-9 * scale)
+    # the gel's part alone is not the whole: without the cell–gel ends it would not balance
+    m_net = wf.Model(p, effects=("gel",), box=m.box, device="cpu")
+    assert np.abs(wgel.sum(0) - _network_only(m_net, gel, s.state.gel_x.numpy())).max() > 1e-3 * scale
+
+
+def _network_only(model, gel, xg):
+    from warpfilm.gel import Gel
+    from warpfilm.stress import gel_virials
+
+    Gel(model, gel.x_ref.numpy(), gel.anchor.numpy(), gel.ymod.numpy(),
+        network={k: getattr(gel, k).numpy() for k in ("bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n")})
+    s = wf.Simulation(model, capacity=2)
+    s.state.gel_x.assign(xg)
+    return gel_virials(s).sum(0)

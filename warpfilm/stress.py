@@ -6,15 +6,14 @@ elastic + adhesion); W^vis over the viscous forces (ambient drag of the rod, sub
 friction). Each declared term adds its own part (``virial`` of the objects in
 ``warpfilm.terms``, launched from the same pair routine as its forces). A scene that declares
 the ``stress`` effect gets ``stress`` and ``stress_viscous`` (n, 3, 3) in every frame; the
-kernels run only at frames, so ordinary steps cost nothing extra. Gel particles: the network's
-virial per particle (springs and angles), ``gel/stress`` as 6 components.
+kernels run only at frames, so ordinary steps cost nothing extra. Gel particles: each term's
+virial per particle (springs and angles, and the particle ends of the cell–gel contacts),
+``gel/stress`` as 6 components.
 """
 from __future__ import annotations
 
 import numpy as np
 import warp as wp
-
-from .terms import GelNetwork
 
 
 def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
@@ -42,14 +41,28 @@ def cell_stress(sim) -> tuple[np.ndarray, np.ndarray]:
     return (w_int + w_vis) / vol[:, None, None], w_vis / vol[:, None, None]
 
 
-def gel_stress(model, state) -> np.ndarray:
-    """Network stress per gel particle (m, 3, 3) float64 [Pa]: its virial (``GelNetwork``)
-    over the volume per particle 1/ρ (ρ = ``gel.number_density``). The mean over a region is
-    the stress of the springs there (tension positive)."""
-    return GelNetwork.particle_virial(model, state) * model.params.gel.number_density
+def gel_virials(sim) -> np.ndarray:
+    """Virial per gel particle (m, 3, 3) float64 [pN·µm]: every declared term's part (the
+    network's springs and angles, the cell–gel contacts' particle ends; ``gel_virial`` of the
+    objects in ``warpfilm.terms``). With the cells' ``cell_virials`` it sums to the global
+    virial Σ (x_j − x_i) ⊗ F_ij of all pair forces."""
+    m, st = sim.model, sim.state
+    w = wp.zeros(m.gel.count, dtype=m.mat, device=m.device)
+    for t in sim.solver.terms:
+        if hasattr(t, "gel_virial"):
+            t.gel_virial(m, st, w)
+    return w.numpy().astype(np.float64)
+
+
+def gel_stress(sim) -> np.ndarray:
+    """Stress per gel particle (m, 3, 3) float64 [Pa]: its virial (``gel_virials``) over the
+    volume per particle 1/ρ (ρ = ``gel.number_density``). The mean over a region is the stress
+    there (tension positive); next to cells it includes their contact forces, so the two sides
+    of the interface balance."""
+    return gel_virials(sim) * sim.model.params.gel.number_density
 
 
 def gel_particle_stress(sim) -> np.ndarray:
     """``gel_stress`` of the current state as (m, 6) float32 [Pa]: xx, yy, zz, xy, xz, yz."""
-    s = gel_stress(sim.model, sim.state)
+    s = gel_stress(sim)
     return np.stack([s[:, 0, 0], s[:, 1, 1], s[:, 2, 2], s[:, 0, 1], s[:, 0, 2], s[:, 1, 2]], axis=1).astype(np.float32)

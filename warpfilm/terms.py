@@ -10,7 +10,9 @@ parameters from ``Parameters`` (fields named as the parameter fields: ``shell_mo
   particles of ``state`` into the solver's accumulators ``acc`` (and its implicit blocks:
   friction drag, Δt × own stiffness);
 - ``virial(model, state, w_int, w_vis)`` (pair and substrate terms): its part of the per-cell
-  virial (docs/model.md eqs. 18–19), launched eagerly at frames (``warpfilm.stress``);
+  virial (docs/model.md eqs. 18–19), and ``gel_virial(model, state, w_gel)`` (gel network,
+  cell–gel): its part of the per-gel-particle virial, launched eagerly at frames
+  (``warpfilm.stress``);
 - ``evaluate(...)`` (cell contact, substrate): the batch kernel of the evaluation API.
 
 An updater's ``ops(model, state, acc, dt)`` changes the state after integration (growth,
@@ -348,14 +350,12 @@ class GelNetwork:
                               [acc.gel_f, acc.gel_energy]))
         return ops
 
-    @staticmethod
-    def particle_virial(model, state) -> np.ndarray:
-        """The network's virial per gel particle (m, 3, 3) float64 [pN·µm] (``kernels.gel.gel_virial``)."""
+    def gel_virial(self, model, state, w_gel):
+        """The network's virial per gel particle [pN·µm] added into ``w_gel`` (m,) mat33
+        (``kernels.gel.gel_virial``)."""
         gl = model.gel
-        w = wp.zeros(gl.count, dtype=model.mat, device=model.device)
-        wp.launch(gel_kernels(model.real).gel_virial, dim=gl.count, inputs=[gl.net, state.gel_x], outputs=[w],
+        wp.launch(self.k.gel_virial, dim=gl.count, inputs=[gl.net, state.gel_x], outputs=[w_gel],
                   device=model.device)
-        return w.numpy().astype(np.float64)
 
 
 class GelSubstrate:
@@ -439,14 +439,24 @@ class CellGel:
         none = wp.empty(0, dtype=model.mat, device=model.device)
         return self.cells.ops(model, state.gel_x, "gel") + [
             self._walk(model, self.k.cell_gel, state, model.stiff_factor * dt,
-                       [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.gel_f, acc.gel_jac, acc.energy, none])]
+                       [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.gel_f, acc.gel_jac, acc.energy, none,
+                        none])]
 
-    def virial(self, model, state, w_int, w_vis):
+    def _virial(self, model, state, w_cell, w_gel):
         self.cells.build(model, state.gel_x)
         vec, mat, dev = model.vec, model.mat, model.device
         e3, e33 = wp.empty(0, dtype=vec, device=dev), wp.empty(0, dtype=mat, device=dev)
         self._walk(model, self.k.cell_gel_virial, state, 0.0,
-                   [e3, e3, e33, e33, e33, e3, e33, wp.empty(0, dtype=model.real, device=dev), w_int])()
+                   [e3, e3, e33, e33, e33, e3, e33, wp.empty(0, dtype=model.real, device=dev), w_cell, w_gel])()
+
+    def virial(self, model, state, w_int, w_vis):
+        """The cell–gel part of each cell's virial, added into ``w_int``."""
+        self._virial(model, state, w_int, wp.empty(0, dtype=model.mat, device=model.device))
+
+    def gel_virial(self, model, state, w_gel):
+        """The cell–gel part of each gel particle's virial, added into ``w_gel`` (the other end
+        of the same pairs: the cells' and the particles' parts sum to Σ (x_g − x_c) ⊗ F_c)."""
+        self._virial(model, state, wp.empty(0, dtype=model.mat, device=model.device), w_gel)
 
 
 class LateralCompression:

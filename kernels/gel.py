@@ -424,6 +424,47 @@ def gel_kernels(real):
     cell_gel_virial = pair_walk(True)
 
     @wp.kernel
+    def cell_gel_batch(
+        # Model:
+        p: CellGelParams,
+        # State in: (batch, cells) and (batch, particles) configurations
+        x: wp.array2d(dtype=vec),
+        n: wp.array2d(dtype=vec),
+        length: wp.array2d(dtype=real),
+        xg: wp.array2d(dtype=vec),
+        # Out:
+        energy: wp.array2d(dtype=real),
+        f: wp.array2d(dtype=vec),
+        m: wp.array2d(dtype=vec),
+        fg: wp.array2d(dtype=vec),
+    ):
+        """Evaluation API: every cell against every gel particle of its configuration by brute
+        force, same pair law as ``cell_gel`` (``cell_gel_pair``): energy, force and moment on
+        each cell (the pair energy goes to the cell, as in the simulation) and force on each
+        particle (atomics). Outputs must be zeroed by the caller."""
+        b, i = wp.tid()
+        radius = p.radius
+        r_gel = p.particle_radius
+        r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
+        xi = x[b, i]
+        ni = n[b, i]
+        h = real(0.5) * length[b, i]
+        fi = vec(real(0.0), real(0.0), real(0.0))
+        mi = vec(real(0.0), real(0.0), real(0.0))
+        ei = real(0.0)
+        for j in range(xg.shape[1]):
+            u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[b, j], radius, r_gel, r_eq, p.shell_modulus,
+                                                    p.core_modulus, p.core_overlap, p.cell_adhesion)
+            if delta > real(0.0):
+                fi -= fgel
+                mi += wp.cross(ni * s, -fgel)
+                ei += u
+                wp.atomic_add(fg, b, j, fgel)
+        f[b, i] = f[b, i] + fi
+        m[b, i] = m[b, i] + mi
+        energy[b, i] = energy[b, i] + ei
+
+    @wp.kernel
     def gel_integrate(
         # Model:
         mass: real,
@@ -541,6 +582,6 @@ def gel_kernels(real):
 
     k = K()
     for name in ("GelNetwork", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
-                 "cell_gel_pair", "cell_gel", "cell_gel_virial", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
+                 "cell_gel_pair", "cell_gel", "cell_gel_virial", "cell_gel_batch", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

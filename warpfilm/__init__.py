@@ -13,7 +13,7 @@ _wp.config.quiet = True
 _wp.config.log_level = max(_wp.config.log_level, _wp.LOG_WARNING)  # no per-module load lines
 
 from . import units  # noqa: E402
-from .evaluate import evaluate_cell_contact, evaluate_substrate  # noqa: E402
+from .evaluate import evaluate_cell_contact, evaluate_cell_gel, evaluate_substrate  # noqa: E402
 from .io import open_run  # noqa: E402
 from .model import Box, Control, Model, State, stability_estimate  # noqa: E402
 from .params import (  # noqa: E402
@@ -29,6 +29,6 @@ from .simulation import Simulation, SimulationError, build_scene  # noqa: E402
 
 __all__ = [
     "Box", "CellParams", "Control", "DynamicsParams", "GelParams", "Model", "NumericsParams", "ParameterError", "Parameters",
-    "Simulation", "SimulationError", "State", "SubstrateParams", "evaluate_cell_contact",
+    "Simulation", "SimulationError", "State", "SubstrateParams", "evaluate_cell_contact", "evaluate_cell_gel",
     "build_scene", "evaluate_substrate", "open_run", "stability_estimate", "units",
 ]

@@ -13,7 +13,7 @@ parameters from ``Parameters`` (fields named as the parameter fields: ``shell_mo
   virial (docs/model.md eqs. 18–19), and ``gel_virial(model, state, w_gel)`` (gel network,
   cell–gel): its part of the per-gel-particle virial, launched eagerly at frames
   (``warpfilm.stress``);
-- ``evaluate(...)`` (cell contact, substrate): the batch kernel of the evaluation API.
+- ``evaluate(...)`` (cell contact, substrate, cell–gel): the batch kernel of the evaluation API.
 
 An updater's ``ops(model, state, acc, dt)`` changes the state after integration (growth,
 division); a control's ``ops(model, state, control, dt)`` sets the time-varying inputs of the
@@ -448,6 +448,14 @@ class CellGel:
         e3, e33 = wp.empty(0, dtype=vec, device=dev), wp.empty(0, dtype=mat, device=dev)
         self._walk(model, self.k.cell_gel_virial, state, 0.0,
                    [e3, e3, e33, e33, e33, e3, e33, wp.empty(0, dtype=model.real, device=dev), w_cell, w_gel])()
+
+    @classmethod
+    def evaluate(cls, p: Parameters, real, device, effects, x, n, length, xg, energy, f, m, fg):
+        """Every cell against every gel particle of each configuration (b, ·) by brute force
+        (evaluation API); the adhesion with ``cell_gel_adhesion`` in ``effects``."""
+        wp.launch(gel_kernels(real).cell_gel_batch, dim=x.shape, inputs=[cls.bind(p, real, effects=effects), x, n,
+                                                                         length, xg],
+                  outputs=[energy, f, m, fg], device=device)
 
     def virial(self, model, state, w_int, w_vis):
         """The cell–gel part of each cell's virial, added into ``w_int``."""

@@ -1,6 +1,6 @@
 """Measured moduli of the gel network (uniaxial along x, y, z and simple shear).
 
-    python benchmarks/gel_modulus.py [--size 14] [--modulus 1000]
+    python benchmarks/gel_modulus.py [--size 14] [--modulus 1000] [--exclusion-stiffness K] [--exclusion-range F]
 
 ``measure_modulus`` is also what tests/test_gel.py checks the calibration (``NONAFFINE``) with.
 """
@@ -59,7 +59,9 @@ def measure_modulus(params, size=(14.0, 14.0, 14.0), axis: int = 2, mode: str = 
     b = (axis + 1) % 3
     out = {"particles": gel.count, "residual_velocity": float(np.abs(sim.state.gel_v.numpy()).max()), "strain": eps,
            "stress": sig}
-    if mode == "uniaxial":
+    if strain == 0.0:  # the unloaded block: only its stress
+        pass
+    elif mode == "uniaxial":
         out["young"] = sig[axis, axis] / eps[axis, axis]
         out["poisson"] = -0.5 * (eps[b, b] + eps[(axis + 2) % 3, (axis + 2) % 3]) / eps[axis, axis]
     else:
@@ -72,22 +74,32 @@ def main():
     ap.add_argument("--size", type=float, default=14.0)
     ap.add_argument("--modulus", type=float, default=1e3)
     ap.add_argument("--precision", default="float64")
+    ap.add_argument("--exclusion-stiffness", type=float, default=wf.GelParams().exclusion_stiffness)
+    ap.add_argument("--exclusion-range", type=float, default=wf.GelParams().exclusion_range)
+    ap.add_argument("--out", default="benchmarks/results/gel_modulus.json")
     a = ap.parse_args()
-    p = wf.Parameters(gel=wf.GelParams(modulus=a.modulus), numerics=wf.NumericsParams(precision=a.precision))
+    gp = wf.GelParams(modulus=a.modulus, exclusion_stiffness=a.exclusion_stiffness, exclusion_range=a.exclusion_range)
+    p = wf.Parameters(gel=gp, numerics=wf.NumericsParams(precision=a.precision))
     rows = []
-    print(f"block {a.size}^3 um^3, requested Y = {a.modulus:g} Pa, {a.precision}")
+    print(f"block {a.size}^3 um^3, requested Y = {a.modulus:g} Pa, {a.precision}, excluded volume "
+          f"k_ex/k_r = {gp.exclusion_stiffness:g}, r_ex = {gp.exclusion_range:g} spacings")
     for axis in range(3):
         r = measure_modulus(p, (a.size,) * 3, axis=axis)
         rows.append({"axis": "xyz"[axis], "young": r["young"], "poisson": r["poisson"], "particles": r["particles"]})
         print(f"  uniaxial {'xyz'[axis]}: Y = {r['young']:.1f} Pa ({r['young'] / a.modulus:.3f} of requested), nu = {r['poisson']:.3f}")
     r = measure_modulus(p, (a.size,) * 3, axis=2, mode="shear")
+    x0 = measure_modulus(p, (a.size,) * 3, axis=2, strain=0.0, steps=200)
+    print(f"  unloaded: mean stress {np.trace(x0['stress']) / 3:.3g} Pa, largest component "
+          f"{np.abs(x0['stress']).max():.3g} Pa, residual velocity {x0['residual_velocity']:.3g} um/s")
     ym = sum(x["young"] for x in rows) / 3
     nu = sum(x["poisson"] for x in rows) / 3
     print(f"  shear xz: G = {r['shear']:.1f} Pa; isotropic Y/(2(1+nu)) = {ym / (2 * (1 + nu)):.1f} Pa")
     rows.append({"mode": "shear", "shear": r["shear"], "isotropic_prediction": ym / (2 * (1 + nu))})
-    out = Path("benchmarks/results/gel_modulus.json")
+    rows.append({"mode": "unloaded", "stress": x0["stress"].tolist()})
+    out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"size": a.size, "modulus": a.modulus, "rows": rows}, indent=1))
+    out.write_text(json.dumps({"size": a.size, "modulus": a.modulus, "exclusion_stiffness": gp.exclusion_stiffness,
+                               "exclusion_range": gp.exclusion_range, "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":

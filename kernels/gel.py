@@ -70,6 +70,18 @@ def gel_kernels(real):
         k_floor: real
 
     @wp.struct
+    class GelExclusionParams:
+        """The binding of the gel's excluded volume (``warpfilm.terms.GelExclusion.bind``):
+        ``exclusion_stiffness`` k_ex / k_r [1], ``exclusion_distance`` r_ex [µm] (the range,
+        ``gel.exclusion_range`` × mean spacing), ``bond_distance`` R^c_gel,2 [µm] (the bond
+        cut-off, ``gel.bond_cutoff`` × mean spacing), ``x_ref`` (m,) the reference positions."""
+
+        exclusion_stiffness: real
+        exclusion_distance: real
+        bond_distance: real
+        x_ref: wp.array(dtype=vec)
+
+    @wp.struct
     class CompressionParams:
         """The binding of the compression control (``warpfilm.terms.LateralCompression.bind``):
         ``start`` t₀ [s], ``ramp`` [s], ``strain`` [1]."""
@@ -220,6 +232,99 @@ def gel_kernels(real):
         jac[i] = jac[i] + ji
         if energy.shape[0] > 0:
             energy[i] = energy[i] + ei
+
+    def exclusion_walk(virial: bool):
+        """The excluded volume of the gel (docs/model.md §5): a harmonic repulsion
+        E = k_ex/2 (r_ex − r)² between particles closer than r_ex that are not bonded,
+        k_ex = exclusion_stiffness × k_unit × harmonic mean of the two modulus factors. A
+        gather over a cell list of the gel particles (each particle sums its own pairs, no
+        atomics), compiled in two modes from this body: forces (``f``; own stiffness
+        Δt·k_ex êêᵀ into ``jac``; half of each pair energy into ``energy``, which may be empty)
+        or the per-particle virial (half of each pair, r ⊗ F, into ``w``). Every pair closer
+        than the bond cut-off in the reference state is bonded (``build_bonds``) and every
+        other pair is not, so the kernel tells them apart by their reference distance; with
+        r_ex below the cut-off the built network feels nothing (stress-free, same small-strain
+        moduli)."""
+
+        def walk(
+            # Model:
+            net: GelNetwork,
+            p: GelExclusionParams,
+            grid: g.CellGrid,
+            stiff_dt: real,
+            # State in (and the positions in cell-list order, ``sorted_positions``):
+            x: wp.array(dtype=vec),
+            xs: wp.array(dtype=vec),
+            # Out (forces):
+            f: wp.array(dtype=vec),
+            jac: wp.array(dtype=mat),
+            energy: wp.array(dtype=real),
+            # Out (virial):
+            w: wp.array(dtype=mat),
+        ):
+            i = wp.tid()
+            xi = x[i]
+            reach = p.exclusion_distance
+            reach2 = reach * reach
+            ymod = net.ymod
+            yi = ymod[i]
+            xr = p.x_ref[i]
+            k0 = p.exclusion_stiffness * net.k_unit
+            fi = vec(real(0.0), real(0.0), real(0.0))
+            ji = mat()
+            ei = real(0.0)
+            acc = mat()
+            cells, ncells = g.cl_cells(xi, reach, grid.inv_width, grid.dims)
+            for t in range(ncells):
+                c = cells[t]
+                q = grid.start[c]
+                q_end = grid.end[c]
+                while q < q_end:
+                    r = xs[q] - xi  # contiguous per cell; the index only for pairs in reach
+                    q += 1
+                    d2 = wp.dot(r, r)
+                    if d2 >= reach2:
+                        continue
+                    j = grid.order[q - 1]
+                    if j == i:
+                        continue
+                    # bonded ⟺ closer than the cut-off in the reference state (build_bonds
+                    # bonds every such pair, by this same expression): one gather, no list scan
+                    if wp.length(p.x_ref[j] - xr) < p.bond_distance:
+                        continue
+                    d = wp.sqrt(d2)
+                    e = vec(real(1.0), real(0.0), real(0.0))
+                    if d > real(1.0e-9) * reach:
+                        e = r / d
+                    k = k0 * harmonic_mean(yi, ymod[j])
+                    ov = reach - d
+                    fb = e * (-k * ov)  # pushes i away from j
+                    if wp.static(virial):
+                        acc += wp.outer(r, fb) * real(0.5)
+                    else:
+                        fi += fb
+                        ji += wp.outer(e, e) * (k * stiff_dt)
+                        ei += real(0.25) * k * ov * ov
+            if wp.static(virial):
+                w[i] = w[i] + acc
+            else:
+                f[i] = f[i] + fi
+                jac[i] = jac[i] + ji
+                if energy.shape[0] > 0:
+                    energy[i] = energy[i] + ei
+
+        walk.__name__ = walk.__qualname__ = "exclusion_virial" if virial else "exclusion_forces"
+        return wp.kernel(walk)
+
+    @wp.kernel
+    def sorted_positions(order: wp.array(dtype=wp.int32), x: wp.array(dtype=vec), xs: wp.array(dtype=vec)):
+        """xs[q] = x[order[q]]: the positions in cell-list order, so that a query reads each
+        cell's points contiguously."""
+        q = wp.tid()
+        xs[q] = x[order[q]]
+
+    exclusion_forces = exclusion_walk(False)
+    exclusion_virial = exclusion_walk(True)
 
     @wp.func
     def angle_term(rj: vec, rk: vec, c0: real, ka: real):
@@ -581,7 +686,7 @@ def gel_kernels(real):
         pass
 
     k = K()
-    for name in ("GelNetwork", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
+    for name in ("GelNetwork", "GelExclusionParams", "exclusion_forces", "exclusion_virial", "sorted_positions", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
                  "cell_gel_pair", "cell_gel", "cell_gel_virial", "cell_gel_batch", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

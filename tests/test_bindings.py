@@ -10,10 +10,10 @@ import warpfilm as wf
 from warpfilm.gel import Gel
 from warpfilm.scene import load_scene
 from warpfilm.simulation import build_scene
-from warpfilm.terms import EFFECTS, CellContact, CellGel, GelSubstrate, LateralCompression, Substrate
+from warpfilm.terms import EFFECTS, CellContact, CellGel, GelExclusion, GelSubstrate, LateralCompression, Substrate
 
 #: binding fields that are derived from several parameters (documented on each struct)
-DERIVED = {"search_radius", "k_floor", "line_contact", "nodes", "weights"}
+DERIVED = {"search_radius", "k_floor", "line_contact", "nodes", "weights", "exclusion_distance", "bond_distance", "x_ref"}
 
 
 def _parameter_names():
@@ -29,7 +29,7 @@ def _parameter_names():
 def test_binding_fields_are_parameter_names():
     names = _parameter_names()
     p = wf.Parameters()
-    for term in (CellContact, Substrate, GelSubstrate, CellGel, LateralCompression):
+    for term in (CellContact, Substrate, GelSubstrate, CellGel, GelExclusion, LateralCompression):
         b = term.bind(p, wp.float32, "cpu", ("cell_gel_adhesion",))
         fields = set(b._cls.vars)
         assert fields, term

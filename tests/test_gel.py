@@ -237,3 +237,109 @@ def test_cell_pressed_into_gel_and_released_gel_returns():
     assert back < 1e-3 * pressed, (pressed, back)
     anch = gel.anchor.numpy() != 0
     np.testing.assert_array_equal(sim.state.gel_x.numpy()[anch], x0[anch])
+
+
+# -- excluded volume (docs/model.md §5): repulsion between unbonded particles closer than r_ex
+def _exclusion_setup(rng, k=14):
+    """A cluster whose network is built from a spread configuration, then squeezed so that
+    unbonded pairs come within r_ex."""
+    model = small_model(effects=("gel",), angle_cutoff=0.0)
+    x = cluster(rng, k=k)
+    x = 3.0 + (x - 3.0) * 1.3  # spread: fewer bonds
+    gel = Gel(model, x, np.zeros(len(x), np.int32), np.ones(len(x)))
+    st = wf.State(model, 2)
+    xs = 3.0 + (x - 3.0) * 0.6  # squeezed: unbonded pairs within the reach
+    return model, gel, st, xs
+
+
+def test_exclusion_forces_are_the_energy_gradient_and_only_unbonded(rng):
+    from warpfilm.terms import GelExclusion
+
+    model, gel, st, xs = _exclusion_setup(rng)
+    ex = GelExclusion(model)
+    st.gel_x.assign(xs)
+    e0, f = gel_energy_forces(model, st, [ex])
+    assert e0 > 0
+    h = 1e-6
+    for i in range(len(xs)):
+        for a in range(3):
+            es = []
+            for sgn in (1, -1):
+                xx = xs.copy()
+                xx[i, a] += sgn * h
+                st.gel_x.assign(xx)
+                es.append(gel_energy_forces(model, st, [ex])[0])
+            np.testing.assert_allclose(f[i, a], -(es[0] - es[1]) / (2 * h), atol=1e-6 * np.abs(f).max())
+    np.testing.assert_allclose(f.sum(0), 0, atol=1e-9 * np.abs(f).max())  # equal and opposite
+    # the same energy by hand: unbonded pairs only
+    bonded = set()
+    bj, bn = gel.bond_j.numpy(), gel.bond_n.numpy()
+    for i in range(len(xs)):
+        bonded |= {(min(i, j), max(i, j)) for j in bj[i, :bn[i]]}
+    gp = model.params.gel
+    r_ex, k = gp.exclusion_range * gp.spacing, gp.exclusion_stiffness * gel.k_unit
+    e_hand, unbonded, skipped = 0.0, 0, 0
+    for i in range(len(xs)):
+        for j in range(i + 1, len(xs)):
+            d = np.linalg.norm(xs[i] - xs[j])
+            if d < r_ex and (i, j) not in bonded:
+                e_hand += 0.5 * k * (r_ex - d) ** 2
+                unbonded += 1
+            elif d < r_ex:
+                skipped += 1  # bonded pairs inside the reach: their bond acts, not the exclusion
+    assert unbonded > 5 and skipped > 5
+    np.testing.assert_allclose(e0, e_hand, rtol=1e-9)
+
+
+def test_built_network_feels_no_exclusion_and_reach_is_checked():
+    from warpfilm.terms import GelExclusion
+
+    model = small_model(effects=("gel",), box=((0, 0, 0), (8, 8, 8)))
+    Gel.build(model)
+    e, f = gel_energy_forces(model, wf.State(model, 2), [GelExclusion(model)])
+    assert e == 0 and np.all(f == 0)
+    with pytest.raises(wf.ParameterError, match="exclusion_range"):
+        wf.GelParams(exclusion_range=1.6)
+
+
+def test_exclusion_virial_sums_to_the_global_virial(rng):
+    from warpfilm.stress import gel_virials
+
+    model, gel, st, xs = _exclusion_setup(rng)
+    sim = wf.Simulation(model, capacity=2)
+    sim.state.gel_x.assign(xs)
+    sim.solver.eval_forces(sim.state)
+    f = sim.acc.gel_f.numpy()
+    glob = -np.einsum("ia,ib->ab", xs, f)
+    assert np.abs(glob).max() > 1
+    np.testing.assert_allclose(gel_virials(sim).sum(0), glob, atol=1e-9 * np.abs(glob).max())
+
+
+@pytest.mark.parametrize("ramp", [0.0, 900.0])
+def test_twenty_percent_compression_does_not_fold(ramp):
+    """20% biaxial compression of a small block, as a step and as a ramp: with the excluded
+    volume no bond in the interior turns over and the interior follows the affine map; without
+    it the network folds (benchmarks/compression_ramp.py is the full-size measurement)."""
+    from warpfilm.params import CompressionParams
+
+    out = {}
+    for k_ex in (1.0, 0.0):
+        p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=0.2),
+                          gel=wf.GelParams(void_radius=0.0, exclusion_stiffness=k_ex),
+                          numerics=wf.NumericsParams(steps_per_doubling=2000.0))
+        m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-8, -8, 0), (8, 8, 6)), device="cpu")
+        g = Gel.build(m)
+        sim = wf.Simulation(m, capacity=2)
+        sim.step(int(round(2400.0 / m.dt)))
+        sim.check()
+        xr, x = g.x_ref.numpy().astype(np.float64), sim.state.gel_x.numpy().astype(np.float64)
+        bj, bn = g.bond_j.numpy(), g.bond_n.numpy()
+        i = np.repeat(np.arange(g.count), bn)
+        j = np.concatenate([bj[q, :bn[q]] for q in range(g.count)])
+        ratio = np.sum((x[j] - x[i]) * (xr[j] - xr[i]), axis=1) / np.sum((xr[j] - xr[i]) ** 2, axis=1)
+        inner = np.all(np.abs(xr[:, :2]) <= 4.0, axis=1)
+        dev = (x - xr + 0.2 * xr)[inner, :2]
+        out[k_ex] = (ratio[inner[i] & inner[j]].min(), np.sqrt(np.mean(np.sum(dev * dev, axis=1))))
+    assert out[1.0][0] > 0.3, out  # no bond in the interior turned (affine: ≥ 0.64)
+    assert out[1.0][1] < 0.3, out
+    assert out[0.0][0] < 0 or out[0.0][1] > 2 * out[1.0][1], out  # without it: folded

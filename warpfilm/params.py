@@ -166,6 +166,17 @@ class GelParams(_Validated):
     packing_iterations: int = _p(60, "", 0, 10000, doc="soft-sphere relaxation sweeps of the random packing")
     mass_factor: float = _p(1.0, "", 0.0, 1e6, doc="numerical particle mass / (Δt² × its stiffness); 0 = overdamped")
     damping: float = _p(1.0, "", 0.0, 100.0, doc="numerical drag as a fraction of critical for the box-scale mode")
+    exclusion_stiffness: float = _p(1.0, "", 0.0, 1e3,
+                                    doc="k_ex / k_r: excluded volume, a repulsion between unbonded particles (0 = off)")
+    exclusion_range: float = _p(1.4, "", 0.0, 3.0, lo_open=True,
+                                doc="r_ex, reach of that repulsion, as a multiple of the mean spacing (≤ gel.bond_cutoff)")
+
+    def _check(self):
+        if self.exclusion_range > self.bond_cutoff:
+            raise ParameterError(
+                f"gel.exclusion_range = {self.exclusion_range!r} is not allowed: must not exceed gel.bond_cutoff = "
+                f"{self.bond_cutoff!r}, or unbonded particles of the built network would repel (not stress-free)"
+            )
 
 
     @property

@@ -329,14 +329,67 @@ class Growth:
         ]
 
 
+class GelExclusion:
+    """The gel's excluded volume (docs/model.md §5): a harmonic repulsion between gel particles
+    closer than r_ex = ``gel.exclusion_range`` × spacing that are not bonded, over a cell list
+    of the gel particles of width r_ex (rebuilt every step). Part of the ``gel`` effect (built
+    by ``GelNetwork`` when ``gel.exclusion_stiffness`` > 0)."""
+
+    name = "gel_exclusion"
+
+    @staticmethod
+    def bind(p: Parameters, real, device=None, effects=(), x_ref=None):
+        """``kernels.gel.GelExclusionParams`` of ``p`` (``x_ref``: the network's reference
+        positions, ``model.gel.x_ref``)."""
+        gp = p.gel
+        b = gel_kernels(real).GelExclusionParams()
+        b.exclusion_stiffness = gp.exclusion_stiffness
+        b.exclusion_distance = gp.exclusion_range * gp.spacing
+        b.bond_distance = gp.bond_cutoff * gp.spacing
+        if x_ref is not None:
+            b.x_ref = x_ref
+        return b
+
+    def __init__(self, model, capacity: int = 0):
+        self.k = gel_kernels(model.real)
+        self.p = self.bind(model.params, model.real, x_ref=model.gel.x_ref)
+        self.cells = gel_cell_list(model, self.p.exclusion_distance)
+        #: the gel positions in cell-list order (scratch, rebuilt with the list)
+        self.xs = wp.zeros(model.gel.count, dtype=model.vec, device=model.device)
+
+    def _grid_ops(self, model, state):
+        return self.cells.ops(model, state.gel_x, "gel exclusion") + [
+            launch(model, self.k.sorted_positions, model.gel.count, [self.cells.order, state.gel_x], [self.xs])]
+
+    def _walk(self, model, kernel, state, stiff_dt, outputs):
+        return launch(model, kernel, model.gel.count,
+                      [model.gel.net, self.p, self.cells.grid, stiff_dt, state.gel_x, self.xs], outputs)
+
+    def ops(self, model, state, acc, dt: float = 0.0):
+        none = wp.empty(0, dtype=model.mat, device=model.device)
+        return self._grid_ops(model, state) + [
+            self._walk(model, self.k.exclusion_forces, state, model.stiff_factor * dt,
+                       [acc.gel_f, acc.gel_jac, acc.gel_energy, none])]
+
+    def gel_virial(self, model, state, w_gel):
+        for op in self._grid_ops(model, state):
+            op()
+        dev = model.device
+        self._walk(model, self.k.exclusion_virial, state, 0.0,
+                   [wp.empty(0, dtype=model.vec, device=dev), wp.empty(0, dtype=model.mat, device=dev),
+                    wp.empty(0, dtype=model.real, device=dev), w_gel])()
+
+
 class GelNetwork:
     """Gel pair springs and angle springs (docs/model.md §5), on the gel particles of the state; the
-    network is the model's (``model.gel.net``)."""
+    network is the model's (``model.gel.net``); with ``gel.exclusion_stiffness`` > 0 also the
+    excluded volume (``GelExclusion``)."""
 
     name = "gel"
 
     def __init__(self, model, capacity: int):
         self.k = gel_kernels(model.real)
+        self.exclusion = GelExclusion(model) if model.params.gel.exclusion_stiffness > 0 else None
 
     def resize(self, model, capacity: int):
         pass
@@ -348,14 +401,18 @@ class GelNetwork:
         if gl.k_angle > 0:
             ops.append(launch(model, self.k.angle_forces, gl.count, [gl.net, state.gel_x],
                               [acc.gel_f, acc.gel_energy]))
+        if self.exclusion is not None:
+            ops += self.exclusion.ops(model, state, acc, dt)
         return ops
 
     def gel_virial(self, model, state, w_gel):
         """The network's virial per gel particle [pN·µm] added into ``w_gel`` (m,) mat33
-        (``kernels.gel.gel_virial``)."""
+        (``kernels.gel.gel_virial``, and the excluded volume's)."""
         gl = model.gel
         wp.launch(self.k.gel_virial, dim=gl.count, inputs=[gl.net, state.gel_x], outputs=[w_gel],
                   device=model.device)
+        if self.exclusion is not None:
+            self.exclusion.gel_virial(model, state, w_gel)
 
 
 class GelSubstrate:

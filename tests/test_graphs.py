@@ -41,7 +41,9 @@ def test_no_hash_grid_rebuilt_in_a_step():
         model, sim = build_scene(load_scene(name, []), device="cpu")
         ops = sim.launches_per_step()
         assert not any("hash_grid" in o for o in ops), (name, ops)
-        assert sum(o.startswith("radix_sort") for o in ops) == (2 if model.has("cell_gel") else 1), ops
+        # one list per neighbour search: cells, gel for the cells, gel for the excluded volume
+        lists = 1 + model.has("cell_gel") + (model.has("gel") and model.params.gel.exclusion_stiffness > 0)
+        assert sum(o.startswith("radix_sort") for o in ops) == lists, ops
 
 
 def test_gel_cell_list_finds_every_neighbour():

@@ -200,7 +200,7 @@ class CompressionParams(_Validated):
     start: float = _p(36000.0, TIME, 0.0, 1e8, doc="t₀, time the compression begins")
     strain: float = _p(0.2, "", 0.0, 0.9, doc="ΔL_x/L_x = ΔL_y/L_y at the end of the ramp")
     ramp: float = _p(1800.0, TIME, 0.0, 1e8,
-                     doc="duration of the linear ramp (0 = a step; faster than ~0.5 h folds the network, docs/model.md)")
+                     doc="duration of the linear ramp (0 = a step; with the gel's excluded volume a step no longer folds it, docs/model.md)")
 
 
 @dataclass(frozen=True)

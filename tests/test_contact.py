@@ -326,3 +326,13 @@ def test_torque_stiffness_bound_of_the_implicit_blocks(rng):
         assert np.all(dm[inside == 0] < 1e-9 + 1e3 * f.max())  # outside the band: ordinary Hertz
         worst = max(worst, (dm[inside > 0] / np.maximum(bound[1:], bound[:-1])[inside > 0]).max())
     assert 0.05 < worst < 1.0, worst
+
+
+def test_line_variant_balances_torque_in_the_band(rng):
+    """numerics.contact_law = "line": only the contact length m is not differentiated (docs/model.md
+    §3), so forces stay equal and opposite and the torques still balance to round-off."""
+    for x, n, ln in band_configs(rng, 15, hi=TOL):
+        ev = wf.evaluate_cell_contact(x, n, ln, _line_params())
+        scale = np.abs(ev.force).max() * (1 + ln.max())
+        np.testing.assert_allclose(ev.force[0], -ev.force[1], atol=1e-12 * scale)
+        np.testing.assert_allclose(_net_torque(x, ev), 0, atol=1e-12 * scale)

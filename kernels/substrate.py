@@ -193,19 +193,27 @@ def substrate_kernels(real):
         return base + sign * t, wt
 
     @wp.func
-    def substrate_load(z: real, c: real, h: real, sp: SubstrateParams):
-        """Energies and normal loads of one cell (docs/model.md §6).
+    def substrate_integrals(z: real, c: real, h: real, sp: SubstrateParams, stiff: int):
+        """Every integral of one cell's substrate term, in one pass over the quadrature points
+        (docs/model.md §6; the interval, its split and the points are found once).
 
-        Returns (E_el, F_el, S_el, E_ad, F_ad, S_ad): the energies (7) and −Σ₀A (10) [pN·µm];
-        the z-forces F = ∫ f(s) ds [pN], f the force density −∂/∂z of the integrand; and their
-        first moments S = ∫ s f(s) ds [pN·µm], so that the moment is M = S (n̂ × ẑ) (eqs. 9, 12).
-        F_ad and S_ad include the Heaviside point force −Σ₀πR|n_z| at s₀ when s₀ is inside the cell.
+        Returns 12 values. The loads (E_el, F_el, S_el, E_ad, F_ad, S_ad): the energies (7) and
+        −Σ₀A (10) [pN·µm]; the z-forces F = ∫ f(s) ds [pN], f the force density −∂/∂z of the
+        integrand; their first moments S = ∫ s f(s) ds [pN·µm], so that the moment is
+        M = S (n̂ × ẑ) (eqs. 9, 12); F_ad and S_ad include the Heaviside point force −Σ₀πR|n_z| at
+        s₀ when s₀ is inside the cell. Then the moments (∫ζ, ∫sζ, ∫s²ζ) [pN·s/µm, pN·s, pN·s·µm]
+        of the friction density ζ(s) = η₁ a(s)/R (a(s) the integrand of (10)) and, when ``stiff``
+        is set (else 0), (∫k, ∫sk, ∫s²k) of the normal stiffness k(s) = −∂f/∂z of the load density
+        (the curvature of the integrands of (7), hard core included, and (10); δ floored at
+        10⁻³R inside k only). Everything the friction (15)–(16), its virial and the implicit
+        blocks need is bilinear in these.
         """
         radius = sp.radius
         e0 = sp.shell_modulus
         ec = sp.core_modulus
         dc = sp.core_overlap
         sigma0 = sp.adhesion
+        eta1 = sp.friction
         dreg = sp.adhesion_regularization
         nodes = sp.nodes
         weights = sp.weights
@@ -215,12 +223,19 @@ def substrate_kernels(real):
         e_ad = real(0.0)
         f_ad = real(0.0)
         s_ad = real(0.0)
+        m0 = real(0.0)
+        m1 = real(0.0)
+        m2 = real(0.0)
+        k0 = real(0.0)
+        k1 = real(0.0)
+        k2 = real(0.0)
         sa, sm, sb = contact_segments(z, c, h, radius, dc)
         if sb > sa:
             sqrt_r = wp.sqrt(radius)
             p = real(1.0) - c * c  # |n_par|^2
             q = c * c
             a0 = radius - z
+            dfloor = real(1.0e-3) * radius
             p0, p1 = part_range(sa, sm, sb)
             for part in range(p0, p1):
                 base, sign, jac, am, r0, dw = part_map(sa, sm, sb, a0, c, dc, part)
@@ -237,62 +252,7 @@ def substrate_kernels(real):
                         e_ad += -wj * sigma0 * sqrt_r * p * gv
                         f_ad += wj * fa
                         s_ad += wj * s * fa
-            # the πR n_z² H(δ) part of (10): ∫H ds = sb − sa exactly; its z-gradient is a point
-            # force where the contact ends on the centre line
-            pir = real(math.pi) * radius
-            e_ad += -sigma0 * pir * q * (sb - sa)
-            if wp.abs(c) >= real(1.0e-12):
-                s0 = a0 / c
-                if s0 > -h and s0 < h:
-                    fh = -sigma0 * pir * wp.abs(c)
-                    f_ad += fh
-                    s_ad += s0 * fh
-        return e_el, f_el, s_el, e_ad, f_ad, s_ad
-
-    @wp.func
-    def friction_density(d: real, p: real, q: real, sqrt_r: real, radius: real, eta1: real, dreg: real) -> real:
-        """Friction drag per unit length η₁ a(s)/R [pN·s/µm²] at overlap d, a(s) the integrand
-        of (10) (p = 1 − n_z², q = n_z²), used by (15)–(16) and by their virial."""
-        gv, gd = adhesion_g(d, dreg)
-        return eta1 * (sqrt_r * p * gv + real(math.pi) * radius * q) / radius
-
-    @wp.func
-    def substrate_moments(z: real, c: real, h: real, sp: SubstrateParams, stiff: int):
-        """Moments of the friction density ζ(s) = η₁ a(s)/R (a(s) the integrand of (10)) and,
-        when ``stiff`` is set, of the normal stiffness k(s) = −∂f/∂z of the load density (the
-        curvature of the integrands of (7), hard core included, and (10); δ floored at 10⁻³R
-        inside k only) along the contact interval: (∫ζ, ∫sζ, ∫s²ζ, ∫k, ∫sk, ∫s²k). Everything
-        the friction (15)–(16), its virial and the implicit blocks need is bilinear in these."""
-        radius = sp.radius
-        e0 = sp.shell_modulus
-        ec = sp.core_modulus
-        dc = sp.core_overlap
-        sigma0 = sp.adhesion
-        eta1 = sp.friction
-        dreg = sp.adhesion_regularization
-        nodes = sp.nodes
-        weights = sp.weights
-        m0 = real(0.0)
-        m1 = real(0.0)
-        m2 = real(0.0)
-        k0 = real(0.0)
-        k1 = real(0.0)
-        k2 = real(0.0)
-        sa, sm, sb = contact_segments(z, c, h, radius, dc)
-        if sb > sa:
-            sqrt_r = wp.sqrt(radius)
-            p = real(1.0) - c * c
-            q = c * c
-            a0 = radius - z
-            dfloor = real(1.0e-3) * radius
-            p0, p1 = part_range(sa, sm, sb)
-            for part in range(p0, p1):
-                base, sign, jac, am, r0, dw = part_map(sa, sm, sb, a0, c, dc, part)
-                for k in range(nodes.shape[0]):
-                    s, wj = node(base, sign, jac, am, r0, dw, nodes[k], weights[k])
-                    if wj > real(0.0):
-                        d = wp.max(a0 - c * s, real(0.0))
-                        wt = wj * friction_density(d, p, q, sqrt_r, radius, eta1, dreg)
+                        wt = wj * (eta1 * (sqrt_r * p * gv + real(math.pi) * radius * q) / radius)
                         m0 += wt
                         m1 += wt * s
                         m2 += wt * s * s
@@ -307,22 +267,29 @@ def substrate_kernels(real):
                             k0 += kw
                             k1 += kw * s
                             k2 += kw * s * s
-        return m0, m1, m2, k0, k1, k2
+            # the πR n_z² H(δ) part of (10): ∫H ds = sb − sa exactly; its z-gradient is a point
+            # force where the contact ends on the centre line
+            pir = real(math.pi) * radius
+            e_ad += -sigma0 * pir * q * (sb - sa)
+            if wp.abs(c) >= real(1.0e-12):
+                s0 = a0 / c
+                if s0 > -h and s0 < h:
+                    fh = -sigma0 * pir * wp.abs(c)
+                    f_ad += fh
+                    s_ad += s0 * fh
+        return e_el, f_el, s_el, e_ad, f_ad, s_ad, m0, m1, m2, k0, k1, k2
 
     @wp.func
-    def substrate_blocks(z: real, n: vec, h: real, sp: SubstrateParams, stiff_dt: real):
-        """Implicit blocks of the substrate on (u, ω): friction (15)–(16) as a linear drag
+    def substrate_blocks(n: vec, m0: real, m1: real, m2: real, k0: real, k1: real, k2: real, stiff_dt: real):
+        """Implicit blocks of the substrate on (u, ω) from the moments of
+        ``substrate_integrals``: friction (15)–(16) as a linear drag
         F = −(Cuu u + Cuw ω), M = −(Cuwᵀ u + Cww ω) with weights η₁ a(s)/R (a(s) the integrand
         of (10)), plus ``stiff_dt`` × the normal stiffness of the load density,
         K = ∫ k(s) g gᵀ ds, g = (ẑ, s n̂ × ẑ), k = −∂f/∂z the curvature of the integrands of
         (7) (hard core included) and (10). K is the exact Jacobian of the lever-arm force and
         moment with respect to the normal displacement of each point of the centre line at fixed
-        weights (docs/numerics.md). Both from the moments of ``substrate_moments``. Returns
-        (Juu, Juw, Jww) [pN·s/µm, pN·s, pN·s·µm], symmetric positive semi-definite."""
-        stiff = int(0)
-        if stiff_dt > real(0.0):
-            stiff = 1
-        m0, m1, m2, k0, k1, k2 = substrate_moments(z, n[2], h, sp, stiff)
+        weights (docs/numerics.md). Returns (Juu, Juw, Jww) [pN·s/µm, pN·s, pN·s·µm], symmetric
+        positive semi-definite."""
         proj = wp.identity(n=3, dtype=real)
         proj[2, 2] = real(0.0)
         nx = g.cross_matrix(n)
@@ -361,13 +328,16 @@ def substrate_kernels(real):
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]
-        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, sp)
+        stiff = int(0)
+        if stiff_dt > real(0.0):
+            stiff = 1
+        e_el, f_el, s_el, e_ad, f_ad, s_ad, m0, m1, m2, k0, k1, k2 = substrate_integrals(xi[2], ni[2], h, sp, stiff)
         ez = vec(real(0.0), real(0.0), real(1.0))
         f[i] = f[i] + ez * (f_el + f_ad)
         m[i] = m[i] + wp.cross(ni, ez) * (s_el + s_ad)
         if energy.shape[0] > 0:
             energy[i] = energy[i] + e_el + e_ad
-        cuu, cuw, cww = substrate_blocks(xi[2], ni, h, sp, stiff_dt)
+        cuu, cuw, cww = substrate_blocks(ni, m0, m1, m2, k0, k1, k2, stiff_dt)
         jac_uu[i] = jac_uu[i] + cuu
         jac_uw[i] = jac_uw[i] + cuw
         jac_ww[i] = jac_ww[i] + cww
@@ -394,13 +364,13 @@ def substrate_kernels(real):
         ni = n[i]
         h = real(0.5) * length[i]
         ez = vec(real(0.0), real(0.0), real(1.0))
+        e_el, f_el, s_el, e_ad, f_ad, s_ad, m0, m1, m2, k0, k1, k2 = substrate_integrals(xi[2], ni[2], h, sp, 0)
         if part == 2:
-            cuu, cuw, cww = substrate_blocks(xi[2], ni, h, sp, real(0.0))
+            cuu, cuw, cww = substrate_blocks(ni, m0, m1, m2, k0, k1, k2, real(0.0))
             energy[i] = real(0.0)
             f[i] = -(cuu * u[i] + cuw * omega[i])
             m[i] = -(wp.transpose(cuw) * u[i] + cww * omega[i])
         else:
-            e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, sp)
             if part == 0:
                 energy[i] = e_el
                 f[i] = ez * f_el
@@ -430,20 +400,19 @@ def substrate_kernels(real):
         density f(s) ẑ with ∫f = F_z and ∫s f = S (the moment's magnitude, Heaviside point
         force at s₀ included), so W = S n_∥ ⊗ ẑ − z F_z ẑ ⊗ ẑ. Friction (19, viscous): the drag
         density −η₁ a(s)/R · P(u + ω × s n̂) (P: tangential projector) at r(s), bilinear in s, so
-        summed exactly through the density's moments (``substrate_moments``)."""
+        summed exactly through the density's moments (``substrate_integrals``)."""
         i = wp.tid()
         if i >= count[0]:
             return
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]
-        e_el, f_el, s_el, e_ad, f_ad, s_ad = substrate_load(xi[2], ni[2], h, sp)
+        e_el, f_el, s_el, e_ad, f_ad, s_ad, m0, m1, m2, k0, k1, k2 = substrate_integrals(xi[2], ni[2], h, sp, 0)
         fz = f_el + f_ad
         mu = s_el + s_ad
         ez = vec(real(0.0), real(0.0), real(1.0))
         npar = vec(ni[0], ni[1], real(0.0))
         w_int[i] = w_int[i] + wp.outer(npar * mu - ez * (xi[2] * fz), ez)
-        m0, m1, m2, k0, k1, k2 = substrate_moments(xi[2], ni[2], h, sp, 0)
         # the drag density −ζ(s) P(u + s ω × n̂) acting at r(s) = s n_∥ − z ẑ, summed through its moments
         pu = vec(u[i][0], u[i][1], real(0.0))
         wn = wp.cross(omega[i], ni)
@@ -458,7 +427,7 @@ def substrate_kernels(real):
     k = K()
     k.SubstrateParams = SubstrateParams
     k.substrate_virial = substrate_virial
-    k.substrate_load = substrate_load
+    k.substrate_integrals = substrate_integrals
     k.substrate_blocks = substrate_blocks
     k.substrate_forces = substrate_forces
     k.substrate_batch = substrate_batch

@@ -12,3 +12,5 @@ ERR_NONFINITE_STATE = 2
 ERR_DISPLACEMENT = 3
 #: a gel particle's force is not finite
 ERR_NONFINITE_GEL = 4
+#: a gel particle has more unbonded neighbours within r_ex + skin than its Verlet-list row holds
+ERR_GEL_PAIR_OVERFLOW = 5

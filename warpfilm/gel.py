@@ -28,6 +28,10 @@ from .params import ParameterError
 NONAFFINE = 0.767
 BOND_SLOTS = 32
 ANGLE_SLOTS = 24
+#: Verlet-list row of the excluded volume: unbonded neighbours within r_ex + skin per particle
+#: (defaults: ~5 in the built network, ≤ 26 after 20% biaxial compression, ≤ 34 in the first
+#: steps of a 20% step compression next to the anchors; docs/analysis.md)
+PAIR_SLOTS = 48
 #: the network arrays fixed at build time (stored in run files so that a resumed run uses them)
 NETWORK_ARRAYS = ("bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n")
 
@@ -224,12 +228,15 @@ class Gel:
         self.drag = max(gp.drag, gp.damping * crit)
 
     def memory_bytes_per_particle(self) -> float:
-        """Device bytes per particle: the network, two state buffers (x, v) and the solver's
-        force and stiffness accumulators."""
+        """Device bytes per particle: the network, two state buffers (x, v), the solver's
+        force and stiffness accumulators and, with the excluded volume, its Verlet list."""
         tot = sum(a.capacity for a in (self.x_ref, self.anchor, self.ymod, self.bond_j, self.bond_l0, self.bond_n,
                                        self.ang_ab, self.ang_c0, self.ang_n))
         vec, mat = self.x_ref.capacity / self.count, 3 * self.x_ref.capacity / self.count
-        return tot / self.count + 5 * vec + mat
+        pairs = 0.0
+        if self.model.params.gel.exclusion_stiffness > 0:  # the excluded volume's Verlet list
+            pairs = 4 * (PAIR_SLOTS + 3) + vec  # pair_j row, pair_n, key, order; x_build
+        return tot / self.count + 5 * vec + mat + pairs
 
     def describe(self) -> str:
         return (f"gel: {self.count} particles, spacing {self.spacing:.3f} um, {self.mean_bonds:.1f} bonds and "

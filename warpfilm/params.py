@@ -170,6 +170,9 @@ class GelParams(_Validated):
                                     doc="k_ex / k_r: excluded volume, a repulsion between unbonded particles (0 = off)")
     exclusion_range: float = _p(1.4, "", 0.0, 3.0, lo_open=True,
                                 doc="r_ex, reach of that repulsion, as a multiple of the mean spacing (≤ gel.bond_cutoff)")
+    exclusion_skin: float = _p(0.3, "", 0.0, 1.0, lo_open=True,
+                               doc="Verlet skin of that repulsion's pair list, as a multiple of the mean spacing "
+                                   "(rebuilt when a particle has moved half of it; a speed knob, not physics)")
 
     def _check(self):
         if self.exclusion_range > self.bond_cutoff:

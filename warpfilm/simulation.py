@@ -15,14 +15,17 @@ import time as _time
 import numpy as np
 
 from .gel import Gel
-from .kernels.guards import ERR_DISPLACEMENT, ERR_NONFINITE_FORCE, ERR_NONFINITE_GEL, ERR_NONFINITE_STATE
+from .kernels.guards import (ERR_DISPLACEMENT, ERR_GEL_PAIR_OVERFLOW, ERR_NONFINITE_FORCE, ERR_NONFINITE_GEL,
+                             ERR_NONFINITE_STATE)
 from .model import Model, State
 from .solver import Solver
 
 _ERR_TEXT = {ERR_NONFINITE_FORCE: "non-finite force or moment",
              ERR_NONFINITE_STATE: "non-finite velocity, position or director",
              ERR_DISPLACEMENT: "displacement per step above numerics.max_displacement",
-             ERR_NONFINITE_GEL: "non-finite force on a gel particle"}
+             ERR_NONFINITE_GEL: "non-finite force on a gel particle",
+             ERR_GEL_PAIR_OVERFLOW: "more unbonded neighbours within gel.exclusion_range + gel.exclusion_skin than "
+                                    "the excluded volume's Verlet-list row holds (warpfilm.gel.PAIR_SLOTS)"}
 
 
 class SimulationError(RuntimeError):
@@ -111,9 +114,9 @@ class Simulation:
         """Name the step, the agent and the term of a fired guard (the device halted the state)."""
         st, code, slot = self.state, int(err[1]), int(err[2])
         where = f"step {int(err[3])} (t ~ {st.time:.6g} s)"
-        if code == ERR_NONFINITE_GEL:
+        if code in (ERR_NONFINITE_GEL, ERR_GEL_PAIR_OVERFLOW):
             who = f"gel particle {slot}"
-            term = "gel network (forces on gel particles)"
+            term = "gel network (forces on gel particles)" if code == ERR_NONFINITE_GEL else "gel excluded volume"
             probe = None
         else:
             who = f"cell id {int(st.cell_id.numpy()[slot])} (slot {slot})"

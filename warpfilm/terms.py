@@ -331,9 +331,17 @@ class Growth:
 
 class GelExclusion:
     """The gel's excluded volume (docs/model.md §5): a harmonic repulsion between gel particles
-    closer than r_ex = ``gel.exclusion_range`` × spacing that are not bonded, over a cell list
-    of the gel particles of width r_ex (rebuilt every step). Part of the ``gel`` effect (built
-    by ``GelNetwork`` when ``gel.exclusion_stiffness`` > 0)."""
+    closer than r_ex = ``gel.exclusion_range`` × spacing that are not bonded. Part of the
+    ``gel`` effect (built by ``GelNetwork`` when ``gel.exclusion_stiffness`` > 0).
+
+    The pairs come from a Verlet list (``kernels.gel.GelPairList``): each particle's unbonded
+    neighbours within r_ex + skin (skin = ``gel.exclusion_skin`` × spacing), ``PAIR_SLOTS`` per
+    particle, rebuilt in the step where some particle has moved more than skin/2 since the
+    last build — decided on the device (a flag that gates the build kernels), so the step stays
+    one recorded sequence with no host synchronisation. The list only selects candidates: the
+    forces are exactly those of every unbonded pair within r_ex, summed in index order, so
+    the result does not depend on when the list was built. ``reference_ops`` gives the same
+    forces from a walk over a cell list of all particles (the former implementation; tests)."""
 
     name = "gel_exclusion"
 
@@ -351,33 +359,81 @@ class GelExclusion:
         return b
 
     def __init__(self, model, capacity: int = 0):
+        from .gel import PAIR_SLOTS
+
         self.k = gel_kernels(model.real)
+        gp = model.params.gel
         self.p = self.bind(model.params, model.real, x_ref=model.gel.x_ref)
-        self.cells = gel_cell_list(model, self.p.exclusion_distance)
-        #: the gel positions in cell-list order (scratch, rebuilt with the list)
-        self.xs = wp.zeros(model.gel.count, dtype=model.vec, device=model.device)
+        m, dev = model.gel.count, model.device
+        self.skin = gp.exclusion_skin * gp.spacing
+        width = self.p.exclusion_distance + self.skin
+        pl = self.k.GelPairList()
+        pl.skin = self.skin
+        pl.pair_j = wp.zeros((m, PAIR_SLOTS), dtype=wp.int32, device=dev)
+        pl.pair_n = wp.zeros(m, dtype=wp.int32, device=dev)
+        pl.x_build = wp.zeros(m, dtype=model.vec, device=dev)
+        pl.rebuild = wp.array([1, 0], dtype=wp.int32, device=dev)  # the first step builds
+        dims = gel_cell_dims(model, width)
+        pl.inv_width, pl.dims = 1.0 / width, wp.vec3i(*dims)
+        self.ncell = int(np.prod(dims))
+        pl.key = wp.zeros(m, dtype=wp.int32, device=dev)
+        pl.count = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
+        pl.start = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
+        pl.fill = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
+        pl.order = wp.zeros(m, dtype=wp.int32, device=dev)
+        #: the Verlet list (device arrays; ``pl.rebuild.numpy()[1]`` counts the builds)
+        self.pl = pl
+        self._ref = None
 
-    def _grid_ops(self, model, state):
-        return self.cells.ops(model, state.gel_x, "gel exclusion") + [
-            launch(model, self.k.sorted_positions, model.gel.count, [self.cells.order, state.gel_x], [self.xs])]
+    @property
+    def builds(self) -> int:
+        """How many times the list has been built (a host read)."""
+        return int(self.pl.rebuild.numpy()[1])
 
-    def _walk(self, model, kernel, state, stiff_dt, outputs):
-        return launch(model, kernel, model.gel.count,
-                      [model.gel.net, self.p, self.cells.grid, stiff_dt, state.gel_x, self.xs], outputs)
+    def list_ops(self, model, state) -> list:
+        """Recorded operations bringing the list up to date for ``state.gel_x`` (gated)."""
+        k, pl, m, x = self.k, self.pl, model.gel.count, state.gel_x
+        return [
+            launch(model, k.pairs_check, m, [pl, x]),
+            launch(model, k.pairs_zero, self.ncell, [pl]),
+            launch(model, k.pairs_count, m, [pl, x]),
+            named("array_scan(gel pairs)", lambda: wp.utils.array_scan(pl.count, pl.start, inclusive=False)),
+            launch(model, k.pairs_fill, m, [pl]),
+            launch(model, k.pairs_build, m, [model.gel.net, self.p, x], [pl, state.error]),
+            launch(model, k.pairs_finish, 1, [pl]),
+        ]
 
     def ops(self, model, state, acc, dt: float = 0.0):
-        none = wp.empty(0, dtype=model.mat, device=model.device)
-        return self._grid_ops(model, state) + [
-            self._walk(model, self.k.exclusion_forces, state, model.stiff_factor * dt,
-                       [acc.gel_f, acc.gel_jac, acc.gel_energy, none])]
+        return self.list_ops(model, state) + [
+            launch(model, self.k.exclusion_list_forces, model.gel.count,
+                   [model.gel.net, self.p, self.pl, model.stiff_factor * dt, state.gel_x],
+                   [acc.gel_f, acc.gel_jac, acc.gel_energy])]
 
     def gel_virial(self, model, state, w_gel):
-        for op in self._grid_ops(model, state):
+        for op in self.list_ops(model, state):
             op()
+        wp.launch(self.k.exclusion_list_virial, dim=model.gel.count,
+                  inputs=[model.gel.net, self.p, self.pl, state.gel_x], outputs=[w_gel], device=model.device)
+
+    # -- the reference: a walk over a cell list of all gel particles (every step rebuilt)
+    def reference_ops(self, model, state, acc, dt: float = 0.0, virial=None):
+        """The same forces (or, with ``virial`` a (m,) mat33 array, the virial) from the
+        cell-list walk ``kernels.gel.exclusion_walk`` — no Verlet list."""
+        if self._ref is None:
+            self._ref = (gel_cell_list(model, self.p.exclusion_distance),
+                         wp.zeros(model.gel.count, dtype=model.vec, device=model.device))
+        cells, xs = self._ref
         dev = model.device
-        self._walk(model, self.k.exclusion_virial, state, 0.0,
-                   [wp.empty(0, dtype=model.vec, device=dev), wp.empty(0, dtype=model.mat, device=dev),
-                    wp.empty(0, dtype=model.real, device=dev), w_gel])()
+        none = wp.empty(0, dtype=model.mat, device=dev)
+        grid = cells.ops(model, state.gel_x, "gel exclusion") + [
+            launch(model, self.k.sorted_positions, model.gel.count, [cells.order, state.gel_x], [xs])]
+        inputs = [model.gel.net, self.p, cells.grid, model.stiff_factor * dt, state.gel_x, xs]
+        if virial is None:
+            return grid + [launch(model, self.k.exclusion_forces, model.gel.count, inputs,
+                                  [acc.gel_f, acc.gel_jac, acc.gel_energy, none])]
+        return grid + [launch(model, self.k.exclusion_virial, model.gel.count, inputs,
+                              [wp.empty(0, dtype=model.vec, device=dev), none,
+                               wp.empty(0, dtype=model.real, device=dev), virial])]
 
 
 class GelNetwork:
@@ -442,11 +498,15 @@ class GelSubstrate:
                        [acc.gel_f, acc.gel_jac, acc.gel_energy])]
 
 
+def gel_cell_dims(model, width: float) -> list:
+    """Cells per axis of a gel cell list of width ``width`` [µm]: the box + 2 per axis, ≤ 256."""
+    box = model.box
+    return [max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / width)) + 2)) for a in range(3)]
+
+
 def gel_cell_list(model, width: float) -> CellList:
     """A cell list over the gel particles covering the box (+2 cells per axis, ≤ 256)."""
-    box = model.box
-    dims = [max(1, min(256, int(np.ceil((box.hi[a] - box.lo[a]) / width)) + 2)) for a in range(3)]
-    return CellList(model, model.gel.count, width, dims)
+    return CellList(model, model.gel.count, width, gel_cell_dims(model, width))
 
 
 class CellGel:

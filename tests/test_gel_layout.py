@@ -1,0 +1,111 @@
+"""The gel's fast layouts (issue 19/16): the excluded volume's Verlet list and the gathered
+angle springs give the forces of the reference implementations (cell-list walk, scattered
+atomics) to round-off, and the Verlet list is rebuilt on the device exactly when needed."""
+import numpy as np
+import pytest
+import warp as wp
+
+import warpfilm as wf
+from warpfilm.gel import Gel
+from warpfilm.terms import Accumulators, GelExclusion
+
+
+def _model(box=((0, 0, 0), (8, 8, 8)), **gel):
+    p = wf.Parameters(gel=wf.GelParams(void_radius=0.0, **gel), numerics=wf.NumericsParams(precision="float64"))
+    return wf.Model(p, effects=("gel",), box=wf.Box(*box), device="cpu")
+
+
+def _squeezed(rng, model, factor=0.87):
+    """A built block squeezed about its centre with noise: many unbonded pairs within r_ex."""
+    gel = Gel.build(model)
+    xr = gel.x_ref.numpy().astype(np.float64)
+    c = xr.mean(0)
+    x = c + (xr - c) * factor + rng.normal(scale=0.08, size=xr.shape)
+    st = wf.State(model, 2)
+    st.gel_x.assign(x)
+    return gel, st, x
+
+
+def _run(model, ops):
+    for op in ops:
+        op()
+
+
+def _forces(model, st, ex, reference=False):
+    acc = Accumulators(model, 2, energy=True)
+    dt = model.dt
+    _run(model, ex.reference_ops(model, st, acc, dt) if reference else ex.ops(model, st, acc, dt))
+    return acc.gel_energy.numpy().copy(), acc.gel_f.numpy().copy(), acc.gel_jac.numpy().copy()
+
+
+def test_verlet_list_forces_equal_the_cell_list_walk(rng):
+    model = _model()
+    gel, st, x = _squeezed(rng, model)
+    ex = GelExclusion(model)
+    e, f, j = _forces(model, st, ex)
+    e_ref, f_ref, j_ref = _forces(model, st, ex, reference=True)
+    assert np.count_nonzero(np.abs(f).sum(1)) > gel.count // 2  # most particles feel it
+    scale = np.abs(f_ref).max()
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(j, j_ref, rtol=0, atol=1e-12 * np.abs(j_ref).max())
+    np.testing.assert_allclose(e, e_ref, rtol=0, atol=1e-12 * np.abs(e_ref).max())
+    # the virial: list = walk
+    w = wp.zeros(gel.count, dtype=model.mat, device=model.device)
+    w_ref = wp.zeros(gel.count, dtype=model.mat, device=model.device)
+    ex.gel_virial(model, st, w)
+    _run(model, ex.reference_ops(model, st, None, 0.0, virial=w_ref))
+    np.testing.assert_allclose(w.numpy(), w_ref.numpy(), rtol=0, atol=1e-12 * np.abs(w_ref.numpy()).max())
+
+
+def test_verlet_list_rebuilds_only_past_half_the_skin_and_result_is_independent_of_builds(rng):
+    model = _model()
+    gel, st, x = _squeezed(rng, model)
+    ex = GelExclusion(model)
+    _forces(model, st, ex)
+    assert ex.builds == 1
+    skin = ex.skin
+    # every particle moves by less than skin/2: no rebuild, and the stale list gives the
+    # forces of a fresh one bit for bit (rows sorted by index, the pair law exact)
+    step = rng.normal(size=x.shape)
+    step *= 0.45 * skin / np.linalg.norm(step, axis=1, keepdims=True)
+    st.gel_x.assign(x + step)
+    e1, f1, j1 = _forces(model, st, ex)
+    assert ex.builds == 1
+    fresh = GelExclusion(model)
+    e2, f2, j2 = _forces(model, st, fresh)
+    assert fresh.builds == 1
+    assert np.array_equal(f1, f2) and np.array_equal(j1, j2) and np.array_equal(e1, e2)
+    # one particle moves by more than skin/2: the next evaluation rebuilds
+    x2 = x + step
+    x2[7] += np.array([0.55 * skin, 0.0, 0.0])
+    st.gel_x.assign(x2)
+    _forces(model, st, ex)
+    assert ex.builds == 2
+
+
+def test_verlet_list_overflow_halts_the_run_with_a_named_guard(monkeypatch):
+    import warpfilm.gel as wg
+    from warpfilm.params import CompressionParams
+
+    monkeypatch.setattr(wg, "PAIR_SLOTS", 2)
+    p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=0.0, strain=0.2),
+                      gel=wf.GelParams(void_radius=0.0))
+    m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-5, -5, 0), (5, 5, 4)), device="cpu")
+    Gel.build(m)
+    sim = wf.Simulation(m, capacity=2)
+    with pytest.raises(wf.SimulationError, match="Verlet-list row"):
+        sim.step(40)
+        sim.check()
+
+
+def test_exclusion_step_in_graph_order_is_one_recorded_sequence():
+    """The list's operations are the same recorded sequence every step (gated on the device):
+    stepping twice replays the program of the first step (no host decision)."""
+    model = _model(box=((0, 0, 0), (6, 6, 6)))
+    Gel.build(model)
+    sim = wf.Simulation(model, capacity=2)
+    sim.step(2)
+    progs = dict(sim.solver._programs)
+    sim.step(2)
+    assert sim.solver._programs.keys() == progs.keys()
+    assert all(sim.solver._programs[k] is progs[k] for k in progs)

@@ -27,16 +27,18 @@ ROOT = Path(__file__).resolve().parent.parent
 CASES = ((0.02, 0.0), (0.2, 0.0), (0.2, 300.0), (0.2, 600.0), (0.2, 1200.0), (0.2, 1800.0))
 
 
-def profile(strain, ramp, t_end=3600.0, gel=None):
-    """Compress and relax; returns a dict of the measures above (µm)."""
+def profile(strain, ramp, t_end=3600.0, gel=None, seed=1):
+    """Compress and relax; returns a dict of the measures above (µm). ``seed``: the packing's
+    (``dynamics.seed``; 1 is the default)."""
     gp = wf.GelParams(void_radius=0.0, **(gel or {}))
     p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=strain), gel=gp,
-                      numerics=wf.NumericsParams(steps_per_doubling=2000.0))
+                      numerics=wf.NumericsParams(steps_per_doubling=2000.0), dynamics=wf.DynamicsParams(seed=seed))
     m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-12, -12, 0), (12, 12, 10)), device="cpu")
     g = Gel.build(m)
     sim = wf.Simulation(m, capacity=2)
     sim.step(int(round(t_end / m.dt)))
     sim.check()
+    ex = sim.solver.terms[0].exclusion  # the Verlet list: its last row fill and build count
     xr, x = g.x_ref.numpy().astype(np.float64), sim.state.gel_x.numpy().astype(np.float64)
     u, aff = x - xr, -strain * xr
     mid = np.abs(xr[:, 1]) < 3
@@ -56,7 +58,9 @@ def profile(strain, ramp, t_end=3600.0, gel=None):
             "interior_um": float(np.max(np.abs(np.array(prof)[inner_bins] + strain * centres[inner_bins]))),
             "rms_um": float(np.sqrt(np.mean(np.sum(dev * dev, axis=1)))),
             "min_bond": float(np.min(ratio)), "min_bond_interior": float(np.min(ratio[both])),
-            "turned_bonds": int(np.sum(ratio < 0) // 2)}
+            "turned_bonds": int(np.sum(ratio < 0) // 2),
+            "max_pairs": int(ex.pl.pair_n.numpy().max()) if ex is not None else 0,
+            "list_builds": ex.builds if ex is not None else 0, "steps": int(sim.state.step.numpy()[0])}
 
 
 def main():

@@ -43,6 +43,19 @@ def gel_kernels(real):
         ymod: wp.array(dtype=real)
 
     @wp.struct
+    class AngleIncidence:
+        """The angle springs as their end particles see them (CSR, built once with the network:
+        ``build_incidence``): particle p is an end of the angles ``inc_start[p]`` ≤ s <
+        ``inc_start[p]`` + ``inc_n[p]``, each at vertex ``inc_i[s]`` with other end ``inc_o[s]``
+        and rest cosine ``inc_c0[s]``, sorted by (vertex, other end)."""
+
+        inc_start: wp.array(dtype=wp.int32)
+        inc_n: wp.array(dtype=wp.int32)
+        inc_i: wp.array(dtype=wp.int32)
+        inc_o: wp.array(dtype=wp.int32)
+        inc_c0: wp.array(dtype=real)
+
+    @wp.struct
     class GelSubstrateParams:
         """The binding of the gel–glass term (``warpfilm.terms.GelSubstrate.bind``):
         ``particle_radius`` R_gel [µm], ``substrate_modulus`` E₁ [Pa], ``substrate_adhesion``
@@ -585,6 +598,126 @@ def gel_kernels(real):
         if energy.shape[0] > 0:
             wp.atomic_add(energy, i, ei)
 
+    # -- the gathered layout: every particle sums the angles it is an end of (no atomics)
+    @wp.kernel
+    def incidence_count(net: GelNetwork, count: wp.array(dtype=wp.int32)):
+        """Per vertex i: count each angle at both its ends."""
+        i = wp.tid()
+        for a in range(net.ang_n[i]):
+            code = net.ang_ab[i, a]
+            wp.atomic_add(count, net.bond_j[i, code // ANG_PACK], 1)
+            wp.atomic_add(count, net.bond_j[i, code % ANG_PACK], 1)
+
+    @wp.kernel
+    def incidence_fill(net: GelNetwork, inc: AngleIncidence, fill: wp.array(dtype=wp.int32)):
+        """Per vertex i: enter each angle in both its ends' rows (any order; sorted after)."""
+        i = wp.tid()
+        for a in range(net.ang_n[i]):
+            code = net.ang_ab[i, a]
+            j = net.bond_j[i, code // ANG_PACK]
+            k = net.bond_j[i, code % ANG_PACK]
+            c0 = net.ang_c0[i, a]
+            s = inc.inc_start[j] + wp.atomic_add(fill, j, 1)
+            inc.inc_i[s] = i
+            inc.inc_o[s] = k
+            inc.inc_c0[s] = c0
+            s = inc.inc_start[k] + wp.atomic_add(fill, k, 1)
+            inc.inc_i[s] = i
+            inc.inc_o[s] = j
+            inc.inc_c0[s] = c0
+
+    @wp.kernel
+    def incidence_sort(inc: AngleIncidence):
+        """Per particle: sort its row by (vertex, other end), so the sums have one order."""
+        p = wp.tid()
+        a0 = inc.inc_start[p]
+        n = inc.inc_n[p]
+        for t in range(1, n):
+            vi = inc.inc_i[a0 + t]
+            vo = inc.inc_o[a0 + t]
+            vc = inc.inc_c0[a0 + t]
+            s = t
+            while s > 0:
+                pi = inc.inc_i[a0 + s - 1]
+                po = inc.inc_o[a0 + s - 1]
+                if pi < vi or (pi == vi and po < vo):
+                    break
+                inc.inc_i[a0 + s] = pi
+                inc.inc_o[a0 + s] = po
+                inc.inc_c0[a0 + s] = inc.inc_c0[a0 + s - 1]
+                s -= 1
+            inc.inc_i[a0 + s] = vi
+            inc.inc_o[a0 + s] = vo
+            inc.inc_c0[a0 + s] = vc
+
+    def network_kernel(exclusion: bool):
+        """Pair springs, angle springs and (``exclusion``) the excluded volume of particle i in
+        one pass, all gathered: the bonds of its row (``bond_forces``' law), the angles at
+        vertex i (−(F_j + F_k) of ``angle_term``), the angles it is an end of (its
+        ``AngleIncidence`` row: F_j of the same ``angle_term``, the angle recomputed there) and
+        its Verlet-list pairs (``exclusion_list_sum``). One read-modify-write of ``f``, ``jac``
+        and ``energy`` per particle and no atomics: the same forces as the scattered
+        ``angle_forces`` to round-off, in one summation order on every device and launch.
+        Energy: the bonds' and pairs' halves and the angles at vertex i."""
+
+        def network(
+            # Model:
+            net: GelNetwork,
+            inc: AngleIncidence,
+            p: GelExclusionParams,
+            pl: GelPairList,
+            stiff_dt: real,
+            # State in:
+            x: wp.array(dtype=vec),
+            # Out:
+            f: wp.array(dtype=vec),
+            jac: wp.array(dtype=mat),
+            energy: wp.array(dtype=real),
+        ):
+            i = wp.tid()
+            xi = x[i]
+            ymod = net.ymod
+            bond_j = net.bond_j
+            yi = ymod[i]
+            fi = vec(real(0.0), real(0.0), real(0.0))
+            ji = mat()
+            ei = real(0.0)
+            for b in range(net.bond_n[i]):
+                j = bond_j[i, b]
+                k = net.k_unit * harmonic_mean(yi, ymod[j])
+                r, fb, e, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
+                fi += fb
+                ji += wp.outer(e, e) * (k * stiff_dt)
+                ei += real(0.25) * k * stretch * stretch
+            ka = net.k_angle * yi
+            for a in range(net.ang_n[i]):
+                code = net.ang_ab[i, a]
+                ea, fj, fk = angle_term(x[bond_j[i, code // ANG_PACK]] - xi, x[bond_j[i, code % ANG_PACK]] - xi,
+                                        net.ang_c0[i, a], ka)
+                ei += ea
+                fi -= fj + fk
+            a0 = inc.inc_start[i]
+            for s in range(a0, a0 + inc.inc_n[i]):
+                v = inc.inc_i[s]
+                xv = x[v]
+                ea, fj, fk = angle_term(xi - xv, x[inc.inc_o[s]] - xv, inc.inc_c0[s], net.k_angle * ymod[v])
+                fi += fj
+            if wp.static(exclusion):
+                fx, jx, ex, wx = exclusion_list_sum(net, p, pl, i, xi, x, stiff_dt)
+                fi += fx
+                ji += jx
+                ei += ex
+            f[i] = f[i] + fi
+            jac[i] = jac[i] + ji
+            if energy.shape[0] > 0:
+                energy[i] = energy[i] + ei
+
+        network.__name__ = network.__qualname__ = "network_forces_excl" if exclusion else "network_forces"
+        return wp.kernel(network)
+
+    network_forces = network_kernel(False)
+    network_forces_excl = network_kernel(True)
+
     @wp.kernel
     def gel_substrate(
         # Model:
@@ -895,7 +1028,8 @@ def gel_kernels(real):
         pass
 
     k = K()
-    for name in ("GelNetwork", "GelExclusionParams", "GelPairList", "pairs_check", "pairs_zero", "pairs_count",
+    for name in ("GelNetwork", "AngleIncidence", "incidence_count", "incidence_fill", "incidence_sort", "network_forces",
+                 "network_forces_excl", "GelExclusionParams", "GelPairList", "pairs_check", "pairs_zero", "pairs_count",
                  "pairs_fill", "pairs_build", "pairs_finish", "exclusion_list_forces", "exclusion_list_virial", "exclusion_forces", "exclusion_virial", "sorted_positions", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
                  "cell_gel_pair", "cell_gel", "cell_gel_virial", "cell_gel_batch", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])

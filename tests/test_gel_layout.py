@@ -109,3 +109,69 @@ def test_exclusion_step_in_graph_order_is_one_recorded_sequence():
     sim.step(2)
     assert sim.solver._programs.keys() == progs.keys()
     assert all(sim.solver._programs[k] is progs[k] for k in progs)
+
+
+def _network_forces(model, st, term):
+    acc = Accumulators(model, 2, energy=True)
+    _run(model, term.ops(model, st, acc, model.dt))
+    return acc.gel_energy.numpy().copy(), acc.gel_f.numpy().copy(), acc.gel_jac.numpy().copy()
+
+
+@pytest.mark.parametrize("exclusion", [1.0, 0.0])
+def test_gathered_network_equals_the_scattered_one(rng, exclusion):
+    """The gathered layout (bonds, angles as vertex and as end from the incidence rows, excluded
+    volume, one kernel) gives the scattered layout's forces, stiffness and energy to round-off,
+    with a patterned modulus (the angle stiffness is its vertex's)."""
+    from warpfilm.terms import GelNetwork
+
+    model = _model(exclusion_stiffness=exclusion)
+    gel, st, x = _squeezed(rng, model)
+    ymod = rng.uniform(0.3, 1.0, size=gel.count)
+    gel.ymod.assign(ymod)
+    scatter = GelNetwork(model, 2, layout="scatter")
+    gather = GelNetwork(model, 2, layout="gather")
+    assert gather.incidence.inc_n.numpy().sum() == 2 * gel.ang_n.numpy().sum() > 0
+    e_s, f_s, j_s = _network_forces(model, st, scatter)
+    e_g, f_g, j_g = _network_forces(model, st, gather)
+    assert np.abs(f_s).max() > 1
+    np.testing.assert_allclose(f_g, f_s, rtol=0, atol=1e-12 * np.abs(f_s).max())
+    np.testing.assert_allclose(j_g, j_s, rtol=0, atol=1e-12 * np.abs(j_s).max())
+    np.testing.assert_allclose(e_g.sum(), e_s.sum(), rtol=1e-12)
+    np.testing.assert_allclose(f_g.sum(0), 0, atol=1e-9 * np.abs(f_g).max())  # equal and opposite
+
+
+def test_gathered_network_is_the_energy_gradient(rng):
+    from warpfilm.terms import GelNetwork
+
+    model = _model(box=((0, 0, 0), (4, 4, 4)))
+    gel, st, x = _squeezed(rng, model, factor=0.9)
+    term = GelNetwork(model, 2, layout="gather")
+    e0, f, _ = _network_forces(model, st, term)
+    h = 1e-6
+    for i in rng.choice(gel.count, size=6, replace=False):
+        for a in range(3):
+            es = []
+            for sgn in (1, -1):
+                xx = x.copy()
+                xx[i, a] += sgn * h
+                st.gel_x.assign(xx)
+                es.append(_network_forces(model, st, term)[0].sum())
+            np.testing.assert_allclose(f[i, a], -(es[0] - es[1]) / (2 * h), atol=1e-6 * np.abs(f).max())
+
+
+def test_incidence_rows_are_sorted_and_complete():
+    model = _model(box=((0, 0, 0), (5, 5, 5)))
+    gel = Gel.build(model)
+    inc = gel.angle_incidence()
+    start, n = inc.inc_start.numpy(), inc.inc_n.numpy()
+    vi, vo, c0 = inc.inc_i.numpy(), inc.inc_o.numpy(), inc.inc_c0.numpy()
+    bj, ab, ac, an = gel.bond_j.numpy(), gel.ang_ab.numpy(), gel.ang_c0.numpy(), gel.ang_n.numpy()
+    want = {}
+    for i in range(gel.count):
+        for a in range(an[i]):
+            j, k = bj[i, ab[i, a] // 64], bj[i, ab[i, a] % 64]
+            want.setdefault(j, []).append((i, k, ac[i, a]))
+            want.setdefault(k, []).append((i, j, ac[i, a]))
+    for p in range(gel.count):
+        row = [(vi[s], vo[s], c0[s]) for s in range(start[p], start[p] + n[p])]
+        assert row == sorted(want.get(p, [])), p

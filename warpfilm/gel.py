@@ -227,16 +227,42 @@ class Gel:
         crit = 2.0 * math.pi * (1.0 + gp.mass_factor) * dt * d_ref / max(n_box, 1.0)
         self.drag = max(gp.drag, gp.damping * crit)
 
+    def angle_incidence(self):
+        """The angles as their end particles see them (``kernels.gel.AngleIncidence``, CSR,
+        rows sorted): built on the device at the first call, then kept (the gathered layout of
+        ``warpfilm.terms.GelNetwork``)."""
+        if getattr(self, "_incidence", None) is None:
+            m, dev, k, real = self.count, self.model.device, self.k, self.model.real
+            count = wp.zeros(m, dtype=wp.int32, device=dev)
+            wp.launch(k.incidence_count, dim=m, inputs=[self.net], outputs=[count], device=dev)
+            start = wp.zeros(m, dtype=wp.int32, device=dev)
+            wp.utils.array_scan(count, start, inclusive=False)
+            total = int(self.ang_n.numpy().sum()) * 2
+            inc = k.AngleIncidence()
+            inc.inc_start, inc.inc_n = start, count
+            inc.inc_i = wp.zeros(max(total, 1), dtype=wp.int32, device=dev)
+            inc.inc_o = wp.zeros(max(total, 1), dtype=wp.int32, device=dev)
+            inc.inc_c0 = wp.zeros(max(total, 1), dtype=real, device=dev)
+            fill = wp.zeros(m, dtype=wp.int32, device=dev)
+            wp.launch(k.incidence_fill, dim=m, inputs=[self.net, inc, fill], device=dev)
+            wp.launch(k.incidence_sort, dim=m, inputs=[inc], device=dev)
+            self._incidence = inc
+        return self._incidence
+
     def memory_bytes_per_particle(self) -> float:
         """Device bytes per particle: the network, two state buffers (x, v), the solver's
-        force and stiffness accumulators and, with the excluded volume, its Verlet list."""
+        force and stiffness accumulators, with the excluded volume its Verlet list, and with
+        the gathered layout its angle incidence rows."""
         tot = sum(a.capacity for a in (self.x_ref, self.anchor, self.ymod, self.bond_j, self.bond_l0, self.bond_n,
                                        self.ang_ab, self.ang_c0, self.ang_n))
         vec, mat = self.x_ref.capacity / self.count, 3 * self.x_ref.capacity / self.count
         pairs = 0.0
         if self.model.params.gel.exclusion_stiffness > 0:  # the excluded volume's Verlet list
             pairs = 4 * (PAIR_SLOTS + 3) + vec  # pair_j row, pair_n, key, order; x_build
-        return tot / self.count + 5 * vec + mat + pairs
+        incidence = 0.0
+        if getattr(self, "_incidence", None) is not None:  # the gathered layout's angle rows
+            incidence = 8 + 2 * self.mean_angles * (8 + vec / 3)
+        return tot / self.count + 5 * vec + mat + pairs + incidence
 
     def describe(self) -> str:
         return (f"gel: {self.count} particles, spacing {self.spacing:.3f} um, {self.mean_bonds:.1f} bonds and "

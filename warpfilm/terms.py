@@ -439,19 +439,45 @@ class GelExclusion:
 class GelNetwork:
     """Gel pair springs and angle springs (docs/model.md §5), on the gel particles of the state; the
     network is the model's (``model.gel.net``); with ``gel.exclusion_stiffness`` > 0 also the
-    excluded volume (``GelExclusion``)."""
+    excluded volume (``GelExclusion``).
+
+    Two layouts of the same forces (equal to round-off, tests/test_gel_layout.py):
+    ``"gather"`` (on CUDA devices) — one kernel per step, ``kernels.gel.network_forces``,
+    in which every particle sums its bonds, its angles as vertex and as end (the network's
+    ``Gel.angle_incidence`` rows) and its excluded-volume pairs: no atomics, one
+    read-modify-write of the accumulators, one summation order; ``"scatter"`` (on the CPU,
+    where an atomic is a plain add and gathering would evaluate each angle three times) —
+    ``bond_forces``, ``angle_forces`` (vertex thread adds into its ends) and the excluded
+    volume's kernel. ``layout`` overrides the choice."""
 
     name = "gel"
 
-    def __init__(self, model, capacity: int):
+    def __init__(self, model, capacity: int, layout: str | None = None):
         self.k = gel_kernels(model.real)
         self.exclusion = GelExclusion(model) if model.params.gel.exclusion_stiffness > 0 else None
+        if layout is None:
+            layout = "gather" if wp.get_device(model.device).is_cuda else "scatter"
+        if layout not in ("gather", "scatter"):
+            raise ParameterError(f"layout = {layout!r} is not allowed: expected 'gather' or 'scatter'")
+        self.layout = layout
+        if layout == "gather":
+            self.incidence = model.gel.angle_incidence()
+            if self.exclusion is None:  # the kernel's unused excluded-volume arguments
+                self._p, self._pl = self.k.GelExclusionParams(), self.k.GelPairList()
+            else:
+                self._p, self._pl = self.exclusion.p, self.exclusion.pl
 
     def resize(self, model, capacity: int):
         pass
 
     def ops(self, model, state, acc, dt: float = 0.0):
         gl = model.gel
+        if self.layout == "gather":
+            ops = self.exclusion.list_ops(model, state) if self.exclusion is not None else []
+            kern = self.k.network_forces_excl if self.exclusion is not None else self.k.network_forces
+            return ops + [launch(model, kern, gl.count,
+                                 [gl.net, self.incidence, self._p, self._pl, model.stiff_factor * dt, state.gel_x],
+                                 [acc.gel_f, acc.gel_jac, acc.gel_energy])]
         ops = [launch(model, self.k.bond_forces, gl.count, [gl.net, model.stiff_factor * dt, state.gel_x],
                       [acc.gel_f, acc.gel_jac, acc.gel_energy])]
         if gl.k_angle > 0:

@@ -13,6 +13,16 @@
 #   bash benchmarks/gpu_session.sh vert [N] [S] # verticalization of 4 colonies on glass to N cells (≤ S s)
 #   bash benchmarks/gpu_session.sh glass [S]  # glass indentation under 1 and 10 kPa gels (≤ S s)
 #   bash benchmarks/gpu_session.sh physics [N] [S]  # glass, then vert
+#   bash benchmarks/gpu_session.sh speed BASE  # issue 16 (~6-8 min on an H100): gel throughput and
+#                                             # step/floor at 1e5-1e7 particles for this checkout and
+#                                             # for the baseline copy BASE (a folder holding warpfilm/ and
+#                                             # kernels/, e.g. .dev/baseline), each in its own process;
+#                                             # graphs on = off bit for bit; consistency; step profiles
+#   bash benchmarks/gpu_session.sh speedg2 S  # full-size G-II on this checkout for S s of stepping
+#   bash benchmarks/gpu_session.sh speedg2resume S  # continue it; the last call prints the chain:
+#                                             # stepping time summed over the calls, ms/step, cells
+#   Sizes for a rehearsal on the CPU (no GPU needed, seconds): SPEED_DEVICE=cpu SPEED_SIZES="2e4"
+#   SPEED_STEPS=5 SPEED_REPEAT=2 SPEED_G2="g2-small" bash benchmarks/gpu_session.sh speed BASE
 #
 # GPU figures are quoted against a CPU baseline (Warp's CPU device, one thread) measured in the
 # same call on the same machine; benchmarks/RESULTS.md records them.
@@ -22,7 +32,7 @@ mkdir -p "$OUT" /tmp/res
 export PYTHONUNBUFFERED=1
 log() { echo "=== $(date +%T) $*"; }
 keep() { cp -f benchmarks/results/*.json /tmp/res/ 2>/dev/null; tar czf "$OUT/res.tgz" -C /tmp res; }
-py=python3
+py=${PY:-python3}
 BOX8=(--set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]")  # G-II at 1/8 of its volume
 
 graphs() {
@@ -77,6 +87,63 @@ glass() {  # g2-small at 1 and 10 kPa, 3 seeds, 5 h: how deep cells press into t
   timeout "${1:-240}" $py benchmarks/glass_indentation.py --device cuda:0 --moduli 1000 10000 --seeds 1 2 3 --hours 5
   cp -f benchmarks/results/glass_indentation.json "$OUT/" 2>/dev/null
 }
+# -- issue 16: speed of the new gel kernels against a baseline copy of the package
+SPEED_DEVICE=${SPEED_DEVICE:-cuda:0}
+pkg() {  # $1 = tag, $2 = a folder with warpfilm/ and kernels/ [scenarios/]: an importable copy in /tmp/imp_$1
+  rm -rf "/tmp/imp_$1" && mkdir -p "/tmp/imp_$1" || return 1
+  [ -d "$2/warpfilm" ] && [ -d "$2/kernels" ] || { echo "no warpfilm/ and kernels/ under $2"; return 1; }
+  cp -r "$2/warpfilm" "/tmp/imp_$1/" && rm -rf "/tmp/imp_$1/warpfilm/kernels" && cp -r "$2/kernels" "/tmp/imp_$1/warpfilm/kernels"
+  if [ -d "$2/scenarios" ]; then cp -r "$2/scenarios" "/tmp/imp_$1/warpfilm/scenarios"; else cp -r scenarios "/tmp/imp_$1/warpfilm/scenarios"; fi
+  (cd /tmp && PYTHONPATH="/tmp/imp_$1${PYTHONPATH:+:$PYTHONPATH}" $py -c "import warpfilm, warpfilm.kernels.gel as g; print('$1: warpfilm from', warpfilm.__file__, '- kernels', g.__file__)")
+}
+# scripts under benchmarks/ see PYTHONPATH before the working directory; "python -m" and "-c" see the
+# working directory first, so those run from /tmp (run files and logs are absolute paths)
+with() { local tag=$1; shift; PYTHONPATH="/tmp/imp_$tag${PYTHONPATH:+:$PYTHONPATH}" "$@"; }
+speed() {  # $1 = baseline folder
+  local sizes=${SPEED_SIZES:-1e5 1e6 1e7} steps=${SPEED_STEPS:-200} rep=${SPEED_REPEAT:-20} d=$SPEED_DEVICE
+  pkg new . || return 1
+  local base=1; pkg base "${1:-.dev/baseline}" || base=
+  log "gel throughput and floor, new kernels ($d; sizes $sizes)"
+  with new timeout 200 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes --steps "$steps" --tag new \
+    --out benchmarks/results/gel_speed_new.json; keep
+  if [ -n "$base" ]; then
+    log "gel throughput and floor, baseline ${1:-.dev/baseline} ($d), its own process"
+    with base timeout 200 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes --steps "$steps" --tag baseline \
+      --out benchmarks/results/gel_speed_base.json; keep
+  fi
+  log "graphs on = graphs off, bit for bit (g2-small, new kernels)"
+  with new timeout 120 $py benchmarks/graph_check.py g2-small --device "$d" --steps "${SPEED_GRAPH_STEPS:-300}" --compare
+  log "CPU vs $d consistency (float64, float32), new kernels"
+  [ "$d" = cpu ] || { with new timeout 150 $py benchmarks/gpu_consistency.py --device "$d" --precisions float64 float32; keep; }
+  log "time per operation, new kernels: g2-small, and ${SPEED_G2:-g2 at 1/8 of its volume}"
+  with new timeout 40 $py benchmarks/step_profile.py g2-small --device "$d" --repeat "$((rep * 2))"
+  if [ -n "${SPEED_G2:-}" ]; then
+    with new timeout 80 $py benchmarks/step_profile.py "$SPEED_G2" --device "$d" --repeat "$rep"
+  else
+    with new timeout 80 $py benchmarks/step_profile.py g2 --device "$d" --repeat "$rep" "${BOX8[@]}"
+    [ -n "$base" ] && { log "time per operation, baseline: g2 at 1/8"; with base timeout 80 $py benchmarks/step_profile.py g2 --device "$d" --repeat "$rep" "${BOX8[@]}"; }
+  fi
+  keep
+}
+speedg2() {  # $1 = run | resume, $2 = seconds of stepping: G-II on this checkout; the chain's sum at each call
+  pkg new . >/dev/null || return 1
+  local scene=${SPEED_G2:-g2}
+  log "$scene ($1) on $SPEED_DEVICE, new kernels, $2 s of stepping"
+  if [ "$1" = run ]; then
+    rm -f "$OUT"/speedg2_*.log
+    (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2.h5 --overwrite --wall-limit "$2") 2>&1 | tr '\r' '\n' > "$OUT/speedg2_run.log"
+    cp "$OUT/speedg2_run.log" /tmp/speedg2_chain_0.log
+  else
+    local n; n=$(ls /tmp/speedg2_chain_*.log 2>/dev/null | wc -l)
+    (cd /tmp && with new $py -m warpfilm resume /tmp/g2.h5 --device "$SPEED_DEVICE" --wall-limit "$2") 2>&1 | tr '\r' '\n' > "$OUT/speedg2_resume$n.log"
+    cp "$OUT/speedg2_resume$n.log" "/tmp/speedg2_chain_$n.log"
+  fi
+  awk 'NR % 40 == 1 || /done|wall|warpfilm|gel|rror/' "$OUT"/speedg2_*.log | tail -12
+  # the chain so far: stepping seconds summed over the calls, steps, ms/step, cells
+  $py benchmarks/g2_chain.py $(ls /tmp/speedg2_chain_*.log | sort -t_ -k3 -n) | tee "$OUT/speedg2_chain.txt"
+  cp -f /tmp/speedg2_chain_*.log "$OUT/" 2>/dev/null
+  keep
+}
 diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   log "step_check g2-small float32"
   timeout 70 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
@@ -95,9 +162,12 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     vert) vert "${2:-5000}" "${3:-540}" ;;
     glass) glass "${2:-240}" ;;
     physics) glass 150; vert "${2:-5000}" "${3:-380}" ;;
+    speed) speed "${2:-.dev/baseline}" ;;
+    speedg2) speedg2 run "${2:-480}" ;;
+    speedg2resume) speedg2 resume "${2:-480}" ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;
-    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S)"; exit 2 ;;
+    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S, speed BASE, speedg2 S, speedg2resume S)"; exit 2 ;;
   esac
   log "end"
 } 2>&1 | tee "$OUT/log.txt"

@@ -130,7 +130,7 @@ speedg2() {  # $1 = run | resume, $2 = seconds of stepping: G-II on this checkou
   local scene=${SPEED_G2:-g2}
   log "$scene ($1) on $SPEED_DEVICE, new kernels, $2 s of stepping"
   if [ "$1" = run ]; then
-    rm -f "$OUT"/speedg2_*.log
+    rm -f "$OUT"/speedg2_*.log /tmp/speedg2_chain_*.log
     (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2.h5 --overwrite --wall-limit "$2") 2>&1 | tr '\r' '\n' > "$OUT/speedg2_run.log"
     cp "$OUT/speedg2_run.log" /tmp/speedg2_chain_0.log
   else

@@ -860,10 +860,125 @@ def gel_kernels(real):
         walk.__name__ = walk.__qualname__ = "cell_gel_virial" if virial else "cell_gel"
         return wp.kernel(walk)
 
-    #: forces: each cell queries the gel cell list (radius L_max/2 + R + R_gel) and interacts
-    #: with every gel particle within R + R_gel of its centre line; equal and opposite forces on
-    #: the particle, moment s n̂ × F on the cell; own stiffness blocks Δt·max(k, k_floor) for both.
-    cell_gel = pair_walk(False)
+    #: forces, one thread per cell (the reference of ``cell_gel``): each cell queries the gel
+    #: cell list (radius L_max/2 + R + R_gel) and interacts with every gel particle within
+    #: R + R_gel of its centre line; equal and opposite forces on the particle, moment s n̂ × F
+    #: on the cell; own stiffness blocks Δt·max(k, k_floor) for both.
+    cell_gel_serial = pair_walk(False)
+
+    @wp.struct
+    class CellGelPartials:
+        """Per (cell slot, covering gel cell t < 27) the partial sums of ``cell_gel``: force
+        ``f`` [pN], moment ``m`` [pN·µm], the three Δt-scaled stiffness blocks, energy [pN·µm];
+        arrays (capacity, 27). ``cell_gel_reduce`` adds them up per cell in the order of t."""
+
+        f: wp.array2d(dtype=vec)
+        m: wp.array2d(dtype=vec)
+        ju: wp.array2d(dtype=mat)
+        juw: wp.array2d(dtype=mat)
+        jw: wp.array2d(dtype=mat)
+        e: wp.array2d(dtype=real)
+
+    @wp.kernel
+    def cell_gel(
+        # Model:
+        p: CellGelParams,
+        grid: g.CellGrid,
+        stiff_dt: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        xg: wp.array(dtype=vec),
+        # Out:
+        part: CellGelPartials,
+        fg: wp.array(dtype=vec),
+        jacg: wp.array(dtype=mat),
+    ):
+        """The cell–gel forces of ``cell_gel_serial``, parallel over (cell, covering gel cell t):
+        thread (i, t) walks the t-th of the ≤ 27 gel cells covering cell i's query and writes
+        its partial sums into ``part`` (all 27 written: zeros past the cell's count), adds the
+        particles' forces and stiffness into ``fg``, ``jacg`` (atomics, as the serial walk: one
+        thread per (cell, particle) pair either way). The same pairs as the serial walk, so
+        the cell's sum equals its sum to round-off (``cell_gel_reduce`` sums in one order)."""
+        i, t = wp.tid()
+        fi = vec(real(0.0), real(0.0), real(0.0))
+        mi = vec(real(0.0), real(0.0), real(0.0))
+        ju = mat()
+        juw = mat()
+        jw = mat()
+        ei = real(0.0)
+        if i < count[0]:
+            xi = x[i]
+            ni = n[i]
+            h = real(0.5) * length[i]
+            radius = p.radius
+            r_gel = p.particle_radius
+            r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
+            cells, ncells = g.cl_cells(xi, p.search_radius, grid.inv_width, grid.dims)
+            if t < ncells:
+                c = cells[t]
+                q = grid.start[c]
+                q_end = grid.end[c]
+                while q < q_end:
+                    j = grid.order[q]
+                    q += 1
+                    u, fgel, s, delta, k, e = cell_gel_pair(xi, ni, h, xg[j], radius, r_gel, r_eq, p.shell_modulus,
+                                                            p.core_modulus, p.core_overlap, p.cell_adhesion)
+                    if delta > real(0.0):
+                        fi -= fgel
+                        mi += wp.cross(ni * s, -fgel)
+                        ei += u
+                        wp.atomic_add(fg, j, fgel)
+                        if stiff_dt > real(0.0):
+                            kdt = wp.max(k, p.k_floor) * stiff_dt
+                            ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
+                            wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
+        part.f[i, t] = fi
+        part.m[i, t] = mi
+        part.ju[i, t] = ju
+        part.juw[i, t] = juw
+        part.jw[i, t] = jw
+        part.e[i, t] = ei
+
+    @wp.kernel
+    def cell_gel_reduce(
+        count: wp.array(dtype=wp.int32),
+        part: CellGelPartials,
+        # Out:
+        f: wp.array(dtype=vec),
+        m: wp.array(dtype=vec),
+        jac_uu: wp.array(dtype=mat),
+        jac_uw: wp.array(dtype=mat),
+        jac_ww: wp.array(dtype=mat),
+        energy: wp.array(dtype=real),
+    ):
+        """Each cell's 27 partial sums of ``cell_gel``, in the order of t, added into its
+        accumulators (``energy`` may be empty)."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        fi = vec(real(0.0), real(0.0), real(0.0))
+        mi = vec(real(0.0), real(0.0), real(0.0))
+        ju = mat()
+        juw = mat()
+        jw = mat()
+        ei = real(0.0)
+        for t in range(27):
+            fi += part.f[i, t]
+            mi += part.m[i, t]
+            ju += part.ju[i, t]
+            juw += part.juw[i, t]
+            jw += part.jw[i, t]
+            ei += part.e[i, t]
+        f[i] = f[i] + fi
+        m[i] = m[i] + mi
+        jac_uu[i] = jac_uu[i] + ju
+        jac_uw[i] = jac_uw[i] + juw
+        jac_ww[i] = jac_ww[i] + jw
+        if energy.shape[0] > 0:
+            energy[i] = energy[i] + ei
     #: cell–gel part of (18) [pN·µm]: per cell into ``w`` (r from the cell centre to the contact
     #: point, on the centre line at arm s, then R − δ/2 towards the particle; F the force on the
     #: cell) and per gel particle into ``wg`` (r from the particle to the same point, R_gel − δ/2
@@ -1031,6 +1146,6 @@ def gel_kernels(real):
     for name in ("GelNetwork", "AngleIncidence", "incidence_count", "incidence_fill", "incidence_sort", "network_forces",
                  "network_forces_excl", "GelExclusionParams", "GelPairList", "pairs_check", "pairs_zero", "pairs_count",
                  "pairs_fill", "pairs_build", "pairs_finish", "exclusion_list_forces", "exclusion_list_virial", "exclusion_forces", "exclusion_virial", "sorted_positions", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
-                 "cell_gel_pair", "cell_gel", "cell_gel_virial", "cell_gel_batch", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
+                 "cell_gel_pair", "cell_gel", "cell_gel_serial", "CellGelPartials", "cell_gel_reduce", "cell_gel_virial", "cell_gel_batch", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

@@ -175,3 +175,32 @@ def test_incidence_rows_are_sorted_and_complete():
     for p in range(gel.count):
         row = [(vi[s], vo[s], c0[s]) for s in range(start[p], start[p] + n[p])]
         assert row == sorted(want.get(p, [])), p
+
+
+def test_cell_gel_parallel_over_gel_cells_equals_the_serial_walk(rng):
+    """The cell–gel term parallel over (cell, covering gel cell) with a per-cell sum in fixed
+    order gives the one-thread-per-cell walk's forces, moments, stiffness blocks and energy (cells
+    and gel particles) to round-off; several cells share gel particles."""
+    from warpfilm.terms import CellGel
+
+    p = wf.Parameters(gel=wf.GelParams(void_radius=0.0), numerics=wf.NumericsParams(precision="float64"))
+    model = wf.Model(p, effects=("gel", "cell_gel", "cell_gel_adhesion"), box=wf.Box((-6, -6, 0), (6, 6, 6)),
+                     device="cpu")
+    Gel.build(model)
+    sim = wf.Simulation(model, capacity=16, energy=True)
+    k = 9
+    xc = np.c_[rng.uniform(-4, 4, size=(k, 2)), rng.uniform(1.5, 4.5, size=k)]
+    nc = rng.normal(size=(k, 3))
+    nc /= np.linalg.norm(nc, axis=1, keepdims=True)
+    sim.add_cells(xc, nc, rng.uniform(2.0, 4.0, size=k))
+    term = next(t for t in sim.solver.terms if isinstance(t, CellGel))
+    out = []
+    for ops in (term.ops, term.serial_ops):
+        acc = Accumulators(model, sim.capacity, energy=True)
+        _run(model, ops(model, sim.state, acc, model.dt))
+        out.append([a.numpy().copy() for a in (acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy,
+                                               acc.gel_f, acc.gel_jac)])
+    assert np.count_nonzero(np.abs(out[1][6]).sum(1)) > 20  # many particles touched
+    for a, b in zip(*out):
+        assert np.abs(b).max() > 0
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())

@@ -539,7 +539,7 @@ class CellGel:
     """Cell–gel Hertz repulsion with R_eq and the hard core (3, 5) plus, when the scene
     declares ``cell_gel_adhesion``, the JKR-type adhesion π a² γ_cg (4, 6). Each cell queries
     a cell list over the gel particles (``CellList``, rebuilt every step) within
-    L_div/2 + R + R_gel of its centre."""
+    L_div/2 + R + R_gel of its centre, one thread per (cell, covering gel cell)."""
 
     name = "cell_gel"
 
@@ -569,9 +569,16 @@ class CellGel:
         self.p = self.bind(model.params, model.real, effects=model.effects)
         # queries visit ≤ 3 cells per axis: radius ≤ width
         self.cells = gel_cell_list(model, self.search_radius(model.params))
+        self.resize(model, capacity)
 
     def resize(self, model, capacity: int):
-        pass
+        """The per-(cell, covering gel cell) partial sums (``kernels.gel.CellGelPartials``)."""
+        dev, shape = model.device, (int(capacity), 27)
+        part = self.k.CellGelPartials()
+        part.f, part.m = wp.zeros(shape, dtype=model.vec, device=dev), wp.zeros(shape, dtype=model.vec, device=dev)
+        part.ju, part.juw, part.jw = (wp.zeros(shape, dtype=model.mat, device=dev) for _ in range(3))
+        part.e = wp.zeros(shape, dtype=model.real, device=dev)
+        self.part = part
 
     def _walk(self, model, kernel, state, stiff_dt, outputs):
         return launch(model, kernel, state.capacity,
@@ -579,9 +586,21 @@ class CellGel:
                       outputs)
 
     def ops(self, model, state, acc, dt: float = 0.0):
+        """The gel cell list, then the forces parallel over (cell, covering gel cell) pairs
+        (``kernels.gel.cell_gel``) and their per-cell sum in a fixed order (``cell_gel_reduce``)."""
+        return self.cells.ops(model, state.gel_x, "gel") + [
+            launch(model, self.k.cell_gel, (state.capacity, 27),
+                   [self.p, self.cells.grid, model.stiff_factor * dt, state.count, state.x, state.n, state.length,
+                    state.gel_x], [self.part, acc.gel_f, acc.gel_jac]),
+            launch(model, self.k.cell_gel_reduce, state.capacity, [state.count, self.part],
+                   [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy])]
+
+    def serial_ops(self, model, state, acc, dt: float = 0.0):
+        """The same forces, one thread per cell walking its gel cells in turn (the former
+        implementation; tests)."""
         none = wp.empty(0, dtype=model.mat, device=model.device)
         return self.cells.ops(model, state.gel_x, "gel") + [
-            self._walk(model, self.k.cell_gel, state, model.stiff_factor * dt,
+            self._walk(model, self.k.cell_gel_serial, state, model.stiff_factor * dt,
                        [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.gel_f, acc.gel_jac, acc.energy, none,
                         none])]
 

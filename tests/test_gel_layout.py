@@ -87,7 +87,7 @@ def test_verlet_list_overflow_halts_the_run_with_a_named_guard(monkeypatch):
     import warpfilm.gel as wg
     from warpfilm.params import CompressionParams
 
-    monkeypatch.setattr(wg, "PAIR_SLOTS", 2)
+    monkeypatch.setattr(wg, "pair_slots", lambda gp: 2)
     p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=0.0, strain=0.2),
                       gel=wf.GelParams(void_radius=0.0))
     m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-5, -5, 0), (5, 5, 4)), device="cpu")

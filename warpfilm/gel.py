@@ -28,10 +28,13 @@ from .params import ParameterError
 NONAFFINE = 0.767
 BOND_SLOTS = 32
 ANGLE_SLOTS = 24
-#: Verlet-list row of the excluded volume: unbonded neighbours within r_ex + skin per particle
-#: (defaults: ~5 in the built network, ≤ 26 after 20% biaxial compression, ≤ 34 in the first
-#: steps of a 20% step compression next to the anchors; docs/analysis.md)
-PAIR_SLOTS = 48
+def pair_slots(gp) -> int:
+    """Verlet-list row of the excluded volume: twice the particles within r_ex + skin at the
+    built density, in multiples of 8 (48 for the defaults, which hold ~6 unbonded neighbours
+    in the built network, ≤ 26 after 20% biaxial compression and ≤ 35 in the first steps of a
+    20% step compression next to the anchors; docs/analysis.md)."""
+    r = gp.exclusion_range + gp.exclusion_skin  # in spacings: ρ r³ s³ = r³ particles per r-ball volume / (4π/3)
+    return max(16, 8 * math.ceil(2.0 * 4.0 / 3.0 * math.pi * r**3 / 8.0))
 #: the network arrays fixed at build time (stored in run files so that a resumed run uses them)
 NETWORK_ARRAYS = ("bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n")
 
@@ -258,7 +261,7 @@ class Gel:
         vec, mat = self.x_ref.capacity / self.count, 3 * self.x_ref.capacity / self.count
         pairs = 0.0
         if self.model.params.gel.exclusion_stiffness > 0:  # the excluded volume's Verlet list
-            pairs = 4 * (PAIR_SLOTS + 3) + vec  # pair_j row, pair_n, key, order; x_build
+            pairs = 4 * (pair_slots(self.model.params.gel) + 3) + vec  # pair_j row, pair_n, key, order; x_build
         incidence = 0.0
         if getattr(self, "_incidence", None) is not None:  # the gathered layout's angle rows
             incidence = 8 + 2 * self.mean_angles * (8 + vec / 3)

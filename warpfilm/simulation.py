@@ -25,7 +25,8 @@ _ERR_TEXT = {ERR_NONFINITE_FORCE: "non-finite force or moment",
              ERR_DISPLACEMENT: "displacement per step above numerics.max_displacement",
              ERR_NONFINITE_GEL: "non-finite force on a gel particle",
              ERR_GEL_PAIR_OVERFLOW: "more unbonded neighbours within gel.exclusion_range + gel.exclusion_skin than "
-                                    "the excluded volume's Verlet-list row holds (warpfilm.gel.PAIR_SLOTS)"}
+                                    "the excluded volume's Verlet-list row holds (warpfilm.gel.pair_slots: twice the "
+                                    "particles within that distance at the built density)"}
 
 
 class SimulationError(RuntimeError):

@@ -335,8 +335,8 @@ class GelExclusion:
     ``gel`` effect (built by ``GelNetwork`` when ``gel.exclusion_stiffness`` > 0).
 
     The pairs come from a Verlet list (``kernels.gel.GelPairList``): each particle's unbonded
-    neighbours within r_ex + skin (skin = ``gel.exclusion_skin`` × spacing), ``PAIR_SLOTS`` per
-    particle, rebuilt in the step where some particle has moved more than skin/2 since the
+    neighbours within r_ex + skin (skin = ``gel.exclusion_skin`` × spacing), ``gel.pair_slots``
+    per particle, rebuilt in the step where some particle has moved more than skin/2 since the
     last build — decided on the device (a flag that gates the build kernels), so the step stays
     one recorded sequence with no host synchronisation. The list only selects candidates: the
     forces are exactly those of every unbonded pair within r_ex, summed in index order, so
@@ -359,7 +359,7 @@ class GelExclusion:
         return b
 
     def __init__(self, model, capacity: int = 0):
-        from .gel import PAIR_SLOTS
+        from . import gel as _gel
 
         self.k = gel_kernels(model.real)
         gp = model.params.gel
@@ -369,7 +369,8 @@ class GelExclusion:
         width = self.p.exclusion_distance + self.skin
         pl = self.k.GelPairList()
         pl.skin = self.skin
-        pl.pair_j = wp.zeros((m, PAIR_SLOTS), dtype=wp.int32, device=dev)
+        self.slots = _gel.pair_slots(gp)
+        pl.pair_j = wp.zeros((m, self.slots), dtype=wp.int32, device=dev)
         pl.pair_n = wp.zeros(m, dtype=wp.int32, device=dev)
         pl.x_build = wp.zeros(m, dtype=model.vec, device=dev)
         pl.rebuild = wp.array([1, 0], dtype=wp.int32, device=dev)  # the first step builds

@@ -41,7 +41,7 @@ def main():
     rows = []
     lin_cache = {}
     for gel in settings:
-        lin_key = tuple(sorted((k, v) for k, v in gel.items() if not k.startswith("exclusion")))
+        lin_key = tuple(sorted(gel.items()))  # (r_ex at the bond cut-off acts at 2% already)
         for seed in a.seeds:
             key = (lin_key, seed)
             if key not in lin_cache:

@@ -893,15 +893,12 @@ def gel_kernels(real):
         xg: wp.array(dtype=vec),
         # Out:
         part: CellGelPartials,
-        fg: wp.array(dtype=vec),
-        jacg: wp.array(dtype=mat),
     ):
-        """The cell–gel forces of ``cell_gel_serial``, parallel over (cell, covering gel cell t):
+        """The cells' side of ``cell_gel_serial``, parallel over (cell, covering gel cell t):
         thread (i, t) walks the t-th of the ≤ 27 gel cells covering cell i's query and writes
-        its partial sums into ``part`` (all 27 written: zeros past the cell's count), adds the
-        particles' forces and stiffness into ``fg``, ``jacg`` (atomics, as the serial walk: one
-        thread per (cell, particle) pair either way). The same pairs as the serial walk, so
-        the cell's sum equals its sum to round-off (``cell_gel_reduce`` sums in one order)."""
+        its partial sums into ``part`` (all 27 written: zeros past the cell's count). The same
+        pairs as the serial walk, so the cell's sum equals its sum to round-off
+        (``cell_gel_reduce`` sums in one order). The particles' side is ``cell_gel_particles``."""
         i, t = wp.tid()
         fi = vec(real(0.0), real(0.0), real(0.0))
         mi = vec(real(0.0), real(0.0), real(0.0))
@@ -930,17 +927,89 @@ def gel_kernels(real):
                         fi -= fgel
                         mi += wp.cross(ni * s, -fgel)
                         ei += u
-                        wp.atomic_add(fg, j, fgel)
                         if stiff_dt > real(0.0):
                             kdt = wp.max(k, p.k_floor) * stiff_dt
                             ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ni * s)
-                            wp.atomic_add(jacg, j, wp.outer(e, e) * kdt)
         part.f[i, t] = fi
         part.m[i, t] = mi
         part.ju[i, t] = ju
         part.juw[i, t] = juw
         part.jw[i, t] = jw
         part.e[i, t] = ei
+
+    @wp.kernel
+    def cell_gel_clear(flag: wp.array(dtype=wp.int32)):
+        """Clear the near-a-cell flags of the cells' list."""
+        flag[wp.tid()] = 0
+
+    @wp.kernel
+    def cell_gel_mark(
+        p: CellGelParams,
+        cgrid: g.CellGrid,
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        flag: wp.array(dtype=wp.int32),
+    ):
+        """Flag every cell of the cells' list (width ≥ the search radius) that the cube
+        x_i ± search radius of a live cell overlaps: a gel particle elsewhere touches no cell."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        cells, ncells = g.cl_cells(x[i], p.search_radius, cgrid.inv_width, cgrid.dims)
+        for t in range(ncells):
+            flag[cells[t]] = 1
+
+    @wp.kernel
+    def cell_gel_particles(
+        # Model:
+        p: CellGelParams,
+        cgrid: g.CellGrid,
+        flag: wp.array(dtype=wp.int32),
+        stiff_dt: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        n: wp.array(dtype=vec),
+        length: wp.array(dtype=real),
+        xg: wp.array(dtype=vec),
+        # Out:
+        fg: wp.array(dtype=vec),
+        jacg: wp.array(dtype=mat),
+    ):
+        """The particles' side of the cell–gel term, gathered: gel particle j walks a cell
+        list of the cell centres (width ≥ the search radius, so every cell it can touch is in
+        the ≤ 27 cells around it; returns at once where ``flag`` says no cell is near) and sums
+        the forces ``cell_gel_pair`` gives the cells' side for the same pairs, bit for bit,
+        and Δt·max(k, k_floor) êêᵀ — no atomics, one order: the same every launch and device."""
+        j = wp.tid()
+        xj = xg[j]
+        if flag[g.cl_point(xj, cgrid.inv_width, cgrid.dims)] == 0:
+            return
+        radius = p.radius
+        r_gel = p.particle_radius
+        r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
+        live = count[0]
+        fj = vec(real(0.0), real(0.0), real(0.0))
+        jj = mat()
+        cells, ncells = g.cl_cells(xj, p.search_radius, cgrid.inv_width, cgrid.dims)
+        for t in range(ncells):
+            c = cells[t]
+            q = cgrid.start[c]
+            q_end = cgrid.end[c]
+            while q < q_end:
+                i = cgrid.order[q]
+                q += 1
+                if i >= live:
+                    continue
+                u, fgel, s, delta, k, e = cell_gel_pair(x[i], n[i], real(0.5) * length[i], xj, radius, r_gel, r_eq,
+                                                        p.shell_modulus, p.core_modulus, p.core_overlap,
+                                                        p.cell_adhesion)
+                if delta > real(0.0):
+                    fj += fgel
+                    if stiff_dt > real(0.0):
+                        jj += wp.outer(e, e) * (wp.max(k, p.k_floor) * stiff_dt)
+        fg[j] = fg[j] + fj
+        jacg[j] = jacg[j] + jj
 
     @wp.kernel
     def cell_gel_reduce(
@@ -1146,6 +1215,7 @@ def gel_kernels(real):
     for name in ("GelNetwork", "AngleIncidence", "incidence_count", "incidence_fill", "incidence_sort", "network_forces",
                  "network_forces_excl", "GelExclusionParams", "GelPairList", "pairs_check", "pairs_zero", "pairs_count",
                  "pairs_fill", "pairs_build", "pairs_finish", "exclusion_list_forces", "exclusion_list_virial", "exclusion_forces", "exclusion_virial", "sorted_positions", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
-                 "cell_gel_pair", "cell_gel", "cell_gel_serial", "CellGelPartials", "cell_gel_reduce", "cell_gel_virial", "cell_gel_batch", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
+                 "cell_gel_pair", "cell_gel", "cell_gel_serial", "CellGelPartials", "cell_gel_reduce",
+                 "cell_gel_clear", "cell_gel_mark", "cell_gel_particles", "cell_gel_virial", "cell_gel_batch", "gel_integrate", "compression_ramp", "gel_virial", "bond_angle", "angle_term"):
         setattr(k, name, locals()[name])
     return k

@@ -41,9 +41,10 @@ def test_no_hash_grid_rebuilt_in_a_step():
         model, sim = build_scene(load_scene(name, []), device="cpu")
         ops = sim.launches_per_step()
         assert not any("hash_grid" in o for o in ops), (name, ops)
-        # one sorted list per neighbour search: cells, gel for the cells; the excluded volume's
-        # Verlet list is built by a gated counting sort (one scan per step)
-        lists = 1 + model.has("cell_gel")
+        # one sorted list per neighbour search: cells; with cell_gel the gel for the cells and
+        # the cells for the gel particles; the excluded volume's Verlet list is built by a
+        # gated counting sort (one scan per step)
+        lists = 1 + 2 * model.has("cell_gel")
         assert sum(o.startswith("radix_sort") for o in ops) == lists, ops
         verlet = model.has("gel") and model.params.gel.exclusion_stiffness > 0
         assert sum(o == "array_scan(gel pairs)" for o in ops) == verlet, ops

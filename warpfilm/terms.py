@@ -573,8 +573,13 @@ class CellGel:
         self.resize(model, capacity)
 
     def resize(self, model, capacity: int):
-        """The per-(cell, covering gel cell) partial sums (``kernels.gel.CellGelPartials``)."""
+        """The per-(cell, covering gel cell) partial sums (``kernels.gel.CellGelPartials``) and
+        the cell list of the cell centres that the gel particles query (width = the search
+        radius, over the capacity slots) with its near-a-cell flags."""
         dev, shape = model.device, (int(capacity), 27)
+        width = self.search_radius(model.params)
+        self.cell_cells = CellList(model, int(capacity), width, gel_cell_dims(model, width))
+        self.flag = wp.zeros(self.cell_cells.ncell, dtype=wp.int32, device=dev)
         part = self.k.CellGelPartials()
         part.f, part.m = wp.zeros(shape, dtype=model.vec, device=dev), wp.zeros(shape, dtype=model.vec, device=dev)
         part.ju, part.juw, part.jw = (wp.zeros(shape, dtype=model.mat, device=dev) for _ in range(3))
@@ -587,14 +592,25 @@ class CellGel:
                       outputs)
 
     def ops(self, model, state, acc, dt: float = 0.0):
-        """The gel cell list, then the forces parallel over (cell, covering gel cell) pairs
-        (``kernels.gel.cell_gel``) and their per-cell sum in a fixed order (``cell_gel_reduce``)."""
+        """The cells' side: the gel cell list, the forces parallel over (cell, covering gel
+        cell) pairs (``kernels.gel.cell_gel``) and their per-cell sum in a fixed order
+        (``cell_gel_reduce``). The particles' side: a cell list of the cell centres, flags of
+        where cells are, and each gel particle near one gathering its pairs
+        (``cell_gel_particles``). No atomics: bit-identical on every launch and device."""
+        cc, sdt = self.cell_cells, model.stiff_factor * dt
         return self.cells.ops(model, state.gel_x, "gel") + [
             launch(model, self.k.cell_gel, (state.capacity, 27),
-                   [self.p, self.cells.grid, model.stiff_factor * dt, state.count, state.x, state.n, state.length,
-                    state.gel_x], [self.part, acc.gel_f, acc.gel_jac]),
+                   [self.p, self.cells.grid, sdt, state.count, state.x, state.n, state.length, state.gel_x],
+                   [self.part]),
             launch(model, self.k.cell_gel_reduce, state.capacity, [state.count, self.part],
-                   [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy])]
+                   [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy]),
+        ] + cc.ops(model, state.x, "cells for the gel") + [
+            launch(model, self.k.cell_gel_clear, cc.ncell, [self.flag]),
+            launch(model, self.k.cell_gel_mark, state.capacity, [self.p, cc.grid, state.count, state.x, self.flag]),
+            launch(model, self.k.cell_gel_particles, model.gel.count,
+                   [self.p, cc.grid, self.flag, sdt, state.count, state.x, state.n, state.length, state.gel_x],
+                   [acc.gel_f, acc.gel_jac]),
+        ]
 
     def serial_ops(self, model, state, acc, dt: float = 0.0):
         """The same forces, one thread per cell walking its gel cells in turn (the former

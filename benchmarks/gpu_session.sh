@@ -21,6 +21,8 @@
 #   bash benchmarks/gpu_session.sh speedg2 S  # full-size G-II on this checkout for S s of stepping
 #   bash benchmarks/gpu_session.sh speedg2resume S  # continue it; the last call prints the chain:
 #                                             # stepping time summed over the calls, ms/step, cells
+#   bash benchmarks/gpu_session.sh lammps     # LAMMPS on all CPU cores (OpenMP) vs warpfilm on the GPU,
+#                                             # same network, 1e5 and 1e6 particles (LAMMPS_SIZES, _STEPS)
 #   Sizes for a rehearsal on the CPU (no GPU needed, seconds): SPEED_DEVICE=cpu SPEED_SIZES="2e4"
 #   SPEED_STEPS=5 SPEED_REPEAT=2 SPEED_G2="g2-small" bash benchmarks/gpu_session.sh speed BASE
 #
@@ -33,6 +35,7 @@ export PYTHONUNBUFFERED=1
 log() { echo "=== $(date +%T) $*"; }
 keep() { cp -f benchmarks/results/*.json /tmp/res/ 2>/dev/null; tar czf "$OUT/res.tgz" -C /tmp res; }
 py=${PY:-python3}
+case $py in */*) py="$(cd "$(dirname "$py")" && pwd)/$(basename "$py")" ;; esac  # the speed modes run some commands from /tmp
 BOX8=(--set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]")  # G-II at 1/8 of its volume
 
 graphs() {
@@ -144,6 +147,14 @@ speedg2() {  # $1 = run | resume, $2 = seconds of stepping: G-II on this checkou
   cp -f /tmp/speedg2_chain_*.log "$OUT/" 2>/dev/null
   keep
 }
+lammpsrun() {  # issue 16: LAMMPS on every CPU core (OpenMP styles) vs warpfilm on the GPU, same network
+  # needs the lammps + mpich wheels on the path (shared/tools/pack-for-device.sh --lammps)
+  pkg new . >/dev/null || return 1
+  local cores; cores=${LAMMPS_THREADS:-$(nproc)}
+  log "LAMMPS, $cores OpenMP threads, vs warpfilm on $SPEED_DEVICE (float32), same network"
+  with new timeout 540 $py benchmarks/lammps_baseline.py --device "$SPEED_DEVICE" --precision float32 --omp "$cores" \
+    --sizes ${LAMMPS_SIZES:-1e5 1e6} --steps "${LAMMPS_STEPS:-200}" --out benchmarks/results/lammps_gpu_machine.json; keep
+}
 diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   log "step_check g2-small float32"
   timeout 70 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
@@ -165,9 +176,10 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     speed) speed "${2:-.dev/baseline}" ;;
     speedg2) speedg2 run "${2:-480}" ;;
     speedg2resume) speedg2 resume "${2:-480}" ;;
+    lammps) lammpsrun ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;
-    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S, speed BASE, speedg2 S, speedg2resume S)"; exit 2 ;;
+    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S, speed BASE, speedg2 S, speedg2resume S, lammps)"; exit 2 ;;
   esac
   log "end"
 } 2>&1 | tee "$OUT/log.txt"

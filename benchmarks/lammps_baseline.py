@@ -1,5 +1,7 @@
 """Side-by-side baseline: the same gel network stepped by warpfilm and by real LAMMPS, on
-the same machine, in the same process, one thread each.
+the same machine, in the same process: by default one thread each; ``--omp N`` runs LAMMPS
+with N OpenMP threads (``-sf omp -pk omp N``) and ``--device cuda:0`` warpfilm on the GPU
+(issue 16: all CPU cores of the GPU machine against its GPU).
 
 The network is built once by warpfilm (particles, bonds, rest lengths, angles, rest angles).
 LAMMPS gets exactly those particles and topology: ``bond_style harmonic`` with K = k_r/2
@@ -11,7 +13,12 @@ The integrators differ (warpfilm: linearly implicit heavy ball), the force work 
 the same: the ratio is cost per step of the same network. LAMMPS is the PyPI ``lammps``
 wheel (``pip install "lammps[mpi]"``, see ../shared/tools/lammps-baseline.md).
 
-    python benchmarks/lammps_baseline.py [--sizes 1e4 1e5] [--steps 200]
+    python benchmarks/lammps_baseline.py [--sizes 1e4 1e5] [--steps 200] [--device cuda:0]
+        [--precision float32] [--omp N] [--out benchmarks/results/lammps_baseline.json]
+
+libmpi.so.12 (the mpich wheel's) is looked for under sys.prefix/lib and, for wheels unpacked
+into a folder on sys.path (gpu_session.sh), under each entry's lib/ and *.data/data/lib/; or
+give it as LAMMPS_LIBMPI.
 """
 import argparse
 import ctypes
@@ -36,20 +43,27 @@ from warpfilm.kernels.gel import ANG_PACK
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def lammps():
-    libs = glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12*"))
+def lammps(omp: int = 0):
+    libs = [os.environ["LAMMPS_LIBMPI"]] if os.environ.get("LAMMPS_LIBMPI") else []
+    for root in [sys.prefix] + [p for p in sys.path if p and os.path.isdir(p)]:
+        libs += glob.glob(os.path.join(root, "lib", "libmpi.so.12*"))
+        libs += glob.glob(os.path.join(root, "*.data", "data", "lib", "libmpi.so.12*"))
     if libs:
         ctypes.CDLL(libs[0], mode=ctypes.RTLD_GLOBAL)
     import lammps as lmp
 
-    return lmp.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    args = ["-log", "none", "-screen", "none", "-nocite"]
+    if omp > 0:
+        os.environ["OMP_NUM_THREADS"] = str(omp)
+        args += ["-sf", "omp", "-pk", "omp", str(omp)]
+    return lmp.lammps(cmdargs=args)
 
 
-def build(n):
+def build(n, device="cpu", precision="float64"):
     a = 1.15
     side = (n / (2.0 / a**3)) ** (1 / 3)
-    p = wf.Parameters(gel=wf.GelParams(void_radius=0.0, anchor_width=0.0), numerics=wf.NumericsParams(precision="float64"))
-    model = wf.Model(p, effects=["gel"], box=wf.Box((0, 0, 0), (side, side, side)), device="cpu")
+    p = wf.Parameters(gel=wf.GelParams(void_radius=0.0, anchor_width=0.0), numerics=wf.NumericsParams(precision=precision))
+    model = wf.Model(p, effects=["gel"], box=wf.Box((0, 0, 0), (side, side, side)), device=device)
     return model, Gel.build(model)
 
 
@@ -75,7 +89,7 @@ def quantise(v, ntypes):
     return t, centres, float(np.max(np.abs(centres[t] - v)))
 
 
-def run_lammps(gel, steps, tmp):
+def run_lammps(gel, steps, tmp, omp=0):
     x, bonds, l0, angles, c0 = topology(gel)
     nt = 256
     bt, bcent, berr = quantise(l0, nt)
@@ -93,7 +107,7 @@ def run_lammps(gel, steps, tmp):
         np.savetxt(f, np.c_[np.arange(1, len(bonds) + 1), bt + 1, bonds + 1], fmt="%d")
         f.write("\nAngles\n\n")
         np.savetxt(f, np.c_[np.arange(1, len(angles) + 1), at + 1, angles + 1], fmt="%d")
-    L = lammps()
+    L = lammps(omp)
     L.commands_string(f"""
 units lj
 atom_style angle
@@ -139,27 +153,37 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=float, nargs="+", default=[1e4, 1e5])
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--device", default="cpu", help="warpfilm's device")
+    ap.add_argument("--precision", default="float64", help="warpfilm's precision (LAMMPS: double)")
+    ap.add_argument("--omp", type=int, default=0, help="LAMMPS OpenMP threads (0: the plain one-thread styles)")
+    ap.add_argument("--out", default="benchmarks/results/lammps_baseline.json")
     a = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in a.sizes:
-            model, gel = build(int(n))
+            model, gel = build(int(n), a.device, a.precision)
             w = run_warpfilm(model, gel, a.steps)
-            lmp = run_lammps(gel, a.steps, tmp)
+            lmp = run_lammps(gel, a.steps, tmp, a.omp)
             rows.append({"particles": gel.count, "steps": a.steps, "warpfilm_s": w, "lammps_s": lmp["wall_s"],
                          "warpfilm_particle_steps_per_s": gel.count * a.steps / w,
                          "lammps_particle_steps_per_s": gel.count * a.steps / lmp["wall_s"],
                          "lammps_over_warpfilm": lmp["wall_s"] / w, **{k: v for k, v in lmp.items() if k != "wall_s"}})
     name = platform.processor() or platform.machine()
-    print(f"CPU ({name}, {os.cpu_count()} cores), one thread each, float64, {date.today()}")
+    dev = wp.get_device(a.device)
+    wname = dev.name if dev.is_cuda else "CPU, one thread"
+    print(f"warpfilm on {a.device} ({wname}, {a.precision}); LAMMPS on the CPU ({name}, {os.cpu_count()} cores), "
+          f"{a.omp if a.omp else 1} thread(s){' (OPENMP styles)' if a.omp else ''}, double; {date.today()}")
     print(f"{'particles':>10} {'bonds':>9} {'angles':>9} {'warpfilm p-s/s':>15} {'LAMMPS p-s/s':>13} {'LAMMPS/warpfilm':>16}")
     for r in rows:
         print(f"{r['particles']:10d} {r['bonds']:9d} {r['angles']:9d} {r['warpfilm_particle_steps_per_s']:15.3g} "
               f"{r['lammps_particle_steps_per_s']:13.3g} {r['lammps_over_warpfilm']:16.2f}")
     print("rest-value quantisation in LAMMPS: max " + ", ".join(
         f"{r['max_rest_length_error_um']:.2g} um / {r['max_rest_angle_error_deg']:.2g} deg" for r in rows))
-    out = ROOT / "benchmarks/results/lammps_baseline.json"
-    out.write_text(json.dumps({"device": "cpu", "device_name": name, "date": str(date.today()), "rows": rows}, indent=1))
+    out = ROOT / a.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"device": a.device, "warpfilm_device_name": wname, "precision": a.precision,
+                               "lammps_threads": a.omp if a.omp else 1, "cpu": name, "cpu_cores": os.cpu_count(),
+                               "date": str(date.today()), "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":

@@ -13,11 +13,13 @@
 #   bash benchmarks/gpu_session.sh vert [N] [S] # verticalization of 4 colonies on glass to N cells (≤ S s)
 #   bash benchmarks/gpu_session.sh glass [S]  # glass indentation under 1 and 10 kPa gels (≤ S s)
 #   bash benchmarks/gpu_session.sh physics [N] [S]  # glass, then vert
-#   bash benchmarks/gpu_session.sh speed BASE  # issue 16 (~6-8 min on an H100): gel throughput and
+#   bash benchmarks/gpu_session.sh speed BASE  # issue 16 (~5-7 min on an H100): gel throughput and
 #                                             # step/floor at 1e5-1e7 particles for this checkout and
 #                                             # for the baseline copy BASE (a folder holding warpfilm/ and
-#                                             # kernels/, e.g. .dev/baseline), each in its own process;
-#                                             # graphs on = off bit for bit; consistency; step profiles
+#                                             # kernels/, e.g. .dev/baseline), each in its own process,
+#                                             # and this checkout's scattered layout (A/B)
+#   bash benchmarks/gpu_session.sh speedcheck BASE  # graphs on = off bit for bit (g2-small), CPU vs GPU
+#                                             # consistency, step profiles (g2-small, G-II at 1/8; ~4-6 min)
 #   bash benchmarks/gpu_session.sh speedg2 S  # full-size G-II on this checkout for S s of stepping
 #   bash benchmarks/gpu_session.sh speedg2resume S  # continue it; the last call prints the chain:
 #                                             # stepping time summed over the calls, ms/step, cells
@@ -109,11 +111,19 @@ speed() {  # $1 = baseline folder
   log "gel throughput and floor, new kernels ($d; sizes $sizes)"
   with new timeout 200 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes --steps "$steps" --tag new \
     --out benchmarks/results/gel_speed_new.json; keep
+  log "gel throughput and floor, new package with the scattered layout (atomics) on $d: the A/B of the layout"
+  with new timeout 150 $py benchmarks/gel_throughput.py --device "$d" --sizes ${SPEED_AB_SIZES:-1e6 1e7} --steps "$steps" \
+    --layout scatter --tag new-scatter --out benchmarks/results/gel_speed_new_scatter.json; keep
   if [ -n "$base" ]; then
     log "gel throughput and floor, baseline ${1:-.dev/baseline} ($d), its own process"
     with base timeout 200 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes --steps "$steps" --tag baseline \
       --out benchmarks/results/gel_speed_base.json; keep
   fi
+}
+speedcheck() {  # $1 = baseline folder: bit identity, consistency, step profiles (new; baseline's G-II profile)
+  local rep=${SPEED_REPEAT:-20} d=$SPEED_DEVICE
+  pkg new . || return 1
+  local base=1; pkg base "${1:-.dev/baseline}" || base=
   log "graphs on = graphs off, bit for bit (g2-small, new kernels)"
   with new timeout 120 $py benchmarks/graph_check.py g2-small --device "$d" --steps "${SPEED_GRAPH_STEPS:-300}" --compare
   log "CPU vs $d consistency (float64, float32), new kernels"
@@ -174,12 +184,13 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     glass) glass "${2:-240}" ;;
     physics) glass 150; vert "${2:-5000}" "${3:-380}" ;;
     speed) speed "${2:-.dev/baseline}" ;;
+    speedcheck) speedcheck "${2:-.dev/baseline}" ;;
     speedg2) speedg2 run "${2:-480}" ;;
     speedg2resume) speedg2 resume "${2:-480}" ;;
     lammps) lammpsrun ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;
-    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S, speed BASE, speedg2 S, speedg2resume S, lammps)"; exit 2 ;;
+    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S, speed BASE, speedcheck BASE, speedg2 S, speedg2resume S, lammps)"; exit 2 ;;
   esac
   log "end"
 } 2>&1 | tee "$OUT/log.txt"

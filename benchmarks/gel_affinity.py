@@ -25,7 +25,7 @@ def parse(s):
     out = {}
     for kv in filter(None, s.split(",")):
         k, v = kv.split("=")
-        out[k] = float(v)
+        out[k] = int(v) if v.lstrip("-").isdigit() else float(v)
     return out
 
 

@@ -67,6 +67,21 @@ COLONY_KNOBS = {
                                  ("reg 0.01 um", [], True)],
                                 ("reg 0.001 um", ["substrate.adhesion_regularization=0.001"])),
 }
+#: the Δt diagnosis (docs/numerics.md §Where the Δt error comes from): at the default Δt, the
+#: noise at the diffusive intensity of the 0.09 s reference (kicks of fixed size per step: the
+#: intensity amp²/Δt is 4x higher at 0.09 s, so amp x 2 at 0.36 s matches it) and the block
+#: scheme's own-stiffness factor 1 instead of 2 (half the spurious drag on coherent motion)
+DIAGNOSIS = ([("noise x2", ["dynamics.noise=2e-07"], False),
+              ("factor 1", ["numerics.implicit_factor=1.0"], False),
+              ("dt 0.36 s", [], True)],
+             ("dt 0.09 s", ["numerics.steps_per_doubling=40000.0"]))
+#: the globally implicit scheme (numerics.scheme = "global") against the same fine reference
+GLOBAL = ([(f"global dt {dt:g} s", ['numerics.scheme="global"', f"numerics.steps_per_doubling={3600.0 / dt!r}"],
+            False) for dt in (36.0, 12.0, 3.6, 1.2, 0.36)]
+          + [("block dt 36 s", ["numerics.steps_per_doubling=100.0"], False),
+             ("block dt 12 s", ["numerics.steps_per_doubling=300.0"], False), ("dt 0.36 s", [], True)],
+          ("dt 0.09 s", ["numerics.steps_per_doubling=40000.0"]))
+EXTRA_KNOBS = {"dt diagnosis": DIAGNOSIS, "global scheme": GLOBAL}
 GEL_KNOB = ([("a 1.4 um", ["gel.lattice_constant=1.4"], False), ("a 1.15 um", [], True)],
             ("a 0.95 um", ["gel.lattice_constant=0.95"]))
 QUICK_COLONY = {"time step": ([("dt 1.2 s", ["numerics.steps_per_doubling=3000.0"], False),
@@ -101,7 +116,7 @@ def variants_of(knobs):
     return out, alias
 
 
-def _warm(prec=("float32", "float64")):
+def _warm(prec=("float32", "float64"), gel=True, extra=()):
     """Load every kernel a setting uses in this worker, so no timing includes compilation."""
     import os
     import tempfile as tf
@@ -111,8 +126,8 @@ def _warm(prec=("float32", "float64")):
 
     d = tf.mkdtemp()
     for p in prec:
-        for scene, ov in (("colony", []), ("colony", ['numerics.contact_law="line"']),
-                          ("g2-small", ["box.lo=[-4.0, -4.0, 0.0]", "box.hi=[4.0, 4.0, 4.0]"])):
+        for scene, ov in (("colony", []), ("colony", ['numerics.contact_law="line"']), *extra,
+                          *([("g2-small", ["box.lo=[-4.0, -4.0, 0.0]", "box.hi=[4.0, 4.0, 4.0]"])] if gel else [])):
             sc = load_scene(scene, [f'numerics.precision="{p}"', "run.frame_interval=60.0", *ov])
             start(sc, os.path.join(d, "w.h5"), device="cpu", duration=120.0, overwrite=True, progress=False,
                   stream=open(os.devnull, "w"))
@@ -209,6 +224,9 @@ def main():
     ap.add_argument("--workspace", default=None)
     ap.add_argument("--quick", action="store_true", help="3 seeds, 2 h colony / 1 h gel, a few settings (smoke run)")
     ap.add_argument("--from-json", default=None, metavar="JSON", help="only print the table and redraw the figure")
+    ap.add_argument("--knobs", nargs="+", default=None, metavar="KNOB",
+                    help=f"only these colony knobs (of {', '.join([*COLONY_KNOBS, *EXTRA_KNOBS])}), no gel; "
+                         "writes benchmarks/results/accuracy_cost_scheme.json and docs/img/accuracy_cost_scheme.png")
     a = ap.parse_args()
     if a.from_json:
         res = json.loads(Path(a.from_json).read_text())
@@ -220,10 +238,17 @@ def main():
         a.hours, a.gel_hours, a.seeds = min(a.hours, 2.0), min(a.gel_hours, 1.0), min(a.seeds, 3)
     colony_knobs = QUICK_COLONY if a.quick else COLONY_KNOBS
     gel_knob = QUICK_GEL if a.quick else GEL_KNOB
+    if a.knobs:
+        every = {**COLONY_KNOBS, **EXTRA_KNOBS}
+        bad = [k for k in a.knobs if k not in every]
+        if bad:
+            ap.error(f"--knobs: {bad} not among {list(every)}")
+        colony_knobs = {k: every[k] for k in a.knobs}
+        gel_knob = None
     ws = Path(a.workspace) if a.workspace else Path(tempfile.mkdtemp(prefix="accuracy-cost-"))
     ws.mkdir(parents=True, exist_ok=True)
     cvar, calias = variants_of(colony_knobs.values())
-    gvar, galias = variants_of([gel_knob])
+    gvar, galias = variants_of([gel_knob]) if gel_knob else ({}, {})
     hours_s, gel_s = a.hours * 3600.0, a.gel_hours * 3600.0
     (ws / "colony.toml").write_text(study_text(
         "accuracy-colony", "colony", ["run.stop_count=100000", "run.frame_interval=900.0", f"run.duration={hours_s}"],
@@ -243,10 +268,14 @@ def main():
         cluster, _ = local_cluster(workers=a.workers, device="cpu", dashboard_address=":0")
         client = Client(cluster)
     try:
-        client.run(_warm)
+        if a.knobs:
+            glob = [("colony", ['numerics.scheme="global"'])] if "global scheme" in a.knobs else []
+            client.run(_warm, ("float32",), False, glob)
+        else:
+            client.run(_warm)
         print(f"workspace {ws}; kernels loaded on {len(client.scheduler_info()['workers'])} workers "
               f"({time.time() - t0:.0f} s)", flush=True)
-        for name in ("colony", "gel"):
+        for name in ("colony", "gel") if gel_knob else ("colony",):
             run_study(ws / f"{name}.toml", ws / name, client=client, device="cpu", progress_interval=60.0)
     finally:
         client.close()
@@ -254,20 +283,21 @@ def main():
             cluster.close()
     total = time.time() - t0
     ctab, _ = read_table(ws / "colony")
-    gtab, _ = read_table(ws / "gel")
-    cruns, gruns = per_run(ctab), per_run(gtab)
+    gtab = read_table(ws / "gel")[0] if gel_knob else {"run_id": [], "status": []}
+    cruns, gruns = per_run(ctab), (per_run(gtab) if gel_knob else {})
     failed = [r for r, s in zip(ctab["run_id"], ctab["status"]) if s != "done"] + \
              [r for r, s in zip(gtab["run_id"], gtab["status"]) if s != "done"]
     res = {"date": time.strftime("%Y-%m-%d"), "device": "cpu", "hours": a.hours, "gel_hours": a.gel_hours,
            "seeds": a.seeds, "workers": a.workers, "wall_total_s": total, "failed_runs": sorted(set(failed)),
-           "command": "python benchmarks/accuracy_cost.py" + (" --quick" if a.quick else ""), "knobs": []}
+           "command": "python benchmarks/accuracy_cost.py" + (" --quick" if a.quick else "")
+           + (" --knobs " + " ".join(repr(k) for k in a.knobs) if a.knobs else ""), "knobs": []}
     software = json.loads((ws / "colony" / "points" / ctab["run_id"][0] / "status.json").read_text()).get("software")
     res["software"] = software
     print(f"\ncolony {a.hours:g} h, gel block {a.gel_hours:g} h; {a.seeds} seeds per setting; {total:.0f} s in all "
           f"({software})")
     print("error = setting mean - reference mean ± 95% CI (relative for count/radius/height/pressure/gel disp); "
           "floor = reference ensemble SD")
-    for knob, (settings, (rlabel, _)) in [*colony_knobs.items(), ("gel spacing", gel_knob)]:
+    for knob, (settings, (rlabel, _)) in [*colony_knobs.items(), *([("gel spacing", gel_knob)] if gel_knob else [])]:
         gel = knob == "gel spacing"
         obs = GEL_OBS if gel else OBS
         alias = galias if gel else calias
@@ -286,9 +316,10 @@ def main():
             cells = " ".join(f"{fmt(k, r['error'][k]) + ' ±' + fmt(k, r['ci95'][k]).lstrip('+'):>16}" for k in obs)
             print(f" {'*' if r['default'] else ' '}{r['setting']:>14} {r['wall_s']:7.1f} {cells}")
             print(f"  {'':>14} -> {verdict(r)}")
-    out = ws / "accuracy_cost_quick.json" if a.quick else ROOT / "benchmarks/results/accuracy_cost.json"
+    tag = "_scheme" if a.knobs else ""
+    out = ws / "accuracy_cost_quick.json" if a.quick else ROOT / f"benchmarks/results/accuracy_cost{tag}.json"
     out.write_text(json.dumps(res, indent=1, default=float))
-    fig = ws / "accuracy_cost_quick.png" if a.quick else ROOT / "docs/img/accuracy_cost.png"
+    fig = ws / "accuracy_cost_quick.png" if a.quick else ROOT / f"docs/img/accuracy_cost{tag}.png"
     plot(res, fig)
     print("\n" + markdown(res))
     print(f"wrote {out} and {fig}")

@@ -52,6 +52,27 @@ def contact_kernels(real):
         search_radius: real
         k_floor: real
 
+    @wp.struct
+    class PairList:
+        """The contact walk's pair list for the globally implicit step (``numerics.scheme =
+        "global"``, docs/numerics.md §Global scheme), capacity-sized with its count on the device:
+        pair p couples slots ``ij[p]`` = (i, j) by the stiffness Δt·k (``k`` [pN·µm⁻¹·s]) along
+        the unit normal ``e`` (i → j) with ``ai`` = r_i × ê, ``aj`` = r_j × ê [µm] (G = (g_i, −g_j),
+        g = (ê, r × ê), the pair's block of Δt K is Δt k G Gᵀ), and the near-parallel torque
+        stiffness Δt·k_rot (``kr`` [pN·µm·s]) on the relative rotation (P_i ω_i − P_j ω_j),
+        P = I − n̂n̂ᵀ. ``count[0]`` pairs were found; beyond the capacity a pair is not stored
+        and enters its cells' own blocks twice (the block scheme's factor 2: stable, coupling
+        lagged), and the host reports and grows the list. All arrays shape 0: no pair list
+        (block scheme)."""
+
+        ij: wp.array(dtype=wp.vec2i)
+        k: wp.array(dtype=real)
+        e: wp.array(dtype=vec)
+        ai: wp.array(dtype=vec)
+        aj: wp.array(dtype=vec)
+        kr: wp.array(dtype=real)
+        count: wp.array(dtype=wp.int32)
+
     @wp.func
     def magnitude_law(delta: real, m: real, sqrt_r: real, p: CellContactParams):
         """(U, |F|, dF/dδ) of a contact of overlap δ: Hertz (1), or the line law of length m
@@ -193,6 +214,7 @@ def contact_kernels(real):
             jac_ww: wp.array(dtype=mat),
             energy: wp.array(dtype=real),
             max_overlap: wp.array(dtype=real),
+            pairs: PairList,
             # Out (virial):
             w: wp.array(dtype=mat),
         ):
@@ -246,13 +268,26 @@ def contact_kernels(real):
                                 wp.atomic_add(energy, j, real(0.5) * u)
                             if stiff_dt > real(0.0):
                                 kdt = wp.max(kc, p.k_floor) * stiff_dt
+                                krdt = krot * stiff_dt
+                                if pairs.k.shape[0] > 0:
+                                    slot = wp.atomic_add(pairs.count, 0, 1)
+                                    if slot < pairs.k.shape[0]:
+                                        pairs.ij[slot] = wp.vec2i(i, j)
+                                        pairs.k[slot] = kdt
+                                        pairs.e[slot] = e
+                                        pairs.ai[slot] = wp.cross(ri, e)
+                                        pairs.aj[slot] = wp.cross(rj, e)
+                                        pairs.kr[slot] = krdt
+                                    else:  # list full: this pair block-Jacobi (factor 2), counted
+                                        kdt = real(2.0) * kdt
+                                        krdt = real(2.0) * krdt
                                 ju, juw, jw = g.add_rank1(ju, juw, jw, kdt, e, ri)
                                 eye = wp.identity(n=3, dtype=real)
-                                jw += (eye - wp.outer(ni, ni)) * (krot * stiff_dt)
+                                jw += (eye - wp.outer(ni, ni)) * krdt
                                 z = mat()
                                 bu, buw, bw = g.add_rank1(z, z, z, kdt, e, rj)
                                 nj = n[j]
-                                bw += (eye - wp.outer(nj, nj)) * (krot * stiff_dt)
+                                bw += (eye - wp.outer(nj, nj)) * krdt
                                 wp.atomic_add(jac_uu, j, bu)
                                 wp.atomic_add(jac_uw, j, buw)
                                 wp.atomic_add(jac_ww, j, bw)
@@ -277,7 +312,8 @@ def contact_kernels(real):
     #: each pair energy [pN·µm]; ``max_overlap[0]`` ← max δ [µm]. With ``stiff_dt`` = Δt > 0 each
     #: cell's own contact stiffness Δt·max(k, k_floor) g gᵀ is added to its implicit blocks
     #: ``jac_*`` (linearly implicit step; the floor keeps the hardening Hertz law, k(0) = 0, from
-    #: overshooting; docs/numerics.md).
+    #: overshooting; docs/numerics.md). ``pairs`` (``PairList``, shape 0 for the block scheme):
+    #: with ``stiff_dt`` > 0 every contact is also appended to it (globally implicit step).
     cell_contact = pair_walk(False)
     #: per-cell contact virial of (18), W_i = Σ_j r_ij ⊗ F_ij [pN·µm] added into ``w``: r_ij from
     #: the centre of i to the contact point (midway through the overlap; in the near-parallel
@@ -322,6 +358,7 @@ def contact_kernels(real):
 
     k = K()
     k.CellContactParams = CellContactParams
+    k.PairList = PairList
     k.cell_pair = cell_pair
     k.line_law = line_law
     k.cell_contact = cell_contact

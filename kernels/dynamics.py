@@ -9,6 +9,7 @@ import math
 
 import warp as wp
 
+from .contact import contact_kernels
 from .geometry import geometry
 from .guards import ERR_DISPLACEMENT, ERR_NONFINITE_FORCE, ERR_NONFINITE_STATE
 
@@ -40,6 +41,7 @@ def rng_for(seed: int, stream: int, cell_id: int) -> wp.uint32:
 def dynamics_kernels(real):
     g = geometry(real)
     vec, mat = g.vec, g.mat
+    PairList = contact_kernels(real).PairList
     pi = math.pi
     sphere_k = 4.0 / 3.0 * math.pi
     four_thirds = 4.0 / 3.0
@@ -121,6 +123,9 @@ def dynamics_kernels(real):
         jac_uu: wp.array(dtype=mat),
         jac_uw: wp.array(dtype=mat),
         jac_ww: wp.array(dtype=mat),
+        # In (global scheme; shape 0 for the block scheme): the solved q⁺ = (u⁺, ω⁺)
+        solved_u: wp.array(dtype=vec),
+        solved_w: wp.array(dtype=vec),
         # Out:
         x_out: wp.array(dtype=vec),
         n_out: wp.array(dtype=vec),
@@ -143,7 +148,11 @@ def dynamics_kernels(real):
         axisymmetric body), so ω×Iω ≡ 0. ρ = 0 is the overdamped limit. Trust region:
         with ``disp_cap`` > 0, a step that would move any point of the cell's centre line
         further than ``disp_cap`` [µm] is scaled down to it (``capped[0]`` counts these
-        cell-steps). Guards set ``error = [count, code, slot, step]``; once set, every later
+        cell-steps). Global scheme (``solved_u`` not empty): q⁺ is the conjugate-gradient solution
+        of the coupled system (``cg_*`` kernels) instead of the per-cell solve, and the trust
+        region bounds the *change* q⁺ − q by ``disp_cap`` (a coherent motion, exact in the coupled
+        linearisation, is not capped) and the displacement itself by half the guard
+        ``max_disp``. Guards set ``error = [count, code, slot, step]``; once set, every later
         step leaves the state as it is (halted on the device, diagnosed by the host at its
         next check). ``f, m, jac_*`` are zeroed for the next step.
         """
@@ -192,18 +201,39 @@ def dynamics_kernels(real):
         jac_uu[i] = mat()
         jac_uw[i] = mat()
         jac_ww[i] = mat()
-        auu_inv = wp.inverse(auu)
-        awu = wp.transpose(auw)
-        schur = aww - awu * auu_inv * auw
-        wp_ = wp.inverse(schur) * (bw - awu * (auu_inv * bu))
-        up = auu_inv * (bu - auw * wp_)
+        up = vec(real(0.0), real(0.0), real(0.0))
+        wp_ = vec(real(0.0), real(0.0), real(0.0))
+        u0 = vec(real(0.0), real(0.0), real(0.0))
+        w0 = vec(real(0.0), real(0.0), real(0.0))
+        if solved_u.shape[0] > 0:
+            up = solved_u[i]
+            wp_ = solved_w[i]
+            u0 = u[i]
+            w0 = omega[i]
+        else:
+            auu_inv = wp.inverse(auu)
+            awu = wp.transpose(auw)
+            schur = aww - awu * auu_inv * auw
+            wp_ = wp.inverse(schur) * (bw - awu * (auu_inv * bu))
+            up = auu_inv * (bu - auw * wp_)
         wp_ = wp_ - ni * wp.dot(wp_, ni)
         if disp_cap > real(0.0):
-            reach = (wp.length(up) + wp.length(wp_) * real(0.5) * li) * dt
-            if reach > disp_cap:
+            reach = (wp.length(up - u0) + wp.length(wp_ - w0) * real(0.5) * li) * dt
+            hit = reach > disp_cap
+            if hit:
                 sc = disp_cap / reach
-                up = up * sc
-                wp_ = wp_ * sc
+                up = u0 + (up - u0) * sc
+                wp_ = w0 + (wp_ - w0) * sc
+                if solved_u.shape[0] > 0:
+                    wp_ = wp_ - ni * wp.dot(wp_, ni)
+            if solved_u.shape[0] > 0:  # and the displacement itself within half the guard
+                reach = (wp.length(up) + wp.length(wp_) * real(0.5) * li) * dt
+                if reach > real(0.5) * max_disp:
+                    sc = real(0.5) * max_disp / reach
+                    up = up * sc
+                    wp_ = wp_ * sc
+                    hit = True
+            if hit:
                 wp.atomic_add(capped, 0, 1)
         dx = up * dt
         code = int(0)
@@ -229,6 +259,294 @@ def dynamics_kernels(real):
         length_out[i] = li
         u_out[i] = up
         omega_out[i] = wp_
+
+
+    # -- the globally linearly implicit step (numerics.scheme = "global", docs/numerics.md)
+    @wp.struct
+    class GlobalSolveParams:
+        """The binding of the coupled solve (``warpfilm.solver.Solver.bind_global``):
+        ``cg_tolerance`` [1] (converged when ‖r‖_{D⁻¹} ≤ tol ‖b‖_{D⁻¹}), ``cg_iterations`` the cap."""
+
+        cg_tolerance: real
+        cg_iterations: int
+
+    @wp.func
+    def block_solve(iuu: mat, auw: mat, isc: mat, bu: vec, bw: vec):
+        """(u, w) = D⁻¹ (bu, bw) for D = [[A_uu, A_uw], [A_uwᵀ, A_ww]] from ``iuu`` = A_uu⁻¹ and
+        ``isc`` = S⁻¹, S = A_ww − A_uwᵀ A_uu⁻¹ A_uw (the per-cell Schur solve of ``integrate``)."""
+        awu = wp.transpose(auw)
+        w = isc * (bw - awu * (iuu * bu))
+        u = iuu * (bu - auw * w)
+        return u, w
+
+    @wp.func
+    def converged(k: int, tol2: wp.float64, rz: wp.array(dtype=wp.float64), bz: wp.array(dtype=wp.float64)) -> bool:
+        """Iteration ``k`` has nothing to do: rᵀD⁻¹r ≤ tol² bᵀD⁻¹b (an iteration skipped leaves
+        rz[k + 1] = 0, so every later one is skipped too); k < 0 never."""
+        if k < 0:
+            return False
+        return rz[k] <= tol2 * bz[0]
+
+    @wp.kernel
+    def cg_init(
+        # Model:
+        p: IntegratorParams,
+        dt: real,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        length: wp.array(dtype=real),
+        u: wp.array(dtype=vec),
+        omega: wp.array(dtype=vec),
+        f: wp.array(dtype=vec),
+        m: wp.array(dtype=vec),
+        # In, completed in place to the diagonal blocks D of the coupled matrix:
+        jac_uu: wp.array(dtype=mat),
+        jac_uw: wp.array(dtype=mat),
+        jac_ww: wp.array(dtype=mat),
+        # Out:
+        inv_uu: wp.array(dtype=mat),
+        inv_s: wp.array(dtype=mat),
+        xu: wp.array(dtype=vec),
+        xw: wp.array(dtype=vec),
+        ru: wp.array(dtype=vec),
+        rw: wp.array(dtype=vec),
+        bz: wp.array(dtype=wp.float64),
+    ):
+        """Set up A q⁺ = b, A = M/Δt + C + Δt K (K with every pair's coupling), b = M/Δt q + F:
+        D = the per-cell 6×6 blocks of A (``jac_*`` plus mass and ambient drag, as ``integrate``),
+        its factors A_uu⁻¹ and S⁻¹ (the block-Jacobi preconditioner), the start q⁺₀ = q (the
+        previous velocities), r = b − D q (the pairs' part follows, ``cg_pair_apply``) and
+        bᵀD⁻¹b into ``bz[0]``."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        radius = p.radius
+        li = length[i]
+        vol = real(sphere_k) * radius * radius * radius + real(pi) * radius * radius * li
+        ell = li + real(2.0) * radius
+        mass = p.density * vol
+        inertia = mass * (ell * ell / real(12.0) + radius * radius / real(4.0))
+        crot = p.ambient_viscosity * ell * ell / real(12.0)
+        eye = wp.identity(n=3, dtype=real)
+        auu = jac_uu[i] + eye * (mass / dt + p.ambient_viscosity)
+        auw = jac_uw[i]
+        aww = jac_ww[i] + eye * (inertia / dt + crot)
+        jac_uu[i] = auu
+        jac_ww[i] = aww
+        iuu = wp.inverse(auu)
+        isc = wp.inverse(aww - wp.transpose(auw) * iuu * auw)
+        inv_uu[i] = iuu
+        inv_s[i] = isc
+        ui = u[i]
+        wi = omega[i]
+        bu = ui * (mass / dt) + f[i]
+        bw = wi * (inertia / dt) + m[i]
+        xu[i] = ui
+        xw[i] = wi
+        ru[i] = bu - (auu * ui + auw * wi)
+        rw[i] = bw - (wp.transpose(auw) * ui + aww * wi)
+        zu, zw = block_solve(iuu, auw, isc, bu, bw)
+        wp.atomic_add(bz, 0, wp.float64(wp.dot(bu, zu) + wp.dot(bw, zw)))
+
+    @wp.kernel
+    def cg_pair_apply(
+        # Model:
+        sp: GlobalSolveParams,
+        k: int,
+        sign: real,
+        # State in:
+        pairs: PairList,
+        n: wp.array(dtype=vec),
+        vu: wp.array(dtype=vec),
+        vw: wp.array(dtype=vec),
+        rz: wp.array(dtype=wp.float64),
+        bz: wp.array(dtype=wp.float64),
+        # Out (added):
+        yu: wp.array(dtype=vec),
+        yw: wp.array(dtype=vec),
+        pap: wp.array(dtype=wp.float64),
+    ):
+        """y += sign · O v with O the pairs' off-diagonal blocks of A: for pair (i, j),
+        y_i −= Δt k g_i (g_j·v_j) + Δt k_rot P_i P_j ω_j and symmetrically (g·v = ê·v_u + a·v_ω);
+        with ``pap`` not empty, 2 v_iᵀ O_ij v_j is added into ``pap[k]`` (the pairs' part of pᵀAp).
+        Skipped when iteration ``k`` has converged (k < 0: the start residual)."""
+        t = wp.tid()
+        npair = wp.min(pairs.count[0], pairs.k.shape[0])
+        if t >= npair:
+            return
+        if converged(k, wp.float64(sp.cg_tolerance) * wp.float64(sp.cg_tolerance), rz, bz):
+            return
+        ij = pairs.ij[t]
+        i = ij[0]
+        j = ij[1]
+        kdt = pairs.k[t]
+        e = pairs.e[t]
+        ai = pairs.ai[t]
+        aj = pairs.aj[t]
+        ni = n[i]
+        nj = n[j]
+        eye = wp.identity(n=3, dtype=real)
+        pij = (eye - wp.outer(ni, ni)) * (eye - wp.outer(nj, nj))
+        gi = wp.dot(e, vu[i]) + wp.dot(ai, vw[i])
+        gj = wp.dot(e, vu[j]) + wp.dot(aj, vw[j])
+        kr = pairs.kr[t]
+        ti = pij * vw[j]  # P_i P_j ω_j
+        tj = wp.transpose(pij) * vw[i]  # P_j P_i ω_i
+        s = -sign
+        wp.atomic_add(yu, i, e * (s * kdt * gj))
+        wp.atomic_add(yw, i, ai * (s * kdt * gj) + ti * (s * kr))
+        wp.atomic_add(yu, j, e * (s * kdt * gi))
+        wp.atomic_add(yw, j, aj * (s * kdt * gi) + tj * (s * kr))
+        if pap.shape[0] > 0:
+            wp.atomic_add(pap, k, wp.float64(real(-2.0) * (kdt * gi * gj + kr * wp.dot(vw[i], ti))))
+
+    @wp.kernel
+    def cg_precondition(
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        jac_uw: wp.array(dtype=mat),
+        inv_uu: wp.array(dtype=mat),
+        inv_s: wp.array(dtype=mat),
+        ru: wp.array(dtype=vec),
+        rw: wp.array(dtype=vec),
+        # Out:
+        zu: wp.array(dtype=vec),
+        zw: wp.array(dtype=vec),
+        rz: wp.array(dtype=wp.float64),
+    ):
+        """z = D⁻¹ r, rz[0] += rᵀz (the start of the iteration)."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        a, b = block_solve(inv_uu[i], jac_uw[i], inv_s[i], ru[i], rw[i])
+        zu[i] = a
+        zw[i] = b
+        wp.atomic_add(rz, 0, wp.float64(wp.dot(ru[i], a) + wp.dot(rw[i], b)))
+
+    @wp.kernel
+    def cg_direction(
+        # Model:
+        sp: GlobalSolveParams,
+        k: int,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        jac_uu: wp.array(dtype=mat),
+        jac_uw: wp.array(dtype=mat),
+        jac_ww: wp.array(dtype=mat),
+        zu: wp.array(dtype=vec),
+        zw: wp.array(dtype=vec),
+        rz: wp.array(dtype=wp.float64),
+        bz: wp.array(dtype=wp.float64),
+        # Out:
+        pu: wp.array(dtype=vec),
+        pw: wp.array(dtype=vec),
+        apu: wp.array(dtype=vec),
+        apw: wp.array(dtype=vec),
+        pap: wp.array(dtype=wp.float64),
+    ):
+        """Iteration k, part 1: p = z + β p (β = rz[k]/rz[k−1], 0 at k = 0), Ap = D p,
+        pap[k] += pᵀDp."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        if converged(k, wp.float64(sp.cg_tolerance) * wp.float64(sp.cg_tolerance), rz, bz):
+            return
+        a = zu[i]
+        b = zw[i]
+        if k > 0:
+            beta = real(rz[k] / rz[k - 1])
+            a = a + pu[i] * beta
+            b = b + pw[i] * beta
+        pu[i] = a
+        pw[i] = b
+        auw = jac_uw[i]
+        yu = jac_uu[i] * a + auw * b
+        yw = wp.transpose(auw) * a + jac_ww[i] * b
+        apu[i] = yu
+        apw[i] = yw
+        wp.atomic_add(pap, k, wp.float64(wp.dot(a, yu) + wp.dot(b, yw)))
+
+    @wp.kernel
+    def cg_update(
+        # Model:
+        sp: GlobalSolveParams,
+        k: int,
+        # State in:
+        count: wp.array(dtype=wp.int32),
+        jac_uw: wp.array(dtype=mat),
+        inv_uu: wp.array(dtype=mat),
+        inv_s: wp.array(dtype=mat),
+        pu: wp.array(dtype=vec),
+        pw: wp.array(dtype=vec),
+        apu: wp.array(dtype=vec),
+        apw: wp.array(dtype=vec),
+        pap: wp.array(dtype=wp.float64),
+        bz: wp.array(dtype=wp.float64),
+        # Out:
+        xu: wp.array(dtype=vec),
+        xw: wp.array(dtype=vec),
+        ru: wp.array(dtype=vec),
+        rw: wp.array(dtype=vec),
+        zu: wp.array(dtype=vec),
+        zw: wp.array(dtype=vec),
+        rz: wp.array(dtype=wp.float64),
+    ):
+        """Iteration k, part 2: α = rz[k]/pap[k], x += αp, r −= αAp, z = D⁻¹r, rz[k+1] += rᵀz."""
+        i = wp.tid()
+        if i >= count[0]:
+            return
+        if converged(k, wp.float64(sp.cg_tolerance) * wp.float64(sp.cg_tolerance), rz, bz):
+            return
+        alpha = real(rz[k] / pap[k])
+        xu[i] = xu[i] + pu[i] * alpha
+        xw[i] = xw[i] + pw[i] * alpha
+        a = ru[i] - apu[i] * alpha
+        b = rw[i] - apw[i] * alpha
+        ru[i] = a
+        rw[i] = b
+        c, d = block_solve(inv_uu[i], jac_uw[i], inv_s[i], a, b)
+        zu[i] = c
+        zw[i] = d
+        wp.atomic_add(rz, k + 1, wp.float64(wp.dot(a, c) + wp.dot(b, d)))
+
+    @wp.kernel
+    def cg_finish(
+        # Model:
+        sp: GlobalSolveParams,
+        # In, cleared for the next step:
+        rz: wp.array(dtype=wp.float64),
+        pap: wp.array(dtype=wp.float64),
+        bz: wp.array(dtype=wp.float64),
+        pairs: PairList,
+        # Out:
+        stats: wp.array(dtype=wp.int64),
+    ):
+        """Single thread, after the iterations: ``stats`` += [1 step, iterations used, 1 if the
+        cap was reached unconverged, pairs beyond the list's capacity]; ``stats[4]`` = the most
+        iterations of a step, ``stats[5]`` = the most pairs of a step. Clears the scalars and the
+        pair count for the next step."""
+        cap = sp.cg_iterations
+        tol2 = wp.float64(sp.cg_tolerance) * wp.float64(sp.cg_tolerance)
+        used = cap
+        hit = wp.int64(1)
+        for k in range(cap + 1):
+            if hit == wp.int64(1) and rz[k] <= tol2 * bz[0]:
+                used = k
+                hit = wp.int64(0)
+        npair = pairs.count[0]
+        stats[0] = stats[0] + wp.int64(1)
+        stats[1] = stats[1] + wp.int64(used)
+        stats[2] = stats[2] + hit
+        if npair > pairs.k.shape[0]:
+            stats[3] = stats[3] + wp.int64(npair - pairs.k.shape[0])
+        stats[4] = wp.max(stats[4], wp.int64(used))
+        stats[5] = wp.max(stats[5], wp.int64(npair))
+        for k in range(cap + 1):
+            rz[k] = wp.float64(0.0)
+        for k in range(cap):
+            pap[k] = wp.float64(0.0)
+        bz[0] = wp.float64(0.0)
+        pairs.count[0] = 0
 
     @wp.kernel
     def grow(
@@ -429,4 +747,8 @@ def dynamics_kernels(real):
     k.cell_list_keys, k.cell_list_ranges = cell_list_keys, cell_list_ranges
     k.init_growth_rates = init_growth_rates
     k.drag_virial = drag_virial
+    k.GlobalSolveParams = GlobalSolveParams
+    k.block_solve = block_solve
+    k.cg_init, k.cg_pair_apply, k.cg_precondition = cg_init, cg_pair_apply, cg_precondition
+    k.cg_direction, k.cg_update, k.cg_finish = cg_direction, cg_update, cg_finish
     return k

@@ -148,6 +148,11 @@ class Model:
         self.implicit_stiffness = params.numerics.integrator == "implicit"
         #: factor × Δt multiplies the own-stiffness blocks (0 for the explicit scheme)
         self.stiff_factor = params.numerics.implicit_factor if self.implicit_stiffness else 0.0
+        #: the globally implicit step (``numerics.scheme = "global"``): cell contacts coupled
+        self.global_solve = self.implicit_stiffness and params.numerics.scheme == "global"
+        #: the factor of the cells' contact and substrate stiffness: 1 in the global scheme
+        #: (the coupled matrix holds every pair), else ``stiff_factor`` (gel terms: always that)
+        self.cell_stiff_factor = 1.0 if self.global_solve else self.stiff_factor
         #: trust-region radius of the implicit scheme [µm] (0 = off; never for explicit)
         self.displacement_cap = params.numerics.displacement_cap if self.implicit_stiffness else 0.0
         self.kernels = dynamics_kernels(self.real)

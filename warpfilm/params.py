@@ -224,6 +224,13 @@ class NumericsParams(_Validated):
     precision: str = _p("float32", "", choices=("float32", "float64"), doc="floating-point type of all kernels")
     integrator: str = _p("implicit", "", choices=("implicit", "explicit"),
                          doc="implicit: drag and each cell's own contact stiffness implicit; explicit: drag only")
+    scheme: str = _p("block", "", choices=("block", "global"),
+                     doc="implicit: block = each cell's own stiffness (neighbours lagged); global = all cells' contact "
+                         "stiffness coupled, solved by conjugate gradients (docs/numerics.md)")
+    cg_tolerance: float = _p(1e-4, "", 0.0, 0.1, lo_open=True,
+                             doc="global: converged when |r| <= tol |b| (block-Jacobi-preconditioned norm)")
+    cg_iterations: int = _p(40, "", 1, 1000, doc="global: iteration cap per step (a step at the cap is counted)")
+    pair_capacity: int = _p(8, "", 1, 256, doc="global: contact pairs stored per cell slot (overflow counted, grown)")
     time_step: float = _p(0.0, TIME, 0.0, 1e4, doc="Δt; 0 = automatic (see docs/numerics.md)")
     implicit_factor: float = _p(2.0, "", 0.5, 100.0,
                                 doc="implicit: own stiffness enters as factor × Δt × K_ii (2 = no overshoot of pair modes)")
@@ -240,6 +247,12 @@ class NumericsParams(_Validated):
     check_interval: int = _p(50, "", 1, 100000, doc="steps between host checks (count, capacity, guards)")
     graph: str = _p("auto", "", choices=("auto", "on", "off"),
                     doc="replay the steps between checks as one captured graph (auto: on, falling back to launches if capture fails)")
+
+    def _check(self):
+        if self.scheme == "global" and self.integrator != "implicit":
+            raise ParameterError(f"numerics.scheme = 'global' is not allowed with numerics.integrator = "
+                                 f"{self.integrator!r}: the coupled step is linearly implicit; use integrator = "
+                                 "'implicit' or scheme = 'block'")
 
 
 @dataclass(frozen=True)

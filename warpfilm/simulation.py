@@ -107,6 +107,8 @@ class Simulation:
             self._grow(max(2 * self.capacity, 2 * count))
             st = self.state
             st.overflow.zero_()
+        if self.solver.check_pairs(self.capacity):  # the global scheme's pair list was full: grown
+            self._graphs.clear()
         self.count = count
         self._since_check = 0
         return count

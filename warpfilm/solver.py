@@ -5,13 +5,24 @@ Order of one step (a fixed sequence of launches on capacity-sized arrays, no hos
 2. each declared force term adds into the solver's accumulators (cell contact, substrate,
    noise, gel network, gel on glass, cell–gel), all reading ``state_in``;
 3. ``integrate`` writes the cells of ``state_out`` (docs/model.md eq. 17 with implicit drag) and
-   ``gel_integrate`` its gel particles; both clear the accumulators for the next step;
+   ``gel_integrate`` its gel particles; both clear the accumulators for the next step. In the
+   globally implicit scheme (``numerics.scheme = "global"``) the coupled system of all cells is
+   solved first, by block-Jacobi-preconditioned conjugate gradients over the contact walk's pair
+   list: ``cg_init``, the pairs' part of the start residual, ``cg_precondition``, then
+   ``numerics.cg_iterations`` × (``cg_direction``, ``cg_pair_apply``, ``cg_update``), each
+   returning at once on the device once converged, and ``cg_finish`` (statistics, clearing);
+   ``integrate`` takes its solution;
 4. each declared updater changes ``state_out`` (growth, division).
 The caller swaps the two states. The sequence for a given (state_in, state_out, control, dt)
 is recorded once and replayed, so ordinary steps pay no argument packing. The solver owns
 its scratch: the accumulators ``acc`` and the terms' cell lists.
 """
 from __future__ import annotations
+
+import sys
+
+import numpy as np
+import warp as wp
 
 from .terms import Accumulators, build_terms, launch
 
@@ -30,9 +41,19 @@ class Solver:
         b.displacement_cap = model.displacement_cap
         return b
 
+    @staticmethod
+    def bind_global(model):
+        """``kernels.dynamics.GlobalSolveParams`` of the model (the coupled solve's binding)."""
+        n = model.params.numerics
+        b = model.kernels.GlobalSolveParams()
+        b.cg_tolerance = n.cg_tolerance
+        b.cg_iterations = n.cg_iterations
+        return b
+
     def __init__(self, model, capacity: int, energy: bool = False):
         self.model = model
         self.p = self.bind(model)
+        self.gp = self.bind_global(model)
         if model.gel is None and model.has("gel"):
             raise ValueError("a model with the gel effect needs its gel network (warpfilm.gel.Gel.build)")
         self._energy = energy
@@ -41,12 +62,53 @@ class Solver:
         self.terms = build_terms(model, capacity, "force")
         self.updaters = build_terms(model, capacity, "update")
         self._programs = {}
+        self._stats = np.zeros(6, dtype=np.int64)
 
-    def resize(self, capacity: int):
-        self.acc = Accumulators(self.model, capacity, energy=self._energy)
+    def resize(self, capacity: int, pair_capacity: int | None = None):
+        """New accumulators for ``capacity`` cells (the pair list: ``pair_capacity`` pairs, by
+        default ``numerics.pair_capacity`` per cell, never fewer than before); the solve's
+        statistics carry over."""
+        self._stats = self.solve_stats(raw=True)
+        if pair_capacity is None:
+            pair_capacity = max(capacity * self.model.params.numerics.pair_capacity, self.acc.pair_capacity)
+        self.acc = Accumulators(self.model, capacity, energy=self._energy, pair_capacity=pair_capacity)
         for t in self.controls + self.terms + self.updaters:
             t.resize(self.model, capacity)
         self._programs.clear()
+
+    def check_pairs(self, capacity: int) -> bool:
+        """Host check of the global scheme's pair list: if any step since the last check found
+        more pairs than it holds (those pairs were treated block-Jacobi, ``cg_stats[3]``),
+        report it on stderr and double the list (or fit the most pairs seen, ×1.5). True when
+        the accumulators were replaced (the caller drops its graphs)."""
+        if not self.model.global_solve:
+            return False
+        st = self.acc.cg_stats.numpy()
+        if st[3] == 0 and st[5] <= self.acc.pair_capacity:
+            return False
+        new = max(2 * self.acc.pair_capacity, int(1.5 * st[5]))
+        sys.stderr.write(f"warpfilm: contact pair list full ({int(st[5])} pairs in a step, capacity "
+                         f"{self.acc.pair_capacity}; {int(st[3])} pair-steps coupled block-Jacobi since the last "
+                         f"check): growing it to {new} (numerics.pair_capacity sets the start)\n")
+        self._overflow_reported = getattr(self, "_overflow_reported", 0) + int(st[3])
+        self.resize(capacity, pair_capacity=new)
+        return True
+
+    def solve_stats(self, raw: bool = False):
+        """The coupled solve's counters since the solver was built: ``steps``, ``iterations``
+        (total), ``at_cap`` (steps that reached ``numerics.cg_iterations`` unconverged; they go
+        on with the last iterate), ``pair_overflow`` (pair-steps beyond the pair list, coupled
+        block-Jacobi), ``max_iterations``, ``max_pairs`` (of one step). None for the block scheme."""
+        if not self.model.global_solve:
+            return None
+        cur = self.acc.cg_stats.numpy().astype(np.int64)
+        tot = self._stats.copy()
+        tot[:4] += cur[:4]
+        tot[4:] = np.maximum(tot[4:], cur[4:])
+        if raw:
+            return tot
+        keys = ("steps", "iterations", "at_cap", "pair_overflow", "max_iterations", "max_pairs")
+        return dict(zip(keys, (int(v) for v in tot)))
 
     def eval_forces(self, state):
         """Forces and moments of all declared terms on ``state`` into ``acc`` (cleared first)."""
@@ -67,10 +129,13 @@ class Solver:
                 prog += c.ops(m, state_in, control, dt)
             for t in self.terms:
                 prog += t.ops(m, state_in, acc, dt)
+            if m.global_solve:
+                prog += self.global_ops(state_in, dt)
             prog.append(launch(
                 m, m.kernels.integrate, state_in.capacity,
                 [self.p, dt, state_in.count, state_in.x, state_in.n, state_in.length, state_in.u, state_in.omega],
-                [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, state_out.x, state_out.n, state_out.length, state_out.u, state_out.omega,
+                [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.xu, acc.xw, state_out.x, state_out.n,
+                 state_out.length, state_out.u, state_out.omega,
                  state_in.clock, state_in.step, state_in.error, state_in.capped]))
             gl = m.gel
             if gl is not None:
@@ -84,6 +149,34 @@ class Solver:
                 self._programs.clear()
             self._programs[key] = prog
         return prog
+
+    def global_ops(self, state, dt: float) -> list:
+        """The recorded launches of the coupled solve (A q⁺ = b, kernels.dynamics ``cg_*``)."""
+        m, k, a, gp, cap = self.model, self.model.kernels, self.acc, self.gp, self.model.params.numerics.cg_iterations
+        nc, npair = state.capacity, max(a.pair_capacity, 1)
+        f64 = wp.empty(0, dtype=wp.float64, device=m.device)
+        ops = [
+            launch(m, k.cg_init, nc, [self.p, dt, state.count, state.length, state.u, state.omega, a.f, a.m],
+                   [a.jac_uu, a.jac_uw, a.jac_ww, a.inv_uu, a.inv_s, a.xu, a.xw, a.ru, a.rw, a.cg_bz]),
+            launch(m, k.cg_pair_apply, npair, [gp, -1, -1.0, a.pairs, state.n, a.xu, a.xw, a.cg_rz, a.cg_bz],
+                   [a.ru, a.rw, f64]),
+            launch(m, k.cg_precondition, nc, [state.count, a.jac_uw, a.inv_uu, a.inv_s, a.ru, a.rw],
+                   [a.zu, a.zw, a.cg_rz]),
+        ]
+        for it in range(cap):
+            ops += [
+                launch(m, k.cg_direction, nc,
+                       [gp, it, state.count, a.jac_uu, a.jac_uw, a.jac_ww, a.zu, a.zw, a.cg_rz, a.cg_bz],
+                       [a.pu, a.pw, a.apu, a.apw, a.cg_pap]),
+                launch(m, k.cg_pair_apply, npair, [gp, it, 1.0, a.pairs, state.n, a.pu, a.pw, a.cg_rz, a.cg_bz],
+                       [a.apu, a.apw, a.cg_pap]),
+                launch(m, k.cg_update, nc,
+                       [gp, it, state.count, a.jac_uw, a.inv_uu, a.inv_s, a.pu, a.pw, a.apu, a.apw, a.cg_pap,
+                        a.cg_bz],
+                       [a.xu, a.xw, a.ru, a.rw, a.zu, a.zw, a.cg_rz]),
+            ]
+        ops.append(launch(m, k.cg_finish, 1, [gp], [a.cg_rz, a.cg_pap, a.cg_bz, a.pairs, a.cg_stats]))
+        return ops
 
     def step(self, state_in, state_out, control, dt: float):
         """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (population arrays shared)."""

@@ -96,9 +96,19 @@ class Accumulators:
     cell), ``energy`` (capacity,) [pN·µm] or shape (0,) when energies are not requested,
     ``max_overlap`` (1,) [µm]; ``div_flag``/``div_offset`` for division. Gel particles (m =
     ``model.gel.count``, 0 without a gel): ``gel_f`` (m,) vec3 [pN], ``gel_jac`` (m,) mat33
-    [pN/µm × s], ``gel_energy`` (m,) or (0,)."""
+    [pN/µm × s], ``gel_energy`` (m,) or (0,).
 
-    def __init__(self, model, capacity: int, energy: bool = False):
+    The globally implicit step (``model.global_solve``) adds the contact walk's pair list
+    ``pairs`` (``kernels.contact.PairList``, capacity × ``numerics.pair_capacity`` pairs) and the
+    conjugate-gradient scratch: the iterate ``xu``/``xw`` (the solved u⁺ [µm/s], ω⁺ [1/s]),
+    residual ``ru``/``rw``, preconditioned residual ``zu``/``zw``, direction ``pu``/``pw`` and its
+    image ``apu``/``apw`` (capacity,) vec3 each, the preconditioner factors ``inv_uu``/``inv_s``
+    (capacity,) mat33, the scalars ``cg_rz`` (cap + 1,), ``cg_pap`` (cap,), ``cg_bz`` (1,) float64,
+    and ``cg_stats`` (6,) int64 (``kernels.dynamics.cg_finish``: steps, iterations, steps at the
+    cap, pairs beyond the list, most iterations and most pairs of a step). Without it these are
+    shape (0,)."""
+
+    def __init__(self, model, capacity: int, energy: bool = False, pair_capacity: int | None = None):
         dev, vec, mat, real = model.device, model.vec, model.mat, model.real
         self.f = wp.zeros(capacity, dtype=vec, device=dev)
         self.m = wp.zeros(capacity, dtype=vec, device=dev)
@@ -113,6 +123,32 @@ class Accumulators:
         self.gel_f = wp.zeros(m, dtype=vec, device=dev)
         self.gel_jac = wp.zeros(m, dtype=mat, device=dev)
         self.gel_energy = wp.zeros(m if energy else 0, dtype=real, device=dev)
+        glob = getattr(model, "global_solve", False)
+        nc = capacity if glob else 0
+        for name in ("xu", "xw", "ru", "rw", "zu", "zw", "pu", "pw", "apu", "apw"):
+            setattr(self, name, wp.zeros(nc, dtype=vec, device=dev))
+        self.inv_uu = wp.zeros(nc, dtype=mat, device=dev)
+        self.inv_s = wp.zeros(nc, dtype=mat, device=dev)
+        cap = model.params.numerics.cg_iterations if glob else 0
+        self.cg_rz = wp.zeros(cap + 1 if glob else 0, dtype=wp.float64, device=dev)
+        self.cg_pap = wp.zeros(cap, dtype=wp.float64, device=dev)
+        self.cg_bz = wp.zeros(1 if glob else 0, dtype=wp.float64, device=dev)
+        self.cg_stats = wp.zeros(6 if glob else 0, dtype=wp.int64, device=dev)
+        if pair_capacity is None:
+            pair_capacity = capacity * model.params.numerics.pair_capacity
+        np_ = pair_capacity if glob else 0
+        pl = contact_kernels(real).PairList()
+        pl.ij = wp.zeros(np_, dtype=wp.vec2i, device=dev)
+        pl.k = wp.zeros(np_, dtype=real, device=dev)
+        pl.e = wp.zeros(np_, dtype=vec, device=dev)
+        pl.ai = wp.zeros(np_, dtype=vec, device=dev)
+        pl.aj = wp.zeros(np_, dtype=vec, device=dev)
+        pl.kr = wp.zeros(np_, dtype=real, device=dev)
+        self.pair_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        pl.count = self.pair_count
+        #: the pair list of the globally implicit step (shape 0 without it)
+        self.pairs = pl
+        self.pair_capacity = np_
 
     def clear(self):
         for a in (self.f, self.m, self.jac_uu, self.jac_uw, self.jac_ww, self.gel_f, self.gel_jac):
@@ -120,6 +156,7 @@ class Accumulators:
         for a in (self.energy, self.gel_energy):
             if a.shape[0]:
                 a.zero_()
+        self.pair_count.zero_()
 
 
 class CellList:
@@ -205,10 +242,23 @@ class CellContact:
                       outputs)
 
     def ops(self, model, state, acc, dt: float = 0.0):
+        """The list rebuild and the pair walk: forces, own blocks (× ``model.cell_stiff_factor``
+        Δt) and, in the global scheme, the pair list ``acc.pairs``."""
         none = wp.empty(0, dtype=model.mat, device=model.device)
         return self.cells.ops(model, state.x, "cells") + [
-            self._walk(model, self.k.cell_contact, state, model.stiff_factor * dt,
-                       [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap, none])]
+            self._walk(model, self.k.cell_contact, state, model.cell_stiff_factor * dt,
+                       [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy, acc.max_overlap, acc.pairs,
+                        none])]
+
+    def no_pairs(self, model):
+        """An empty ``PairList`` (the virial walk)."""
+        pl = self.k.PairList()
+        dev, real, vec = model.device, model.real, model.vec
+        pl.ij = wp.empty(0, dtype=wp.vec2i, device=dev)
+        pl.k = pl.kr = wp.empty(0, dtype=real, device=dev)
+        pl.e = pl.ai = pl.aj = wp.empty(0, dtype=vec, device=dev)
+        pl.count = wp.zeros(1, dtype=wp.int32, device=dev)
+        return pl
 
     def virial(self, model, state, w_int, w_vis):
         self.cells.build(model, state.x)
@@ -216,7 +266,7 @@ class CellContact:
         e3, e33 = wp.empty(0, dtype=vec, device=dev), wp.empty(0, dtype=model.mat, device=dev)
         self._walk(model, self.k.cell_virial, state, 0.0,
                    [e3, e3, e33, e33, e33, wp.empty(0, dtype=real, device=dev), wp.empty(0, dtype=real, device=dev),
-                    w_int])()
+                    self.no_pairs(model), w_int])()
 
     @classmethod
     def evaluate(cls, p: Parameters, real, device, x, n, length, energy, f, m):
@@ -259,7 +309,7 @@ class Substrate:
 
     def ops(self, model, state, acc, dt: float = 0.0):
         return [launch(model, self.k.substrate_forces, state.capacity,
-                       [self.p, model.stiff_factor * dt, state.count, state.x, state.n, state.length],
+                       [self.p, model.cell_stiff_factor * dt, state.count, state.x, state.n, state.length],
                        [acc.f, acc.m, acc.energy, acc.jac_uu, acc.jac_uw, acc.jac_ww])]
 
     def virial(self, model, state, w_int, w_vis):

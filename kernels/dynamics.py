@@ -227,7 +227,7 @@ def dynamics_kernels(real):
                 if solved_u.shape[0] > 0:
                     wp_ = wp_ - ni * wp.dot(wp_, ni)
             if solved_u.shape[0] > 0:  # and the displacement itself within half the guard
-                reach = (wp.length(up) + wp.length(wp_) * real(0.5) * li) * dt
+                reach = (wp.length(up) + wp.length(wp_) * real(0.5) * ell) * dt
                 if reach > real(0.5) * max_disp:
                     sc = real(0.5) * max_disp / reach
                     up = up * sc

@@ -81,7 +81,17 @@ GLOBAL = ([(f"global dt {dt:g} s", ['numerics.scheme="global"', f"numerics.steps
           + [("block dt 36 s", ["numerics.steps_per_doubling=100.0"], False),
              ("block dt 12 s", ["numerics.steps_per_doubling=300.0"], False), ("dt 0.36 s", [], True)],
           ("dt 0.09 s", ["numerics.steps_per_doubling=40000.0"]))
-EXTRA_KNOBS = {"dt diagnosis": DIAGNOSIS, "global scheme": GLOBAL}
+#: the linearisation: the contact stiffness floor k(δ_design) of the implicit blocks (default
+#: δ_design = 0.3 µm, above most overlaps of a colony on glass) lowered to k(0.01 µm)
+FLOOR = ([("block dt 36 s floor 0.01", ["numerics.steps_per_doubling=100.0", "numerics.design_overlap=0.01"], False),
+          ("block dt 12 s floor 0.01", ["numerics.steps_per_doubling=300.0", "numerics.design_overlap=0.01"], False),
+          ("global dt 36 s floor 0.01", ['numerics.scheme="global"', "numerics.steps_per_doubling=100.0",
+                                          "numerics.design_overlap=0.01"], False),
+          ("global dt 12 s floor 0.01", ['numerics.scheme="global"', "numerics.steps_per_doubling=300.0",
+                                          "numerics.design_overlap=0.01"], False),
+          ("dt 0.36 s", [], True)],
+         ("dt 0.09 s", ["numerics.steps_per_doubling=40000.0"]))
+EXTRA_KNOBS = {"dt diagnosis": DIAGNOSIS, "global scheme": GLOBAL, "stiffness floor": FLOOR}
 GEL_KNOB = ([("a 1.4 um", ["gel.lattice_constant=1.4"], False), ("a 1.15 um", [], True)],
             ("a 0.95 um", ["gel.lattice_constant=0.95"]))
 QUICK_COLONY = {"time step": ([("dt 1.2 s", ["numerics.steps_per_doubling=3000.0"], False),

@@ -348,34 +348,11 @@ def dynamics_kernels(real):
         zu, zw = block_solve(iuu, auw, isc, bu, bw)
         wp.atomic_add(bz, 0, wp.float64(wp.dot(bu, zu) + wp.dot(bw, zw)))
 
-    @wp.kernel
-    def cg_pair_apply(
-        # Model:
-        sp: GlobalSolveParams,
-        k: int,
-        sign: real,
-        # State in:
-        pairs: PairList,
-        n: wp.array(dtype=vec),
-        vu: wp.array(dtype=vec),
-        vw: wp.array(dtype=vec),
-        rz: wp.array(dtype=wp.float64),
-        bz: wp.array(dtype=wp.float64),
-        # Out (added):
-        yu: wp.array(dtype=vec),
-        yw: wp.array(dtype=vec),
-        pap: wp.array(dtype=wp.float64),
-    ):
-        """y += sign · O v with O the pairs' off-diagonal blocks of A: for pair (i, j),
-        y_i −= Δt k g_i (g_j·v_j) + Δt k_rot P_i P_j ω_j and symmetrically (g·v = ê·v_u + a·v_ω);
-        with ``pap`` not empty, 2 v_iᵀ O_ij v_j is added into ``pap[k]`` (the pairs' part of pᵀAp).
-        Skipped when iteration ``k`` has converged (k < 0: the start residual)."""
-        t = wp.tid()
-        npair = wp.min(pairs.count[0], pairs.k.shape[0])
-        if t >= npair:
-            return
-        if converged(k, wp.float64(sp.cg_tolerance) * wp.float64(sp.cg_tolerance), rz, bz):
-            return
+    @wp.func
+    def pair_apply(t: int, sign: real, pairs: PairList, n: wp.array(dtype=vec), vu: wp.array(dtype=vec),
+                   vw: wp.array(dtype=vec), yu: wp.array(dtype=vec), yw: wp.array(dtype=vec),
+                   pap: wp.array(dtype=wp.float64), k: int):
+        """Pair t's part of ``cg_pair_apply``."""
         ij = pairs.ij[t]
         i = ij[0]
         j = ij[1]
@@ -399,6 +376,41 @@ def dynamics_kernels(real):
         wp.atomic_add(yw, j, aj * (s * kdt * gi) + tj * (s * kr))
         if pap.shape[0] > 0:
             wp.atomic_add(pap, k, wp.float64(real(-2.0) * (kdt * gi * gj + kr * wp.dot(vw[i], ti))))
+
+    @wp.kernel
+    def cg_pair_apply(
+        # Model:
+        sp: GlobalSolveParams,
+        k: int,
+        sign: real,
+        nthreads: int,
+        # State in:
+        pairs: PairList,
+        n: wp.array(dtype=vec),
+        vu: wp.array(dtype=vec),
+        vw: wp.array(dtype=vec),
+        rz: wp.array(dtype=wp.float64),
+        bz: wp.array(dtype=wp.float64),
+        # Out (added):
+        yu: wp.array(dtype=vec),
+        yw: wp.array(dtype=vec),
+        pap: wp.array(dtype=wp.float64),
+    ):
+        """y += sign · O v with O the pairs' off-diagonal blocks of A: for pair (i, j),
+        y_i −= Δt k g_i (g_j·v_j) + Δt k_rot P_i P_j ω_j and symmetrically (g·v = ê·v_u + a·v_ω);
+        with ``pap`` not empty, 2 v_iᵀ O_ij v_j is added into ``pap[k]`` (the pairs' part of pᵀAp).
+        Skipped when iteration ``k`` has converged (k < 0: the start residual). Launched on
+        ``nthreads`` threads (the cell capacity), each taking pairs t, t + nthreads, … (a thread
+        per stored pair slot would cost the CPU ~30 ns per empty slot and launch)."""
+        t = wp.tid()
+        npair = wp.min(pairs.count[0], pairs.k.shape[0])
+        if t >= npair:
+            return
+        if converged(k, wp.float64(sp.cg_tolerance) * wp.float64(sp.cg_tolerance), rz, bz):
+            return
+        while t < npair:
+            pair_apply(t, sign, pairs, n, vu, vw, yu, yw, pap, k)
+            t += nthreads
 
     @wp.kernel
     def cg_precondition(

@@ -227,10 +227,10 @@ class NumericsParams(_Validated):
     scheme: str = _p("block", "", choices=("block", "global"),
                      doc="implicit: block = each cell's own stiffness (neighbours lagged); global = all cells' contact "
                          "stiffness coupled, solved by conjugate gradients (docs/numerics.md)")
-    cg_tolerance: float = _p(1e-4, "", 0.0, 0.1, lo_open=True,
+    cg_tolerance: float = _p(1e-3, "", 0.0, 0.1, lo_open=True,
                              doc="global: converged when |r| <= tol |b| (block-Jacobi-preconditioned norm)")
-    cg_iterations: int = _p(40, "", 1, 1000, doc="global: iteration cap per step (a step at the cap is counted)")
-    pair_capacity: int = _p(8, "", 1, 256, doc="global: contact pairs stored per cell slot (overflow counted, grown)")
+    cg_iterations: int = _p(60, "", 1, 1000, doc="global: iteration cap per step (a step at the cap is counted)")
+    pair_capacity: int = _p(4, "", 1, 256, doc="global: contact pairs stored per cell slot (overflow counted, grown)")
     time_step: float = _p(0.0, TIME, 0.0, 1e4, doc="Δt; 0 = automatic (see docs/numerics.md)")
     implicit_factor: float = _p(2.0, "", 0.5, 100.0,
                                 doc="implicit: own stiffness enters as factor × Δt × K_ii (2 = no overshoot of pair modes)")

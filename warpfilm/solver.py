@@ -12,7 +12,9 @@ Order of one step (a fixed sequence of launches on capacity-sized arrays, no hos
    ``numerics.cg_iterations`` × (``cg_direction``, ``cg_pair_apply``, ``cg_update``), each
    returning at once on the device once converged, and ``cg_finish`` (statistics, clearing);
    ``integrate`` takes its solution;
-4. each declared updater changes ``state_out`` (growth, division).
+4. each declared updater changes ``state_out`` (growth, division). In the global scheme the
+   updaters come first instead, on ``state_in`` before its forces: the step solves for the
+   lengths at its end, so a state carries no unrelaxed growth increment (docs/numerics.md).
 The caller swaps the two states. The sequence for a given (state_in, state_out, control, dt)
 is recorded once and replayed, so ordinary steps pay no argument packing. The solver owns
 its scratch: the accumulators ``acc`` and the terms' cell lists.
@@ -127,6 +129,9 @@ class Solver:
             prog = []
             for c in self.controls:
                 prog += c.ops(m, state_in, control, dt)
+            if m.global_solve:  # the drive at the end of the step: growth and division first
+                for u in self.updaters:
+                    prog += u.ops(m, state_in, acc, dt)
             for t in self.terms:
                 prog += t.ops(m, state_in, acc, dt)
             if m.global_solve:
@@ -143,8 +148,9 @@ class Solver:
                                    [gl.mass, gl.drag, dt, gl.anchor, gl.x_ref, gl.centre, control.anchor_disp,
                                     control.anchor_strain, state_in.gel_x, state_in.gel_v],
                                    [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error]))
-            for u in self.updaters:
-                prog += u.ops(m, state_out, acc, dt)
+            if not m.global_solve:
+                for u in self.updaters:
+                    prog += u.ops(m, state_out, acc, dt)
             if len(self._programs) > 8:
                 self._programs.clear()
             self._programs[key] = prog
@@ -153,12 +159,12 @@ class Solver:
     def global_ops(self, state, dt: float) -> list:
         """The recorded launches of the coupled solve (A q⁺ = b, kernels.dynamics ``cg_*``)."""
         m, k, a, gp, cap = self.model, self.model.kernels, self.acc, self.gp, self.model.params.numerics.cg_iterations
-        nc, npair = state.capacity, max(a.pair_capacity, 1)
+        nc = state.capacity
         f64 = wp.empty(0, dtype=wp.float64, device=m.device)
         ops = [
             launch(m, k.cg_init, nc, [self.p, dt, state.count, state.length, state.u, state.omega, a.f, a.m],
                    [a.jac_uu, a.jac_uw, a.jac_ww, a.inv_uu, a.inv_s, a.xu, a.xw, a.ru, a.rw, a.cg_bz]),
-            launch(m, k.cg_pair_apply, npair, [gp, -1, -1.0, a.pairs, state.n, a.xu, a.xw, a.cg_rz, a.cg_bz],
+            launch(m, k.cg_pair_apply, nc, [gp, -1, -1.0, nc, a.pairs, state.n, a.xu, a.xw, a.cg_rz, a.cg_bz],
                    [a.ru, a.rw, f64]),
             launch(m, k.cg_precondition, nc, [state.count, a.jac_uw, a.inv_uu, a.inv_s, a.ru, a.rw],
                    [a.zu, a.zw, a.cg_rz]),
@@ -168,7 +174,7 @@ class Solver:
                 launch(m, k.cg_direction, nc,
                        [gp, it, state.count, a.jac_uu, a.jac_uw, a.jac_ww, a.zu, a.zw, a.cg_rz, a.cg_bz],
                        [a.pu, a.pw, a.apu, a.apw, a.cg_pap]),
-                launch(m, k.cg_pair_apply, npair, [gp, it, 1.0, a.pairs, state.n, a.pu, a.pw, a.cg_rz, a.cg_bz],
+                launch(m, k.cg_pair_apply, nc, [gp, it, 1.0, nc, a.pairs, state.n, a.pu, a.pw, a.cg_rz, a.cg_bz],
                        [a.apu, a.apw, a.cg_pap]),
                 launch(m, k.cg_update, nc,
                        [gp, it, state.count, a.jac_uw, a.inv_uu, a.inv_s, a.pu, a.pw, a.apu, a.apw, a.cg_pap,

@@ -525,6 +525,7 @@ def dynamics_kernels(real):
     def cg_finish(
         # Model:
         sp: GlobalSolveParams,
+        launched: int,
         # In, cleared for the next step:
         rz: wp.array(dtype=wp.float64),
         pap: wp.array(dtype=wp.float64),
@@ -533,22 +534,27 @@ def dynamics_kernels(real):
         # Out:
         stats: wp.array(dtype=wp.int64),
     ):
-        """Single thread, after the iterations: ``stats`` += [1 step, iterations used, 1 if the
-        cap was reached unconverged, pairs beyond the list's capacity]; ``stats[4]`` = the most
-        iterations of a step, ``stats[5]`` = the most pairs of a step. Clears the scalars and the
-        pair count for the next step."""
+        """Single thread, after the ``launched`` iterations of this program (≤ the cap
+        ``sp.cg_iterations``): ``stats`` += [1 step, iterations used, 1 if the cap was reached
+        unconverged, pairs beyond the list's capacity]; ``stats[4]`` = the most iterations of a
+        step, ``stats[5]`` = the most pairs of a step, ``stats[6]`` += 1 if the launched
+        iterations (fewer than the cap) ended unconverged (the host then launches more).
+        Clears the scalars and the pair count for the next step."""
         cap = sp.cg_iterations
         tol2 = wp.float64(sp.cg_tolerance) * wp.float64(sp.cg_tolerance)
-        used = cap
+        used = launched
         hit = wp.int64(1)
-        for k in range(cap + 1):
+        for k in range(launched + 1):
             if hit == wp.int64(1) and rz[k] <= tol2 * bz[0]:
                 used = k
                 hit = wp.int64(0)
         npair = pairs.count[0]
         stats[0] = stats[0] + wp.int64(1)
         stats[1] = stats[1] + wp.int64(used)
-        stats[2] = stats[2] + hit
+        if launched >= cap:
+            stats[2] = stats[2] + hit
+        else:
+            stats[6] = stats[6] + hit
         if npair > pairs.k.shape[0]:
             stats[3] = stats[3] + wp.int64(npair - pairs.k.shape[0])
         stats[4] = wp.max(stats[4], wp.int64(used))

@@ -88,6 +88,7 @@ def test_solve_satisfies_the_coupled_system(dt):
     tol = 1e-6
     m, sim = make(effects=("cell_contact", "substrate"), noise=0.0, precision="float64", time_step=dt,
                   cg_tolerance=tol, cg_iterations=200)
+    sim.solver.set_iterations(200)
     sim.step(5)
     big, rhs, q, dblk, npair = _solve_once(sim)
     assert npair > 40  # a packed colony: more pairs than cells
@@ -190,6 +191,7 @@ def test_energy_never_increases_contacts_only(dt):
 
     m, sim = make(effects=("cell_contact",), noise=0.0, precision="float64", lift=5.0, time_step=dt, energy=True,
                   cg_tolerance=1e-6, cg_iterations=200)
+    sim.solver.set_iterations(200)
     e_start = e_prev = total_energy(sim, 0.0)
     rises = []
     for _ in range(150):
@@ -239,5 +241,17 @@ def test_iteration_cap_is_counted():
     m, sim = make(cg_iterations=2, cg_tolerance=1e-9)
     sim.step(20)
     st = sim.solver.solve_stats()
-    assert st["steps"] == 20 and st["at_cap"] == 20 and st["max_iterations"] == 2
+    assert st["steps"] == 20 and st["at_cap"] == 20 and st["max_iterations"] == 2 and st["short"] == 0
     assert np.all(np.isfinite(sim.state.to_numpy()["position"]))
+
+
+def test_launched_iterations_grow_at_checks():
+    """A tolerance that needs more than the 16 iterations launched at the start: the steps that
+    run short are counted, and each host check doubles the launched count up to the cap."""
+    m, sim = make(cg_iterations=64, cg_tolerance=1e-7, check_interval=5, time_step=3.6)
+    assert sim.solver.launched == 16
+    sim.step(5)
+    st = sim.solver.solve_stats()
+    assert st["short"] > 0 and st["launched"] == 32
+    sim.step(10)
+    assert sim.solver.launched == 64

@@ -50,7 +50,9 @@ class Simulation:
         self.count = 0
         g = model.params.numerics.graph
         #: replay the steps between host checks as one captured graph (CUDA graph on a GPU)
-        self.use_graphs = g in ("on", "auto")
+        #: ("auto": not for the global scheme on the CPU, where capturing its ~3L launches per
+        #: step costs about a second per 50-step graph and replaying them saves nothing)
+        self.use_graphs = g == "on" or (g == "auto" and not (model.global_solve and model.device.is_cpu))
         self._graphs = {}
 
     @property
@@ -107,7 +109,7 @@ class Simulation:
             self._grow(max(2 * self.capacity, 2 * count))
             st = self.state
             st.overflow.zero_()
-        if self.solver.check_pairs(self.capacity):  # the global scheme's pair list was full: grown
+        if self.solver.check(self.capacity):  # global scheme: more CG iterations or a larger pair list
             self._graphs.clear()
         self.count = count
         self._since_check = 0

@@ -9,8 +9,9 @@ Order of one step (a fixed sequence of launches on capacity-sized arrays, no hos
    globally implicit scheme (``numerics.scheme = "global"``) the coupled system of all cells is
    solved first, by block-Jacobi-preconditioned conjugate gradients over the contact walk's pair
    list: ``cg_init``, the pairs' part of the start residual, ``cg_precondition``, then
-   ``numerics.cg_iterations`` × (``cg_direction``, ``cg_pair_apply``, ``cg_update``), each
-   returning at once on the device once converged, and ``cg_finish`` (statistics, clearing);
+   L × (``cg_direction``, ``cg_pair_apply``, ``cg_update``), each returning at once on the device
+   once converged, and ``cg_finish`` (statistics, clearing); L (``Solver.launched``, 16 at the
+   start, ≤ ``numerics.cg_iterations``) is doubled at a host check after a step ran short;
    ``integrate`` takes its solution;
 4. each declared updater changes ``state_out`` (growth, division). In the global scheme the
    updaters come first instead, on ``state_in`` before its forces: the step solves for the
@@ -64,7 +65,10 @@ class Solver:
         self.terms = build_terms(model, capacity, "force")
         self.updaters = build_terms(model, capacity, "update")
         self._programs = {}
-        self._stats = np.zeros(6, dtype=np.int64)
+        self._stats = np.zeros(8, dtype=np.int64)
+        #: CG iterations launched per step (≤ numerics.cg_iterations); raised at host checks
+        self.launched = min(model.params.numerics.cg_iterations, self.START_ITERATIONS)
+        self._short_seen = 0
 
     def resize(self, capacity: int, pair_capacity: int | None = None):
         """New accumulators for ``capacity`` cells (the pair list: ``pair_capacity`` pairs, by
@@ -78,16 +82,36 @@ class Solver:
             t.resize(self.model, capacity)
         self._programs.clear()
 
-    def check_pairs(self, capacity: int) -> bool:
-        """Host check of the global scheme's pair list: if any step since the last check found
-        more pairs than it holds (those pairs were treated block-Jacobi, ``cg_stats[3]``),
-        report it on stderr and double the list (or fit the most pairs seen, ×1.5). True when
-        the accumulators were replaced (the caller drops its graphs)."""
+    #: CG iterations launched per step at the start of a run (then doubled as needed)
+    START_ITERATIONS = 16
+
+    def set_iterations(self, n: int):
+        """Launch ``n`` CG iterations per step (≤ ``numerics.cg_iterations``); drops the programs."""
+        n = max(1, min(int(n), self.model.params.numerics.cg_iterations))
+        if n != self.launched:
+            self.launched = n
+            self._programs.clear()
+
+    def check(self, capacity: int) -> bool:
+        """Host check of the global scheme (no-op for the block scheme): (1) the iterations: a
+        step that ran all the launched iterations unconverged while fewer than the cap were
+        launched (``cg_stats[6]``) doubles the launched count (up to ``numerics.cg_iterations``;
+        never lowered, so graphs are recaptured at most log₂(cap) times); (2) the pair list: if
+        a step found more pairs than it holds (those pairs were coupled block-Jacobi,
+        ``cg_stats[3]``), report it on stderr and double it (or fit the most pairs seen, ×1.5).
+        True when the step programs changed (the caller drops its graphs)."""
         if not self.model.global_solve:
             return False
+        changed = False
         st = self.acc.cg_stats.numpy()
+        short = int(self._stats[6] + st[6])
+        if short > self._short_seen:
+            self._short_seen = short
+            before = self.launched
+            self.set_iterations(2 * self.launched)
+            changed = self.launched != before
         if st[3] == 0 and st[5] <= self.acc.pair_capacity:
-            return False
+            return changed
         new = max(2 * self.acc.pair_capacity, int(1.5 * st[5]))
         sys.stderr.write(f"warpfilm: contact pair list full ({int(st[5])} pairs in a step, capacity "
                          f"{self.acc.pair_capacity}; {int(st[3])} pair-steps coupled block-Jacobi since the last "
@@ -100,17 +124,23 @@ class Solver:
         """The coupled solve's counters since the solver was built: ``steps``, ``iterations``
         (total), ``at_cap`` (steps that reached ``numerics.cg_iterations`` unconverged; they go
         on with the last iterate), ``pair_overflow`` (pair-steps beyond the pair list, coupled
-        block-Jacobi), ``max_iterations``, ``max_pairs`` (of one step). None for the block scheme."""
+        block-Jacobi), ``max_iterations``, ``max_pairs`` (of one step), ``short`` (steps that ran
+        the launched iterations, fewer than the cap, unconverged: they too go on with the last
+        iterate, and the next host check launches more), ``launched`` (iterations launched per
+        step now). None for the block scheme."""
         if not self.model.global_solve:
             return None
         cur = self.acc.cg_stats.numpy().astype(np.int64)
         tot = self._stats.copy()
         tot[:4] += cur[:4]
-        tot[4:] = np.maximum(tot[4:], cur[4:])
+        tot[4:6] = np.maximum(tot[4:6], cur[4:6])
+        tot[6:] += cur[6:]
         if raw:
             return tot
-        keys = ("steps", "iterations", "at_cap", "pair_overflow", "max_iterations", "max_pairs")
-        return dict(zip(keys, (int(v) for v in tot)))
+        keys = ("steps", "iterations", "at_cap", "pair_overflow", "max_iterations", "max_pairs", "short")
+        out = dict(zip(keys, (int(v) for v in tot)))
+        out["launched"] = self.launched
+        return out
 
     def eval_forces(self, state):
         """Forces and moments of all declared terms on ``state`` into ``acc`` (cleared first)."""
@@ -122,7 +152,7 @@ class Solver:
     def program(self, state_in, state_out, control, dt: float) -> list:
         """The recorded operations of one step (cached per buffers and dt)."""
         acc = self.acc
-        key = (id(state_in), id(state_out), id(control), id(acc), dt)
+        key = (id(state_in), id(state_out), id(control), id(acc), dt, self.launched)
         prog = self._programs.get(key)
         if prog is None:
             m = self.model
@@ -158,7 +188,7 @@ class Solver:
 
     def global_ops(self, state, dt: float) -> list:
         """The recorded launches of the coupled solve (A q⁺ = b, kernels.dynamics ``cg_*``)."""
-        m, k, a, gp, cap = self.model, self.model.kernels, self.acc, self.gp, self.model.params.numerics.cg_iterations
+        m, k, a, gp, cap = self.model, self.model.kernels, self.acc, self.gp, self.launched
         nc = state.capacity
         f64 = wp.empty(0, dtype=wp.float64, device=m.device)
         ops = [
@@ -181,7 +211,7 @@ class Solver:
                         a.cg_bz],
                        [a.xu, a.xw, a.ru, a.rw, a.zu, a.zw, a.cg_rz]),
             ]
-        ops.append(launch(m, k.cg_finish, 1, [gp], [a.cg_rz, a.cg_pap, a.cg_bz, a.pairs, a.cg_stats]))
+        ops.append(launch(m, k.cg_finish, 1, [gp, cap], [a.cg_rz, a.cg_pap, a.cg_bz, a.pairs, a.cg_stats]))
         return ops
 
     def step(self, state_in, state_out, control, dt: float):

@@ -104,9 +104,9 @@ class Accumulators:
     residual ``ru``/``rw``, preconditioned residual ``zu``/``zw``, direction ``pu``/``pw`` and its
     image ``apu``/``apw`` (capacity,) vec3 each, the preconditioner factors ``inv_uu``/``inv_s``
     (capacity,) mat33, the scalars ``cg_rz`` (cap + 1,), ``cg_pap`` (cap,), ``cg_bz`` (1,) float64,
-    and ``cg_stats`` (6,) int64 (``kernels.dynamics.cg_finish``: steps, iterations, steps at the
-    cap, pairs beyond the list, most iterations and most pairs of a step). Without it these are
-    shape (0,)."""
+    and ``cg_stats`` (8,) int64 (``kernels.dynamics.cg_finish``: steps, iterations, steps at the
+    cap, pairs beyond the list, most iterations and most pairs of a step, steps short of the
+    launched iterations, spare). Without it these are shape (0,)."""
 
     def __init__(self, model, capacity: int, energy: bool = False, pair_capacity: int | None = None):
         dev, vec, mat, real = model.device, model.vec, model.mat, model.real
@@ -133,7 +133,7 @@ class Accumulators:
         self.cg_rz = wp.zeros(cap + 1 if glob else 0, dtype=wp.float64, device=dev)
         self.cg_pap = wp.zeros(cap, dtype=wp.float64, device=dev)
         self.cg_bz = wp.zeros(1 if glob else 0, dtype=wp.float64, device=dev)
-        self.cg_stats = wp.zeros(6 if glob else 0, dtype=wp.int64, device=dev)
+        self.cg_stats = wp.zeros(8 if glob else 0, dtype=wp.int64, device=dev)
         if pair_capacity is None:
             pair_capacity = capacity * model.params.numerics.pair_capacity
         np_ = pair_capacity if glob else 0

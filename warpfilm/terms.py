@@ -416,7 +416,9 @@ class GelExclusion:
         self.p = self.bind(model.params, model.real, x_ref=model.gel.x_ref)
         m, dev = model.gel.count, model.device
         self.skin = gp.exclusion_skin * gp.spacing
-        width = self.p.exclusion_distance + self.skin
+        # cells a hair wider than the query radius r_ex + skin: a query then never spans more
+        # than 3 cells per axis even after rounding r_ex + skin in float32 on the device
+        width = (self.p.exclusion_distance + self.skin) * (1.0 + 1e-5)
         pl = self.k.GelPairList()
         pl.skin = self.skin
         self.slots = _gel.pair_slots(gp)
@@ -627,7 +629,7 @@ class CellGel:
         the cell list of the cell centres that the gel particles query (width = the search
         radius, over the capacity slots) with its near-a-cell flags."""
         dev, shape = model.device, (int(capacity), 27)
-        width = self.search_radius(model.params)
+        width = self.search_radius(model.params) * (1.0 + 1e-5)  # ≥ the query radius after rounding
         self.cell_cells = CellList(model, int(capacity), width, gel_cell_dims(model, width))
         self.flag = wp.zeros(self.cell_cells.ncell, dtype=wp.int32, device=dev)
         part = self.k.CellGelPartials()

@@ -78,7 +78,7 @@ def main():
         pb = wf.Parameters(gel=wf.GelParams(void_radius=2.5), numerics=wf.NumericsParams(precision="float64"))
         mb = wf.Model(pb, effects=["gel", "substrate", "gel_substrate"], box=wf.Box((-6, -6, 0), (6, 6, 8)), device="cpu")
         g = Gel.build(mb, void_centres=[[0, 0, 0.75]])
-        xg, anc = g.x.numpy().astype(np.float64), g.anchor.numpy()
+        xg, anc = g.x_ref.numpy().astype(np.float64), g.anchor.numpy()  # the built (stress-free) positions
         (s0, g0), (s1, g1) = gel_run("cpu", prec, xg, anc), gel_run(a.device, prec, xg, anc)
         dgel = np.abs(g0 - g1).max()
         dcell = np.abs(s0["position"] - s1["position"]).max()

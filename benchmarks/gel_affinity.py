@@ -15,7 +15,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-
 from compression_ramp import profile
 
 ROOT = Path(__file__).resolve().parent.parent

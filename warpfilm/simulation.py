@@ -15,8 +15,13 @@ import time as _time
 import numpy as np
 
 from .gel import Gel
-from .kernels.guards import (ERR_DISPLACEMENT, ERR_GEL_PAIR_OVERFLOW, ERR_NONFINITE_FORCE, ERR_NONFINITE_GEL,
-                             ERR_NONFINITE_STATE)
+from .kernels.guards import (
+    ERR_DISPLACEMENT,
+    ERR_GEL_PAIR_OVERFLOW,
+    ERR_NONFINITE_FORCE,
+    ERR_NONFINITE_GEL,
+    ERR_NONFINITE_STATE,
+)
 from .model import Model, State
 from .solver import Solver
 

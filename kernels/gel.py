@@ -235,6 +235,28 @@ def gel_kernels(real):
         stretch = dist - l0
         return r, e * (k * stretch), e, stretch
 
+    @wp.func
+    def bond_row(net: GelNetwork, stiff_dt: real, x: wp.array(dtype=vec), i: int):
+        """The pair springs of particle i's bond row (docs/model.md §5): force on i [pN], its own
+        stiffness Δt·k êêᵀ [pN·s/µm] and half of each bond's energy [pN·µm], k = k_unit·harmonic
+        mean of the two particles' modulus factors. One loop for ``bond_forces`` and the fused
+        ``network`` kernel (same summation order)."""
+        xi = x[i]
+        ymod = net.ymod
+        bond_j = net.bond_j
+        yi = ymod[i]
+        fi = vec(real(0.0), real(0.0), real(0.0))
+        ji = mat()
+        ei = real(0.0)
+        for b in range(net.bond_n[i]):
+            j = bond_j[i, b]
+            k = net.k_unit * harmonic_mean(yi, ymod[j])
+            r, fb, e, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
+            fi += fb
+            ji += wp.outer(e, e) * (k * stiff_dt)
+            ei += real(0.25) * k * stretch * stretch
+        return fi, ji, ei
+
     @wp.kernel
     def bond_forces(
         # Model:
@@ -251,20 +273,7 @@ def gel_kernels(real):
         particles' modulus factors [pN/µm]. Gather: each particle sums its own bonds (adds to
         ``f``; own stiffness Δt·k êêᵀ added to ``jac``); energy (may be empty) gets half."""
         i = wp.tid()
-        xi = x[i]
-        ymod = net.ymod
-        bond_j = net.bond_j
-        yi = ymod[i]
-        fi = vec(real(0.0), real(0.0), real(0.0))
-        ji = mat()
-        ei = real(0.0)
-        for b in range(net.bond_n[i]):
-            j = bond_j[i, b]
-            k = net.k_unit * harmonic_mean(yi, ymod[j])
-            r, fb, e, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
-            fi += fb
-            ji += wp.outer(e, e) * (k * stiff_dt)
-            ei += real(0.25) * k * stretch * stretch
+        fi, ji, ei = bond_row(net, stiff_dt, x, i)
         f[i] = f[i] + fi
         jac[i] = jac[i] + ji
         if energy.shape[0] > 0:
@@ -679,16 +688,7 @@ def gel_kernels(real):
             ymod = net.ymod
             bond_j = net.bond_j
             yi = ymod[i]
-            fi = vec(real(0.0), real(0.0), real(0.0))
-            ji = mat()
-            ei = real(0.0)
-            for b in range(net.bond_n[i]):
-                j = bond_j[i, b]
-                k = net.k_unit * harmonic_mean(yi, ymod[j])
-                r, fb, e, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
-                fi += fb
-                ji += wp.outer(e, e) * (k * stiff_dt)
-                ei += real(0.25) * k * stretch * stretch
+            fi, ji, ei = bond_row(net, stiff_dt, x, i)
             ka = net.k_angle * yi
             for a in range(net.ang_n[i]):
                 code = net.ang_ab[i, a]

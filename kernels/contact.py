@@ -1,7 +1,7 @@
 """Cell–cell hard-core/soft-shell Hertz contact, docs/model.md eqs. (1)–(2).
 
-Arrays are capacity-sized; ``count[0]`` is the live cell count on the device, threads with
-``tid >= count[0]`` exit at once. Forces [pN] and moments [pN·µm] are accumulated per pair
+Arrays are capacity-sized per world (``geometry.world_slot``); ``count[w]`` is world w's live
+cell count on the device, threads of dead slots exit at once. Forces [pN] and moments [pN·µm] are accumulated per pair
 with atomics (each unordered pair is visited once, by the lower slot index).
 """
 
@@ -196,8 +196,8 @@ def contact_kernels(real):
         virial (only ``w`` written, both cells' parts)."""
 
         def walk(
-            # Model:
-            p: CellContactParams,
+            # Model (one per world):
+            params: wp.array(dtype=CellContactParams),
             grid: g.CellGrid,
             stiff_dt: real,
             # State in:
@@ -219,8 +219,10 @@ def contact_kernels(real):
             w: wp.array(dtype=mat),
         ):
             i = wp.tid()
-            if i >= count[0]:
+            wld, base, live = g.world_slot(i, x.shape[0], count)
+            if not live:
                 return
+            p = params[wld]
             xi = x[i]
             ni = n[i]
             hi = real(0.5) * length[i]
@@ -235,10 +237,11 @@ def contact_kernels(real):
             juw = mat()
             jw = mat()
             acc = mat()
-            nlive = count[0]
+            nlive = base + count[wld]
+            key0 = g.cl_world_offset(wld, grid.dims)
             cells, ncells = g.cl_cells(xi, p.search_radius, grid.inv_width, grid.dims)
             for t in range(ncells):
-                c = cells[t]
+                c = key0 + cells[t]
                 q = grid.start[c]
                 q_end = grid.end[c]
                 while q < q_end:

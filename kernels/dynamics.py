@@ -60,12 +60,19 @@ def dynamics_kernels(real):
             gam = wp.max(gam, real(0.05) * gamma0)
         return gam
 
+    @wp.struct
+    class NoiseParams:
+        """The binding of the noise term (``warpfilm.terms.Noise.bind``), one per world:
+        ``seed``, ``force`` amplitude [pN], ``moment`` amplitude [pN·µm]."""
+
+        seed: int
+        force: real
+        moment: real
+
     @wp.kernel
     def noise_forces(
-        # Model:
-        seed: int,
-        amp_f: real,
-        amp_m: real,
+        # Model (one per world):
+        params: wp.array(dtype=NoiseParams),
         # State in:
         count: wp.array(dtype=wp.int32),
         step: wp.array(dtype=wp.int64),
@@ -75,12 +82,16 @@ def dynamics_kernels(real):
         f: wp.array(dtype=vec),
         m: wp.array(dtype=vec),
     ):
-        """Random force of magnitude ``amp_f`` [pN] and moment ⟂ n̂ of ``amp_m`` [pN·µm] per
-        step (docs/model.md §8), keyed on (seed, step, id)."""
+        """Random force of magnitude ``force`` [pN] and moment ⟂ n̂ of ``moment`` [pN·µm] per
+        step (docs/model.md §8), keyed on (seed, step, id) of the cell's world."""
         i = wp.tid()
-        if i >= count[0]:
+        w, base, live = g.world_slot(i, n.shape[0], count)
+        if not live:
             return
-        st = rng_for(seed, wp.int32(step[0] % wp.int64(2147483647)), cell_id[i])
+        p = params[w]
+        amp_f = p.force
+        amp_m = p.moment
+        st = rng_for(p.seed, wp.int32(step[0] % wp.int64(2147483647)), cell_id[i])
         df = vec(real(wp.randn(st)), real(wp.randn(st)), real(wp.randn(st)))
         dm = vec(real(wp.randn(st)), real(wp.randn(st)), real(wp.randn(st)))
         ni = n[i]
@@ -166,7 +177,8 @@ def dynamics_kernels(real):
         if i == 0 and not halted:
             clock[0] = clock[0] + wp.float64(dt)
             step[0] = step[0] + wp.int64(1)
-        if i >= count[0]:
+        w, base, live = g.world_slot(i, x.shape[0], count)
+        if not live:
             return
         li = length[i]
         ni = n[i]
@@ -584,7 +596,8 @@ def dynamics_kernels(real):
         once a guard has fired."""
         i = wp.tid()
         flag = int(0)
-        if i < count[0] and error[0] == 0:
+        w, base, live = g.world_slot(i, length.shape[0], count)
+        if live and error[0] == 0:
             li = length[i]
             li = wp.min(li + gamma[i] * (real(four_thirds) * radius + li) * dt, l_max)
             length[i] = li
@@ -597,7 +610,7 @@ def dynamics_kernels(real):
         # Model:
         radius: real,
         l_max: real,
-        seed: int,
+        seed: wp.array(dtype=int),
         gamma0: real,
         cv: real,
         # State in:
@@ -615,17 +628,21 @@ def dynamics_kernels(real):
         cell_id: wp.array(dtype=wp.int32),
         parent_id: wp.array(dtype=wp.int32),
     ):
-        """Division by prefix-scan compaction: mother i (flagged) keeps slot i as daughter 1,
-        daughter 2 goes to slot count + scan[i]. Daughters have L₀ = L_max/2 − R, centres
-        x ± (L₀/2 + R) n̂ (head-to-tail length kept), rigid-body velocities, new ids
-        next_id + 2·scan[i] + {0, 1}, parent = mother's id, new γ each. A mother whose
-        daughter slot would pass the capacity waits (the host grows the arrays)."""
+        """Division by prefix-scan compaction, per world: mother i (flagged) keeps slot i as
+        daughter 1, daughter 2 goes to the world's slot count + scan[i] (the scan of the whole
+        array less its value at the world's first slot). Daughters have L₀ = L_max/2 − R,
+        centres x ± (L₀/2 + R) n̂ (head-to-tail length kept), rigid-body velocities, new ids
+        next_id + 2·scan[i] + {0, 1}, parent = mother's id, new γ each (the world's seed). A
+        mother whose daughter slot would pass the world's capacity waits (the host grows the
+        arrays)."""
         i = wp.tid()
-        cnt = count[0]
-        if i >= cnt or div_flag[i] == 0:
+        w, base, live = g.world_slot(i, x.shape[0], count)
+        if not live or div_flag[i] == 0:
             return
-        j = cnt + div_offset[i]
-        if j >= x.shape[0]:
+        cap = x.shape[0] // count.shape[0]
+        k = div_offset[i] - div_offset[base]
+        j = base + count[w] + k
+        if j >= base + cap:
             return
         l0 = real(0.5) * l_max - radius
         ni = n[i]
@@ -633,7 +650,7 @@ def dynamics_kernels(real):
         xi = x[i]
         ui = u[i]
         wi = omega[i]
-        nid = next_id[0] + 2 * div_offset[i]
+        nid = next_id[w] + 2 * k
         mother = cell_id[i]
         x[i] = xi - off
         x[j] = xi + off
@@ -647,8 +664,8 @@ def dynamics_kernels(real):
         cell_id[j] = nid + 1
         parent_id[i] = mother
         parent_id[j] = mother
-        gamma[i] = draw_growth_rate(seed, nid, gamma0, cv)
-        gamma[j] = draw_growth_rate(seed, nid + 1, gamma0, cv)
+        gamma[i] = draw_growth_rate(seed[w], nid, gamma0, cv)
+        gamma[j] = draw_growth_rate(seed[w], nid + 1, gamma0, cv)
 
     @wp.kernel
     def finish_division(
@@ -659,21 +676,24 @@ def dynamics_kernels(real):
         next_id: wp.array(dtype=wp.int32),
         overflow: wp.array(dtype=wp.int32),
     ):
-        """Single thread: count += daughters appended, next_id += 2·divisions."""
-        cnt = count[0]
+        """One thread per world: count += daughters appended, next_id += 2·divisions
+        (``capacity``: slots per world)."""
+        w = wp.tid()
+        cnt = count[w]
         if cnt == 0:
             return
-        ndiv = div_offset[cnt - 1] + div_flag[cnt - 1]
+        base = w * capacity
+        ndiv = div_offset[base + cnt - 1] + div_flag[base + cnt - 1] - div_offset[base]
         room = capacity - cnt
         app = wp.min(ndiv, room)
-        count[0] = cnt + app
-        next_id[0] = next_id[0] + 2 * app
+        count[w] = cnt + app
+        next_id[w] = next_id[w] + 2 * app
         if ndiv > room:
             overflow[0] = 1
 
     @wp.kernel
     def init_growth_rates(
-        seed: int,
+        seed: wp.array(dtype=int),
         gamma0: real,
         cv: real,
         count: wp.array(dtype=wp.int32),
@@ -681,8 +701,9 @@ def dynamics_kernels(real):
         gamma: wp.array(dtype=real),
     ):
         i = wp.tid()
-        if i < count[0]:
-            gamma[i] = draw_growth_rate(seed, cell_id[i], gamma0, cv)
+        w, base, live = g.world_slot(i, gamma.shape[0], count)
+        if live:
+            gamma[i] = draw_growth_rate(seed[w], cell_id[i], gamma0, cv)
 
     @wp.kernel
     def drag_virial(
@@ -701,7 +722,8 @@ def dynamics_kernels(real):
         ``integrate``); the translational part integrates to zero about the centre, leaving
         W = −(η₀ℓ²/12) n̂ ⊗ (ω × n̂)."""
         i = wp.tid()
-        if i >= count[0]:
+        w, base, live = g.world_slot(i, n.shape[0], count)
+        if not live:
             return
         ni = n[i]
         ell = length[i] + real(2.0) * p.radius
@@ -712,15 +734,19 @@ def dynamics_kernels(real):
         # Model:
         inv_width: real,
         dims: wp.vec3i,
+        worlds: int,
         # State in:
         x: wp.array(dtype=vec),
         # Out:
         keys: wp.array(dtype=wp.int32),
         order: wp.array(dtype=wp.int32),
     ):
-        """keys[i] = linear cell index of point i, order[i] = i (then sorted by key)."""
+        """keys[i] = linear cell index of point i within its world, offset by the world's
+        first key (point i is in world i // (points / ``worlds``)); order[i] = i (then sorted
+        by key: the sort is stable, so each cell's entries stay in slot order)."""
         i = wp.tid()
-        keys[i] = g.cl_point(x[i], inv_width, dims)
+        w = i // (x.shape[0] // worlds)
+        keys[i] = g.cl_world_offset(w, dims) + g.cl_point(x[i], inv_width, dims)
         order[i] = i
 
     @wp.kernel
@@ -756,6 +782,7 @@ def dynamics_kernels(real):
 
     k = K()
     k.IntegratorParams = IntegratorParams
+    k.NoiseParams = NoiseParams
     k.draw_growth_rate = draw_growth_rate
     k.noise_forces = noise_forces
     k.integrate = integrate

@@ -299,6 +299,22 @@ def geometry(real):
         """Linear cell index of the point p."""
         return cl_index(int(wp.floor(p[0] * inv)), int(wp.floor(p[1] * inv)), int(wp.floor(p[2] * inv)), dims)
 
+    # -- worlds (independent systems batched in one launch): world w owns the slots
+    # [w·cap, (w+1)·cap) of every per-cell array, cap = slots / count.shape[0], and holds
+    # count[w] live cells from the first of them; its cell-list keys are offset by w·ncell
+    @wp.func
+    def world_slot(i: int, slots: int, count: wp.array(dtype=wp.int32)):
+        """(world, first slot of the world, live) of slot ``i`` of an array of ``slots``."""
+        cap = slots // count.shape[0]
+        w = i // cap
+        base = w * cap
+        return w, base, i - base < count[w]
+
+    @wp.func
+    def cl_world_offset(w: int, dims: wp.vec3i) -> int:
+        """First key of world ``w`` in a cell list of ``dims`` cells per world."""
+        return w * dims[0] * dims[1] * dims[2]
+
     @wp.struct
     class CellGrid:
         """A query of a cell list (``warpfilm.terms.CellList``): 1/cell width [1/µm], wrapped
@@ -327,4 +343,5 @@ def geometry(real):
     g.rotate = rotate
     g.add_rank1 = add_rank1
     g.cl_cells, g.cl_point = cl_cells, cl_point
+    g.world_slot, g.cl_world_offset = world_slot, cl_world_offset
     return g

@@ -304,8 +304,8 @@ def substrate_kernels(real):
 
     @wp.kernel
     def substrate_forces(
-        # Model:
-        sp: SubstrateParams,
+        # Model (one per world):
+        params: wp.array(dtype=SubstrateParams),
         stiff_dt: real,
         # State in:
         count: wp.array(dtype=wp.int32),
@@ -323,8 +323,10 @@ def substrate_kernels(real):
         """Elastic + adhesion forces added to ``f``/``m``; friction and (``stiff_dt`` > 0)
         normal-stiffness blocks added to ``jac_*``. ``energy`` may be empty."""
         i = wp.tid()
-        if i >= count[0]:
+        w, base, live = g.world_slot(i, x.shape[0], count)
+        if not live:
             return
+        sp = params[w]
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]
@@ -382,8 +384,8 @@ def substrate_kernels(real):
 
     @wp.kernel
     def substrate_virial(
-        # Model:
-        sp: SubstrateParams,
+        # Model (one per world):
+        params: wp.array(dtype=SubstrateParams),
         # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -402,8 +404,10 @@ def substrate_kernels(real):
         density −η₁ a(s)/R · P(u + ω × s n̂) (P: tangential projector) at r(s), bilinear in s, so
         summed exactly through the density's moments (``substrate_integrals``)."""
         i = wp.tid()
-        if i >= count[0]:
+        w, base, live = g.world_slot(i, x.shape[0], count)
+        if not live:
             return
+        sp = params[w]
         xi = x[i]
         ni = n[i]
         h = real(0.5) * length[i]

@@ -21,8 +21,8 @@ from .kernels.geometry import mat_type, vec_type
 from .params import Box, ParameterError, Parameters
 from .terms import DEFAULT_EFFECTS, check_effects, flat_equilibrium_overlap, hertz_stiffness
 
-__all__ = ["Box", "Control", "DEFAULT_EFFECTS", "Model", "State", "StabilityEstimate", "flat_equilibrium_overlap",
-           "hertz_stiffness", "stability_estimate"]
+__all__ = ["Box", "Control", "DEFAULT_EFFECTS", "Model", "State", "StabilityEstimate", "WORLD_FIELDS", "check_worlds",
+           "flat_equilibrium_overlap", "hertz_stiffness", "stability_estimate"]
 
 
 def _real(precision: str):
@@ -123,11 +123,49 @@ def stability_estimate(p: Parameters, effects) -> StabilityEstimate:
     return StabilityEstimate(k, m_min, eta, dt_crit, dt_explicit, dt, tau, c.doubling_time)
 
 
-class Model:
-    """What does not change during a run. Build with ``Model(params, effects, box, device)``."""
+#: the parameters each world of a batch may set for itself (docs/worlds.md); worlds share the
+#: rest (effects, box, time step, the cell geometry, the numerics)
+WORLD_FIELDS = ("dynamics.seed", "dynamics.noise", "cell.shell_modulus", "cell.core_modulus", "substrate.adhesion",
+                "substrate.friction", "gel.cell_adhesion", "gel.modulus")
 
-    def __init__(self, params: Parameters, effects=DEFAULT_EFFECTS, box: Box = Box(), device=None):
+
+def check_worlds(params: Parameters, worlds) -> tuple:
+    """The per-world parameters of a batch, validated: each may differ from ``params`` (world
+    0's) only in ``WORLD_FIELDS``. Returns the tuple of them (``(params,)`` for None)."""
+    if worlds is None:
+        return (params,)
+    worlds = tuple(worlds)
+    if not worlds:
+        raise ParameterError("worlds: an empty list; give one Parameters per world (or None for one world)")
+    ref = params.to_dict()
+    for k, w in enumerate(worlds):
+        if not isinstance(w, Parameters):
+            raise ParameterError(f"worlds[{k}]: expected warpfilm.Parameters, got {type(w).__name__}")
+        d = w.to_dict()
+        for sec, fields in ref.items():
+            for name, v in fields.items():
+                if d[sec][name] != v and f"{sec}.{name}" not in WORLD_FIELDS:
+                    raise ParameterError(
+                        f"worlds[{k}]: {sec}.{name} = {d[sec][name]!r} differs from world 0's {v!r}; the worlds of one "
+                        f"batch may differ only in {', '.join(WORLD_FIELDS)}")
+    return worlds
+
+
+class Model:
+    """What does not change during a run. Build with ``Model(params, effects, box, device)``.
+
+    ``worlds``: a batch of independent systems stepped in the same launches (docs/worlds.md):
+    one ``Parameters`` per world, differing from ``params`` only in ``WORLD_FIELDS`` (world 0
+    is normally ``params`` itself). ``nworlds`` is their number (1 without ``worlds``), and
+    ``world_params`` the tuple of them; each term binds one parameter struct per world."""
+
+    def __init__(self, params: Parameters, effects=DEFAULT_EFFECTS, box: Box = Box(), device=None, worlds=None):
         effects = check_effects(effects)
+        self.world_params = check_worlds(params, worlds)
+        self.nworlds = len(self.world_params)
+        if self.nworlds > 1 and params.numerics.scheme == "global":
+            raise ParameterError("numerics.scheme = 'global' is not allowed with more than one world: the coupled "
+                                 "solve's reductions are over the whole batch; use 'block' or run the points apart")
         if params.dynamics.ambient_viscosity == 0.0 and params.numerics.density == 0.0:
             raise ParameterError("dynamics.ambient_viscosity = 0.0 is not allowed with numerics.density = 0.0: "
                                  "an overdamped cell needs drag; give a mass density > 0 or a viscosity > 0")
@@ -143,6 +181,11 @@ class Model:
         self.np_real = np.float64 if self.real == wp.float64 else np.float32
         self.stability = stability_estimate(params, self.effects)
         self.dt = self.stability.dt
+        for k, wp_ in enumerate(self.world_params[1:], 1):
+            dtk = stability_estimate(wp_, self.effects).dt
+            if dtk != self.dt:
+                raise ParameterError(f"worlds[{k}]: its time step {dtk:.6g} s differs from world 0's {self.dt:.6g} s "
+                                     "(explicit integrator): give numerics.time_step, or use the implicit integrator")
         #: centre-distance radius that holds every possible contact [µm]
         self.search_radius = c.contact_range
         self.implicit_stiffness = params.numerics.integrator == "implicit"
@@ -181,7 +224,20 @@ class Model:
         return Control(self)
 
     def describe(self) -> str:
-        return f"device {self.device}, {self.precision}, effects {sorted(self.effects)}; " + self.stability.summary()
+        w = f"{self.nworlds} worlds, " if self.nworlds > 1 else ""
+        return f"device {self.device}, {self.precision}, {w}effects {sorted(self.effects)}; " + self.stability.summary()
+
+    def bind_worlds(self, bind, *args, **kw):
+        """``wp.array`` of ``bind(params_w, *args, **kw)`` over the worlds (a term's per-world
+        parameter structs), with the host structs kept alive alongside (``.structs``)."""
+        structs = [bind(p, *args, **kw) for p in self.world_params]
+        arr = wp.array(structs, dtype=structs[0]._cls, device=self.device)
+        arr.structs = structs
+        return arr
+
+    def world_seeds(self):
+        """(nworlds,) int32 device array of the worlds' ``dynamics.seed``."""
+        return wp.array([p.dynamics.seed for p in self.world_params], dtype=wp.int32, device=self.device)
 
 
 _KINEMATIC = ("x", "n", "length", "u", "omega")
@@ -201,7 +257,13 @@ class Control:
 
 
 class State:
-    """Time-varying per-cell arrays, sized by ``capacity``; ``count[0]`` live cells.
+    """Time-varying per-cell arrays, sized by ``capacity`` per world; ``count[0]`` live cells.
+
+    Worlds (``model.nworlds`` = B > 1): every per-cell array holds ``slots`` = B × capacity
+    entries, world w the slots [w·capacity, (w+1)·capacity); ``count``, ``next_id`` are (B,)
+    (world w's live cells are its first ``count[w]`` slots); ``clock``, ``step``, ``error``,
+    ``overflow``, ``capped`` are shared by the batch (its worlds step together). The gel
+    particles are the worlds' networks one after the other (``model.gel``).
 
     Kinematic arrays (double-buffered by the simulation): ``x`` centres [µm] (capacity,)
     vec3; ``n`` unit directors (capacity,) vec3; ``length`` cylinder length L [µm]
@@ -219,24 +281,27 @@ class State:
     def __init__(self, model: Model, capacity: int, shared: "State | None" = None):
         self.model = model
         self.capacity = int(capacity)
+        self.nworlds = nw = model.nworlds
+        #: entries of every per-cell array: nworlds × capacity
+        self.slots = nw * self.capacity
         dev, vec, real = model.device, model.vec, model.real
-        sent = np.tile(np.array(model.sentinel, dtype=model.np_real), (self.capacity, 1))
+        sent = np.tile(np.array(model.sentinel, dtype=model.np_real), (self.slots, 1))
         self.x = wp.array(sent, dtype=vec, device=dev)
-        nn = np.zeros((self.capacity, 3), dtype=model.np_real)
+        nn = np.zeros((self.slots, 3), dtype=model.np_real)
         nn[:, 0] = 1.0
         self.n = wp.array(nn, dtype=vec, device=dev)
-        self.length = wp.zeros(self.capacity, dtype=real, device=dev)
-        self.u = wp.zeros(self.capacity, dtype=vec, device=dev)
-        self.omega = wp.zeros(self.capacity, dtype=vec, device=dev)
+        self.length = wp.zeros(self.slots, dtype=real, device=dev)
+        self.u = wp.zeros(self.slots, dtype=vec, device=dev)
+        self.omega = wp.zeros(self.slots, dtype=vec, device=dev)
         gel = model.gel
         self.gel_x = wp.clone(gel.x_ref) if gel is not None else wp.zeros(0, dtype=vec, device=dev)
         self.gel_v = wp.zeros(gel.count if gel is not None else 0, dtype=vec, device=dev)
         if shared is None:
-            self.gamma = wp.zeros(self.capacity, dtype=real, device=dev)
-            self.cell_id = wp.full(self.capacity, -1, dtype=wp.int32, device=dev)
-            self.parent_id = wp.full(self.capacity, -1, dtype=wp.int32, device=dev)
-            self.count = wp.zeros(1, dtype=wp.int32, device=dev)
-            self.next_id = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.gamma = wp.zeros(self.slots, dtype=real, device=dev)
+            self.cell_id = wp.full(self.slots, -1, dtype=wp.int32, device=dev)
+            self.parent_id = wp.full(self.slots, -1, dtype=wp.int32, device=dev)
+            self.count = wp.zeros(nw, dtype=wp.int32, device=dev)
+            self.next_id = wp.zeros(nw, dtype=wp.int32, device=dev)
             self.clock = wp.zeros(1, dtype=wp.float64, device=dev)
             self.step = wp.zeros(1, dtype=wp.int64, device=dev)
             self.error = wp.zeros(4, dtype=wp.int32, device=dev)
@@ -247,21 +312,34 @@ class State:
                 setattr(self, k, getattr(shared, k))
 
     # -- host access (not used on ordinary steps)
-    def live_count(self) -> int:
-        return int(self.count.numpy()[0])
+    def live_count(self, world: int | None = None) -> int:
+        """Live cells of ``world`` (of the only world, or of all worlds together, for None)."""
+        c = self.count.numpy()
+        return int(c.sum()) if world is None else int(c[world])
 
-    def to_numpy(self) -> dict:
-        """Live cells as numpy arrays (copies): position, director, length, velocity, ..."""
-        n = self.live_count()
+    def counts(self) -> np.ndarray:
+        """(nworlds,) live cells per world."""
+        return self.count.numpy().astype(np.int64)
+
+    def world_range(self, world: int = 0) -> slice:
+        """The slots of ``world``: ``slice(world·capacity, (world+1)·capacity)``."""
+        if not 0 <= world < self.nworlds:
+            raise IndexError(f"world {world} is not in 0..{self.nworlds - 1}")
+        return slice(world * self.capacity, (world + 1) * self.capacity)
+
+    def to_numpy(self, world: int = 0) -> dict:
+        """Live cells of ``world`` as numpy arrays (copies): position, director, length, velocity, ..."""
+        b = world * self.capacity
+        sl = slice(b, b + self.live_count(world))
         return {
-            "position": self.x.numpy()[:n].astype(np.float64),
-            "director": self.n.numpy()[:n].astype(np.float64),
-            "length": self.length.numpy()[:n].astype(np.float64),
-            "velocity": self.u.numpy()[:n].astype(np.float64),
-            "angular_velocity": self.omega.numpy()[:n].astype(np.float64),
-            "growth_rate": self.gamma.numpy()[:n].astype(np.float64),
-            "id": self.cell_id.numpy()[:n].copy(),
-            "parent_id": self.parent_id.numpy()[:n].copy(),
+            "position": self.x.numpy()[sl].astype(np.float64),
+            "director": self.n.numpy()[sl].astype(np.float64),
+            "length": self.length.numpy()[sl].astype(np.float64),
+            "velocity": self.u.numpy()[sl].astype(np.float64),
+            "angular_velocity": self.omega.numpy()[sl].astype(np.float64),
+            "growth_rate": self.gamma.numpy()[sl].astype(np.float64),
+            "id": self.cell_id.numpy()[sl].copy(),
+            "parent_id": self.parent_id.numpy()[sl].copy(),
         }
 
     @property
@@ -273,7 +351,8 @@ class State:
         return int(self.step.numpy()[0])
 
     def grown(self, capacity: int, shared: "State | None" = None) -> "State":
-        """A copy with a larger capacity (every live cell kept)."""
+        """A copy with a larger capacity per world (every live cell kept, each world's slots
+        moved to the start of its new range)."""
         new = State(self.model, capacity, shared=shared)
         new.gel_x, new.gel_v = self.gel_x, self.gel_v  # not sized by capacity: handed over
         names = _KINEMATIC + (_SHARED if shared is None else ())
@@ -281,14 +360,16 @@ class State:
             old = getattr(self, k)
             dst = getattr(new, k)
             if k in _KINEMATIC or k in _PER_CELL_SHARED:
-                wp.copy(dst, old, count=self.capacity)
+                for w in range(self.nworlds):
+                    wp.copy(dst, old, dest_offset=w * new.capacity, src_offset=w * self.capacity, count=self.capacity)
             else:
                 wp.copy(dst, old)
         return new
 
-    def set_cells(self, position, director, length, velocity=None, angular_velocity=None, ids=None):
-        """Place cells on the host (set-up only). Directors are normalised."""
+    def set_cells(self, position, director, length, velocity=None, angular_velocity=None, ids=None, world: int = 0):
+        """Place the cells of ``world`` on the host (set-up only). Directors are normalised."""
         m = self.model
+        sl = self.world_range(world)
         position = np.atleast_2d(np.asarray(position, dtype=np.float64))
         k = position.shape[0]
         if k > self.capacity:
@@ -299,20 +380,23 @@ class State:
         vel = np.zeros((k, 3)) if velocity is None else np.asarray(velocity, dtype=np.float64)
         om = np.zeros((k, 3)) if angular_velocity is None else np.asarray(angular_velocity, dtype=np.float64)
         ids = np.arange(k, dtype=np.int32) if ids is None else np.asarray(ids, dtype=np.int32)
+        b = sl.start
         for name, arr in (("x", position), ("n", director), ("u", vel), ("omega", om)):
             host = getattr(self, name).numpy()
-            host[:k] = arr
+            host[b:b + k] = arr
             getattr(self, name).assign(host)
         host = self.length.numpy()
-        host[:k] = length
+        host[b:b + k] = length
         self.length.assign(host)
         host = self.cell_id.numpy()
-        host[:k] = ids
+        host[b:b + k] = ids
         self.cell_id.assign(host)
-        self.count.assign(np.array([k], dtype=np.int32))
-        self.next_id.assign(np.array([int(ids.max()) + 1 if k else 0], dtype=np.int32))
-        c, d = m.params.cell, m.params.dynamics
-        wp.launch(m.kernels.init_growth_rates, dim=self.capacity,
-                  inputs=[d.seed, c.growth_rate, c.growth_rate_cv, self.count, self.cell_id, self.gamma],
+        for name, v in (("count", k), ("next_id", int(ids.max()) + 1 if k else 0)):
+            host = getattr(self, name).numpy()
+            host[world] = v
+            getattr(self, name).assign(host)
+        c = m.params.cell
+        wp.launch(m.kernels.init_growth_rates, dim=self.slots,
+                  inputs=[m.world_seeds(), c.growth_rate, c.growth_rate_cv, self.count, self.cell_id, self.gamma],
                   device=m.device)
 

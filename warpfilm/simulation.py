@@ -53,6 +53,7 @@ class Simulation:
         self._cur = 0
         self._since_check = 0
         self.count = 0
+        self.counts = np.zeros(model.nworlds, dtype=np.int64)
         g = model.params.numerics.graph
         #: replay the steps between host checks as one captured graph (CUDA graph on a GPU)
         #: ("auto": not for the global scheme on the CPU, where capturing its ~3L launches per
@@ -74,12 +75,13 @@ class Simulation:
         """The solver's accumulators (``terms.Accumulators``)."""
         return self.solver.acc
 
-    def add_cells(self, position, director, length, **kw):
+    def add_cells(self, position, director, length, world: int = 0, **kw):
+        """Place the seed cells of ``world`` (set-up only; see ``State.set_cells``)."""
         position = np.atleast_2d(position)
         need = 2 * position.shape[0]
         if need > self.capacity:
             self._grow(need)
-        self.state.set_cells(position, director, length, **kw)
+        self.state.set_cells(position, director, length, world=world, **kw)
         other = self.states[1 - self._cur]
         for name in ("x", "n", "length", "u", "omega"):
             getattr(other, name).assign(getattr(self.state, name))
@@ -108,15 +110,19 @@ class Simulation:
         err = st.error.numpy()
         if err[0] > 0:
             raise SimulationError(self._diagnose(err))
-        count = st.live_count()
+        counts = st.counts()
+        count = int(counts.sum())
+        most = int(counts.max())
         overflow = int(st.overflow.numpy()[0])
-        if overflow or 2 * count > self.capacity:
-            self._grow(max(2 * self.capacity, 2 * count))
+        if overflow or 2 * most > self.capacity:
+            self._grow(max(2 * self.capacity, 2 * most))
             st = self.state
             st.overflow.zero_()
         if self.solver.check(self.capacity):  # global scheme: more CG iterations or a larger pair list
             self._graphs.clear()
         self.count = count
+        #: live cells per world at the last check (host copy)
+        self.counts = counts
         self._since_check = 0
         return count
 
@@ -130,6 +136,8 @@ class Simulation:
             probe = None
         else:
             who = f"cell id {int(st.cell_id.numpy()[slot])} (slot {slot})"
+            if self.model.nworlds > 1:
+                who = f"world {slot // st.capacity}: {who}"
             probe = slot
             term = ("the cell's own state (every force term gave finite values)" if code == ERR_NONFINITE_STATE else
                     "the integrator (every force term gave finite values)")

@@ -60,10 +60,11 @@ class Solver:
         if model.gel is None and model.has("gel"):
             raise ValueError("a model with the gel effect needs its gel network (warpfilm.gel.Gel.build)")
         self._energy = energy
-        self.acc = Accumulators(model, capacity, energy=energy)
-        self.controls = build_terms(model, capacity, "control")
-        self.terms = build_terms(model, capacity, "force")
-        self.updaters = build_terms(model, capacity, "update")
+        slots = capacity * model.nworlds  # the accumulators and cell lists hold every world's slots
+        self.acc = Accumulators(model, slots, energy=energy)
+        self.controls = build_terms(model, slots, "control")
+        self.terms = build_terms(model, slots, "force")
+        self.updaters = build_terms(model, slots, "update")
         self._programs = {}
         self._stats = np.zeros(8, dtype=np.int64)
         #: CG iterations launched per step (≤ numerics.cg_iterations); raised at host checks
@@ -71,10 +72,11 @@ class Solver:
         self._short_seen = 0
 
     def resize(self, capacity: int, pair_capacity: int | None = None):
-        """New accumulators for ``capacity`` cells (the pair list: ``pair_capacity`` pairs, by
-        default ``numerics.pair_capacity`` per cell, never fewer than before); the solve's
-        statistics carry over."""
+        """New accumulators for ``capacity`` cells per world (the pair list: ``pair_capacity``
+        pairs, by default ``numerics.pair_capacity`` per cell, never fewer than before); the
+        solve's statistics carry over."""
         self._stats = self.solve_stats(raw=True)
+        capacity = capacity * self.model.nworlds
         if pair_capacity is None:
             pair_capacity = max(capacity * self.model.params.numerics.pair_capacity, self.acc.pair_capacity)
         self.acc = Accumulators(self.model, capacity, energy=self._energy, pair_capacity=pair_capacity)
@@ -167,7 +169,7 @@ class Solver:
             if m.global_solve:
                 prog += self.global_ops(state_in, dt)
             prog.append(launch(
-                m, m.kernels.integrate, state_in.capacity,
+                m, m.kernels.integrate, state_in.slots,
                 [self.p, dt, state_in.count, state_in.x, state_in.n, state_in.length, state_in.u, state_in.omega],
                 [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.xu, acc.xw, state_out.x, state_out.n,
                  state_out.length, state_out.u, state_out.omega,
@@ -189,7 +191,7 @@ class Solver:
     def global_ops(self, state, dt: float) -> list:
         """The recorded launches of the coupled solve (A q⁺ = b, kernels.dynamics ``cg_*``)."""
         m, k, a, gp, cap = self.model, self.model.kernels, self.acc, self.gp, self.launched
-        nc = state.capacity
+        nc = state.slots
         f64 = wp.empty(0, dtype=wp.float64, device=m.device)
         ops = [
             launch(m, k.cg_init, nc, [self.p, dt, state.count, state.length, state.u, state.omega, a.f, a.m],

@@ -20,13 +20,13 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
     """(W_int, W_vis) of the live cells, each (n, 3, 3) float64 [pN·µm]."""
     m, st = sim.model, sim.state
     p, dev = m.params, m.device
-    w_int = wp.zeros(st.capacity, dtype=m.mat, device=dev)
-    w_vis = wp.zeros(st.capacity, dtype=m.mat, device=dev)
+    w_int = wp.zeros(st.slots, dtype=m.mat, device=dev)
+    w_vis = wp.zeros(st.slots, dtype=m.mat, device=dev)
     for t in sim.solver.terms:
         if hasattr(t, "virial"):
             t.virial(m, st, w_int, w_vis)
     if p.dynamics.ambient_viscosity > 0:  # the ambient drag is the integrator's, not a term's
-        wp.launch(m.kernels.drag_virial, dim=st.capacity, inputs=[sim.solver.p, st.count, st.n, st.length, st.omega],
+        wp.launch(m.kernels.drag_virial, dim=st.slots, inputs=[sim.solver.p, st.count, st.n, st.length, st.omega],
                   outputs=[w_vis], device=dev)
     n = st.live_count()
     return w_int.numpy()[:n].astype(np.float64), w_vis.numpy()[:n].astype(np.float64)

@@ -161,7 +161,9 @@ class Accumulators:
 
 class CellList:
     """warpfilm's spatial hash over ``npoints`` points: cells of width ``width`` [µm],
-    coordinates floor(p/w) wrapped into ``dims`` (as ``wp.HashGrid`` does). Rebuilt by three
+    coordinates floor(p/w) wrapped into ``dims`` (as ``wp.HashGrid`` does), one such grid per
+    world (``model.nworlds``; the points are the worlds' in turn, npoints/nworlds each, and a
+    point's key is offset by its world's first key, so no query meets another world). Rebuilt by three
     recorded operations — a key per point, ``radix_sort_pairs`` of (key, index) over the key
     bits only, each cell's range by binary search — all capturable in a CUDA graph. Not
     ``wp.HashGrid``: Warp 1.19 uploads each CUDA HashGrid descriptor from one static host
@@ -174,7 +176,13 @@ class CellList:
         self.width = float(width)
         self.inv = 1.0 / self.width
         self.dims = wp.vec3i(*[int(d) for d in dims])
-        self.ncell = int(self.dims[0] * self.dims[1] * self.dims[2])
+        self.worlds = int(model.nworlds)
+        if npoints % self.worlds:
+            raise ValueError(f"a cell list over {npoints} points cannot be split into {self.worlds} worlds")
+        #: keys of all worlds: nworlds × the cells of one grid
+        self.ncell = int(self.dims[0] * self.dims[1] * self.dims[2]) * self.worlds
+        if self.ncell >= 2**31:
+            raise ParameterError(f"a cell list of {self.ncell} cells ({self.worlds} worlds) does not fit int32 keys")
         self.bits = max(1, int(self.ncell - 1).bit_length())
         self.npoints = int(npoints)
         dev = model.device
@@ -191,7 +199,7 @@ class CellList:
         """Recorded operations rebuilding the list from the points ``x`` (npoints,)."""
         k, keys, order, m, bits = model.kernels, self.keys, self.order, self.npoints, self.bits
         return [
-            launch(model, k.cell_list_keys, m, [self.inv, self.dims, x], [keys, order]),
+            launch(model, k.cell_list_keys, m, [self.inv, self.dims, self.worlds, x], [keys, order]),
             named(f"radix_sort({what})", lambda: wp.utils.radix_sort_pairs(keys, order, m, 0, bits)),
             launch(model, k.cell_list_ranges, self.ncell, [m, keys], [self.start, self.end]),
         ]
@@ -230,14 +238,15 @@ class CellContact:
 
     def __init__(self, model, capacity: int):
         self.k = contact_kernels(model.real)
-        self.p = self.bind(model.params, model.real)
+        #: one ``CellContactParams`` per world (device array)
+        self.p = model.bind_worlds(self.bind, model.real)
         self.resize(model, capacity)
 
     def resize(self, model, capacity: int):
         self.cells = CellList(model, capacity, model.search_radius, model.grid_dims)
 
     def _walk(self, model, kernel, state, stiff_dt, outputs):
-        return launch(model, kernel, state.capacity,
+        return launch(model, kernel, state.slots,
                       [self.p, self.cells.grid, stiff_dt, state.count, state.x, state.n, state.length, state.cell_id],
                       outputs)
 
@@ -302,18 +311,19 @@ class Substrate:
 
     def __init__(self, model, capacity: int):
         self.k = substrate_kernels(model.real)
-        self.p = self.bind(model.params, model.real, model.device)
+        #: one ``SubstrateParams`` per world (device array)
+        self.p = model.bind_worlds(self.bind, model.real, model.device)
 
     def resize(self, model, capacity: int):
         pass
 
     def ops(self, model, state, acc, dt: float = 0.0):
-        return [launch(model, self.k.substrate_forces, state.capacity,
+        return [launch(model, self.k.substrate_forces, state.slots,
                        [self.p, model.cell_stiff_factor * dt, state.count, state.x, state.n, state.length],
                        [acc.f, acc.m, acc.energy, acc.jac_uu, acc.jac_uw, acc.jac_ww])]
 
     def virial(self, model, state, w_int, w_vis):
-        wp.launch(self.k.substrate_virial, dim=state.capacity,
+        wp.launch(self.k.substrate_virial, dim=state.slots,
                   inputs=[self.p, state.count, state.x, state.n, state.length, state.u, state.omega],
                   outputs=[w_int, w_vis], device=model.device)
 
@@ -331,22 +341,31 @@ class Noise:
     name = "noise"
 
     @staticmethod
-    def bind(p: Parameters, real=None, device=None, effects=()):
-        """(seed, force amplitude [pN], moment amplitude [pN·µm])."""
+    def bind(p: Parameters, real, device=None, effects=()):
+        """``kernels.dynamics.NoiseParams`` of ``p``: seed, force amplitude [pN], moment
+        amplitude [pN·µm]."""
+        from .kernels.dynamics import dynamics_kernels
+
         c, d = p.cell, p.dynamics
-        return d.seed, d.noise * c.shell_modulus * c.radius**2, d.noise * c.shell_modulus * c.radius**3
+        b = dynamics_kernels(real).NoiseParams()
+        b.seed = d.seed
+        b.force = d.noise * c.shell_modulus * c.radius**2
+        b.moment = d.noise * c.shell_modulus * c.radius**3
+        return b
 
     def __init__(self, model, capacity: int):
-        self.seed, self.amp_f, self.amp_m = self.bind(model.params)
+        #: one ``NoiseParams`` per world (device array)
+        self.p = model.bind_worlds(self.bind, model.real)
+        self.off = all(s.force == 0.0 for s in self.p.structs)
 
     def resize(self, model, capacity: int):
         pass
 
     def ops(self, model, state, acc, dt: float = 0.0):
-        if self.amp_f == 0.0:
+        if self.off:
             return []
-        return [launch(model, model.kernels.noise_forces, state.capacity,
-                       [self.seed, self.amp_f, self.amp_m, state.count, state.step, state.n, state.cell_id],
+        return [launch(model, model.kernels.noise_forces, state.slots,
+                       [self.p, state.count, state.step, state.n, state.cell_id],
                        [acc.f, acc.m])]
 
 
@@ -356,9 +375,11 @@ class Growth:
     name = "growth"
 
     def __init__(self, model, capacity: int):
-        c, d = model.params.cell, model.params.dynamics
+        c = model.params.cell
         self.radius, self.division_length = c.radius, c.division_length
-        self.seed, self.growth_rate, self.growth_rate_cv = d.seed, c.growth_rate, c.growth_rate_cv
+        self.growth_rate, self.growth_rate_cv = c.growth_rate, c.growth_rate_cv
+        #: (nworlds,) the worlds' seeds (the daughters' growth rates)
+        self.seed = model.world_seeds()
 
     def resize(self, model, capacity: int):
         pass
@@ -367,14 +388,14 @@ class Growth:
         k = model.kernels
         flag, offset = acc.div_flag, acc.div_offset
         return [
-            launch(model, k.grow, state.capacity,
+            launch(model, k.grow, state.slots,
                    [self.radius, self.division_length, dt, state.count, state.gamma, state.error], [state.length, flag]),
             named("array_scan(division)", lambda: wp.utils.array_scan(flag, offset, inclusive=False)),
-            launch(model, k.divide, state.capacity,
+            launch(model, k.divide, state.slots,
                    [self.radius, self.division_length, self.seed, self.growth_rate, self.growth_rate_cv,
                     state.count, state.next_id, flag, offset],
                    [state.x, state.n, state.length, state.u, state.omega, state.gamma, state.cell_id, state.parent_id]),
-            launch(model, k.finish_division, 1,
+            launch(model, k.finish_division, state.nworlds,
                    [state.capacity, flag, offset, state.count, state.next_id, state.overflow]),
         ]
 

@@ -16,8 +16,14 @@ import numpy as np
 import warp as wp
 
 
-def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
-    """(W_int, W_vis) of the live cells, each (n, 3, 3) float64 [pN·µm]."""
+def cell_virials(sim, all_slots: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(W_int, W_vis) of the live cells, each (n, 3, 3) float64 [pN·µm] (``all_slots``: of
+    every slot of every world, dead ones 0). ``sim`` may be one world of a batch
+    (``warpfilm.worlds.WorldView``): the batch's virials, computed once per step, sliced."""
+    if hasattr(sim, "batch"):
+        from .worlds import batch_cell_virials
+
+        return batch_cell_virials(sim)
     m, st = sim.model, sim.state
     p, dev = m.params, m.device
     w_int = wp.zeros(st.slots, dtype=m.mat, device=dev)
@@ -28,7 +34,7 @@ def cell_virials(sim) -> tuple[np.ndarray, np.ndarray]:
     if p.dynamics.ambient_viscosity > 0:  # the ambient drag is the integrator's, not a term's
         wp.launch(m.kernels.drag_virial, dim=st.slots, inputs=[sim.solver.p, st.count, st.n, st.length, st.omega],
                   outputs=[w_vis], device=dev)
-    n = st.live_count()
+    n = st.slots if all_slots else st.live_count()
     return w_int.numpy()[:n].astype(np.float64), w_vis.numpy()[:n].astype(np.float64)
 
 
@@ -45,7 +51,11 @@ def gel_virials(sim) -> np.ndarray:
     """Virial per gel particle (m, 3, 3) float64 [pN·µm]: every declared term's part (the
     network's springs and angles, the cell–gel contacts' particle ends; ``gel_virial`` of the
     objects in ``warpfilm.terms``). With the cells' ``cell_virials`` it sums to the global
-    virial Σ (x_j − x_i) ⊗ F_ij of all pair forces."""
+    virial Σ (x_j − x_i) ⊗ F_ij of all pair forces. ``sim`` may be one world of a batch."""
+    if hasattr(sim, "batch"):
+        from .worlds import batch_gel_virials
+
+        return batch_gel_virials(sim)
     m, st = sim.model, sim.state
     w = wp.zeros(m.gel.count, dtype=m.mat, device=m.device)
     for t in sim.solver.terms:

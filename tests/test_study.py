@@ -289,3 +289,29 @@ def test_gpu_cluster_pins_one_device_per_worker(monkeypatch):
                 assert all(b[0] >= a[1] for a, b in zip(s, s[1:]))
     finally:
         cluster.close()
+
+
+def test_small_points_packed_into_worlds_give_the_same_results(tmp_path, client):
+    """--worlds 4: the four points of a study run as one batch of worlds (warpfilm.worlds); each
+    point's observables and frames are bit for bit those of the points run one by one."""
+    import h5py
+
+    from warpfilm.study.run import pack_points
+
+    src = study_file(tmp_path, "packed", [300.0, 600.0])
+    st = load_study(src)
+    assert [len(t) for t in pack_points(st.points, 4, on_gpu=False)] == [4]
+    assert [len(t) for t in pack_points(st.points, "auto", on_gpu=False)] == [1, 1, 1, 1]  # CPU: none by default
+    assert [len(t) for t in pack_points(st.points, 3, on_gpu=True)] == [3, 1]
+    log = open(tmp_path / "log.txt", "w")
+    one, four = tmp_path / "one", tmp_path / "four"
+    assert run_study(src, one, client=client, device="cpu", stream=log, worlds=1).done == 4
+    assert run_study(src, four, client=client, device="cpu", stream=log, worlds=4).done == 4
+    assert "packed into 1 batches" in (tmp_path / "log.txt").read_text()
+    for p in st.points:
+        a, b = one / "points" / p.id, four / "points" / p.id
+        assert json.loads((a / "observables.json").read_text()) == json.loads((b / "observables.json").read_text())
+        assert len(read_status(b)["batch"]) == 4 and "batch" not in read_status(a)
+        with h5py.File(a / "run.h5", "r") as fa, h5py.File(b / "run.h5", "r") as fb:
+            for name in ("cells/position", "cells/director", "cells/stress", "frames/time", "frames/count"):
+                assert np.array_equal(fa[name][()], fb[name][()]), name

@@ -247,6 +247,20 @@ def _cmd_analyze(args):
     return 0
 
 
+def _worlds_arg(v: str):
+    if v == "auto":
+        return v
+    try:
+        n = int(v)
+    except ValueError:
+        n = 0
+    if n < 1:
+        import argparse
+
+        raise argparse.ArgumentTypeError(f"--worlds {v!r}: expected auto or an integer >= 1")
+    return n
+
+
 def _cmd_study(args):
     from .study import format_status, open_workspace, run_study
 
@@ -254,7 +268,7 @@ def _cmd_study(args):
         print(format_status(*open_workspace(args.out or args.study)))
         return 0
     res = run_study(args.study, args.out, workers=args.workers, scheduler=args.scheduler, device=args.device,
-                    runs_per_gpu=args.runs_per_gpu, retry_failed=args.retry_failed)
+                    runs_per_gpu=args.runs_per_gpu, retry_failed=args.retry_failed, worlds=args.worlds)
     return 0 if res.left == 0 and res.failed == 0 else 1
 
 
@@ -339,6 +353,9 @@ def main(argv=None) -> int:
     st.add_argument("--device", default=None, help="cpu, or cuda (each worker's own GPU); default: cuda if present")
     st.add_argument("--runs-per-gpu", type=int, default=1, help="runs sharing one GPU (default 1)")
     st.add_argument("--retry-failed", action="store_true", help="run failed points again")
+    st.add_argument("--worlds", default="auto", type=_worlds_arg, metavar="N|auto",
+                    help="small points (<= 50 000 cells + gel particles) run as the worlds of one batch: up to N per "
+                         "batch (1 = never); auto: up to 64 on a GPU, none on the CPU (docs/worlds.md)")
     st.set_defaults(func=_cmd_study)
     sl = sub.add_parser("studies", help="list built-in studies")
     sl.set_defaults(func=_cmd_studies)

@@ -217,7 +217,7 @@ def _drive(sim, writers, settings, progress, stream, wall_limit, should_stop):
     start = sim.state.steps
     per_frame = max(1, int(round(fi / dt))) if fi else None
     t0 = time.perf_counter()
-    count = sim.check()
+    sim.check()
     stats = [None] * nw
     cell_steps = 0.0
     last_print = 0.0

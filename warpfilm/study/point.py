@@ -163,6 +163,99 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
         return {"id": pdir.name, "state": "failed", "error": msg, "wall_s": status["wall_s"], "rows": []}
 
 
+def run_points(pdirs, datas, quantities, times, device=None) -> list:
+    """Run several small points as the worlds of one batch (``warpfilm.worlds.run_batch``),
+    each into its own directory and run file exactly as ``run_point`` would (on the CPU the
+    files are bit for bit the same). A point already done is skipped; if any point has a run
+    file from an earlier attempt, or the batch fails, every point not done runs alone
+    (``run_point``: a resume, or its own error in its own status). Returns one result per point."""
+    from ..io import open_run
+    from ..runner import default_device
+    from ..scene import scene_from_dict
+    from ..worlds import run_batch
+
+    pdirs = [Path(d) for d in pdirs]
+    results = [None] * len(pdirs)
+    todo = []
+    for k, pdir in enumerate(pdirs):
+        pdir.mkdir(parents=True, exist_ok=True)
+        old = read_status(pdir)
+        if old.get("state") == "done":
+            results[k] = {"id": pdir.name, "state": "done", "wall_s": old.get("wall_s"),
+                          "rows": json.loads((pdir / "observables.json").read_text())}
+        else:
+            todo.append(k)
+    alone = any((pdirs[k] / "run.h5").exists() for k in todo) or len(todo) < 2
+    if not alone:
+        dev = device if device not in (None, "auto", "cuda") else ("cuda:0" if device == "cuda" else default_device())
+        t0 = time.perf_counter()
+        statuses = []
+        try:
+            scenes = []
+            for k in todo:
+                pdir, data = pdirs[k], datas[k]
+                old = read_status(pdir)
+                status = {"state": "running", "id": pdir.name, "host": socket.gethostname(), "pid": os.getpid(),
+                          "device": dev, "started": time.time(), "heartbeat": time.time(),
+                          "attempt": int(old.get("attempt", 0)) + 1, "resumed": False, "software": _software(),
+                          "batch": [pdirs[j].name for j in todo]}
+                _write_json(pdir / "status.json", status)
+                statuses.append(status)
+                (pdir / "scene.toml").write_text(scene_toml(data))
+                scenes.append(scene_from_dict(copy.deepcopy(data), scene_toml(data)))
+            log_path = pdirs[todo[0]] / "log.txt"
+            with open(log_path, "a") as log, _Heartbeats([pdirs[k] for k in todo], statuses):
+                log.write(f"--- batch of {len(todo)} worlds ({', '.join(pdirs[k].name for k in todo)}) on "
+                          f"{socket.gethostname()} pid {os.getpid()} device {dev} {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
+                log.flush()
+                for k in todo[1:]:
+                    with open(pdirs[k] / "log.txt", "a") as lk:
+                        lk.write(f"--- run as a world of the batch logged in {log_path}\n")
+                stats = run_batch(scenes, [pdirs[k] / "run.h5" for k in todo], device=dev, overwrite=True,
+                                  stream=log)
+            wall = time.perf_counter() - t0
+            for (k, status, st) in zip(todo, statuses, stats):
+                pdir = pdirs[k]
+                with open_run(pdir / "run.h5") as r:
+                    rows = observe_run(r, quantities, times)
+                _write_json(pdir / "observables.json", rows)
+                status.update(state="done", finished=time.time(), wall_s=wall, stepping_s=st["batch_wall_s"],
+                              steps=st["steps"], cells=st["cells"])
+                status.pop("heartbeat", None)
+                _write_json(pdir / "status.json", status)
+                results[k] = {"id": pdir.name, "state": "done", "wall_s": wall / len(todo), "rows": rows}
+            return results
+        except Exception:  # noqa: BLE001 (the points run alone below, each recording its own outcome)
+            with open(pdirs[todo[0]] / "log.txt", "a") as log:
+                log.write(traceback.format_exc())
+                log.write("--- the batch failed: its points run one by one\n")
+            for k in todo:
+                results[k] = None
+                (pdirs[k] / "run.h5").unlink(missing_ok=True)
+                if read_status(pdirs[k]).get("state") != "done":
+                    _write_json(pdirs[k] / "status.json", {"state": "left", "id": pdirs[k].name})
+    for k in todo:
+        if results[k] is None:
+            results[k] = run_point(pdirs[k], datas[k], quantities, times, device)
+    return results
+
+
+class _Heartbeats:
+    """``_Heartbeat`` for each point of a batch."""
+
+    def __init__(self, pdirs, statuses):
+        self.beats = [_Heartbeat(d, s) for d, s in zip(pdirs, statuses)]
+
+    def __enter__(self):
+        for b in self.beats:
+            b.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        for b in self.beats:
+            b.__exit__(*exc)
+
+
 def _break_foreign_lock(out: Path, old: dict, log):
     """The writer lock of this point's previous attempt on another host: Dask rescheduled the
     point because that worker died, but the lock (``warpfilm.io.WriterLock``) can only check

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..params import ParameterError
-from .point import run_point
+from .point import run_point, run_points
 from .spec import Point
 from .status import _write_json, effective_state, read_status
 from .table import write_table
@@ -59,12 +59,78 @@ class StudyResult:
     table: Path | None
 
 
+#: a point is *small* — it may share a batch of worlds (warpfilm.worlds) with others — when its
+#: scene's estimated agents (cells at the end + gel particles, ``runner.estimate_wall``) are at
+#: most this many (docs/worlds.md: below it a point cannot fill a GPU)
+WORLDS_SMALL_AGENTS = 50_000
+#: at most this many agents in all in one batch, and at most ``WORLDS_MAX`` worlds
+WORLDS_MAX_AGENTS = 400_000
+WORLDS_MAX = 64
+
+
+def _pack_key(data: dict) -> str:
+    """What the points of one batch must share: the scene less the per-world fields."""
+    import json
+
+    from ..model import WORLD_FIELDS
+
+    d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for f in WORLD_FIELDS:
+        sec, name = f.split(".")
+        if isinstance(d.get(sec), dict):
+            d[sec].pop(name, None)
+    if isinstance(d.get("run"), dict):
+        for name in ("duration", "stop_count"):
+            d["run"].pop(name, None)
+    return json.dumps(d, sort_keys=True, default=str)
+
+
+def pack_points(points, worlds, on_gpu: bool) -> list:
+    """The points as tasks: lists of points run as the worlds of one batch (one-point lists run
+    alone). ``worlds``: "auto" (batches of small points on a GPU, none on the CPU, where a
+    batch saves only launch overhead and takes the points off the other workers), 1 (never), or
+    N ≥ 2 (batches of up to N small points on any device). Points are batched only with points
+    whose scenes differ in ``WORLD_FIELDS``, ``run.duration`` and ``run.stop_count`` alone."""
+    from ..runner import estimate_wall
+    from ..scene import scene_from_dict
+
+    if worlds == "auto":
+        limit = WORLDS_MAX if on_gpu else 1
+    else:
+        limit = int(worlds)
+        if limit < 1:
+            raise ParameterError(f"--worlds = {worlds!r} is not allowed: expected auto or an integer >= 1")
+    if limit == 1:
+        return [[p] for p in points]
+    groups, tasks = {}, []
+    for p in points:
+        try:
+            est = estimate_wall(scene_from_dict(p.data))
+            agents = est["cells_end"] + est["particles"]
+        except Exception:  # noqa: BLE001 (an invalid point runs alone and records its error)
+            tasks.append([p])
+            continue
+        if agents > WORLDS_SMALL_AGENTS:
+            tasks.append([p])
+            continue
+        g = groups.setdefault(_pack_key(p.data), [[], 0.0])
+        if len(g[0]) >= limit or g[1] + agents > WORLDS_MAX_AGENTS:
+            tasks.append(g[0])
+            g[0], g[1] = [], 0.0
+        g[0].append(p)
+        g[1] += agents
+    tasks += [g[0] for g in groups.values() if g[0]]
+    return tasks
+
+
 def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None, device=None, runs_per_gpu=1,
-              retry_failed=False, stream=sys.stderr, progress_interval=30.0, dashboard_address=":8787") -> StudyResult:
+              retry_failed=False, stream=sys.stderr, progress_interval=30.0, dashboard_address=":8787",
+              worlds="auto") -> StudyResult:
     """Run every point of a study that is not done (see the module docstring) and write the
     table. ``study_src``: a study file / built-in name (with ``out``) or a workspace.
     ``client``: an existing ``distributed.Client``; ``scheduler``: an address; else a
-    ``LocalCluster``. ``device``: cpu, cuda (each worker's own GPU) or None (auto)."""
+    ``LocalCluster``. ``device``: cpu, cuda (each worker's own GPU) or None (auto). ``worlds``:
+    how small points are packed into batches of worlds (``pack_points``)."""
     if out is None:
         if not Path(study_src).is_dir():
             raise ParameterError(f"warpfilm study {study_src}: give --out DIR, the workspace for its points")
@@ -83,7 +149,7 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
                      f"warpfilm study works on this workspace, stop one of them\n")
     if todo:
         _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stream, progress_interval,
-                dashboard_address)
+                dashboard_address, worlds)
     table = write_table(ws, st)
     final = status_table(ws, st)
     res = StudyResult(ws, len(todo), sum(r["state"] == "done" for r in final),
@@ -95,7 +161,7 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
 
 
 def _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stream, progress_interval,
-            dashboard_address):
+            dashboard_address, worlds="auto"):
     from distributed import Client, wait
 
     own = []
@@ -126,12 +192,24 @@ def _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stre
         stream.write(f"  scheduler {client.scheduler.address}, {len(wk)} workers, {slots} runs at a time; "
                      f"dashboard {dash}{dash_note}\n")
         resources = {"GPU": 1.0 / runs_per_gpu} if use_gpu_resource else None
+        on_gpu = device not in ("cpu",) and (bool(gpu_workers) or device in ("cuda",))
+        tasks = pack_points(todo, worlds, on_gpu)
+        nb = sum(len(t) > 1 for t in tasks)
+        if nb:
+            stream.write(f"  {sum(len(t) for t in tasks if len(t) > 1)} small points packed into {nb} batches of "
+                         f"worlds (--worlds {worlds}); {sum(len(t) == 1 for t in tasks)} points run alone\n")
         futs = {}
-        for p in todo:
-            f = client.submit(run_point, str(ws / "points" / p.id), p.data, st.quantities, st.times,
-                              device if device not in ("auto",) else None, key=f"warpfilm-{st.name}-{p.id}",
-                              resources=resources, pure=False, retries=0)
-            futs[f] = p
+        dev = device if device not in ("auto",) else None
+        for t in tasks:
+            if len(t) == 1:
+                p = t[0]
+                f = client.submit(run_point, str(ws / "points" / p.id), p.data, st.quantities, st.times, dev,
+                                  key=f"warpfilm-{st.name}-{p.id}", resources=resources, pure=False, retries=0)
+            else:
+                f = client.submit(run_points, [str(ws / "points" / p.id) for p in t], [p.data for p in t],
+                                  st.quantities, st.times, dev, key=f"warpfilm-{st.name}-batch-{t[0].id}",
+                                  resources=resources, pure=False, retries=0)
+            futs[f] = t
         _progress(ws, st, futs, slots, stream, progress_interval, wait)
     finally:
         for o in own:
@@ -143,7 +221,7 @@ def _progress(ws, st, futs, slots, stream, interval, wait):
     pending = set(futs)
     walls = []
     nfail = 0
-    total = len(futs)
+    total = sum(len(t) for t in futs.values())
     while pending:
         try:
             res = wait(list(pending), timeout=interval, return_when="FIRST_COMPLETED")
@@ -151,23 +229,28 @@ def _progress(ws, st, futs, slots, stream, interval, wait):
         except TimeoutError:
             finished = set()
         for f in finished:
-            p = futs[f]
+            task = futs[f]
             try:
-                r = f.result()
+                rs = f.result()
+                rs = rs if isinstance(rs, list) else [rs]
             except Exception as e:  # noqa: BLE001 (worker lost too often, cancelled...)
-                r = {"state": "failed", "error": f"{type(e).__name__}: {e}"}
-                pdir = ws / "points" / p.id
-                s = read_status(pdir)
-                s.update(state="failed", error=r["error"], finished=time.time())
-                pdir.mkdir(parents=True, exist_ok=True)
-                _write_json(pdir / "status.json", s)
-            if r["state"] == "done":
-                walls.append(r.get("wall_s") or 0.0)
-            else:
-                nfail += 1
-                stream.write(f"  point {p.id} ({_label(p)}) failed: {r.get('error')}\n")
+                rs = []
+                for p in task:
+                    r = {"state": "failed", "error": f"{type(e).__name__}: {e}"}
+                    pdir = ws / "points" / p.id
+                    s = read_status(pdir)
+                    s.update(state="failed", error=r["error"], finished=time.time())
+                    pdir.mkdir(parents=True, exist_ok=True)
+                    _write_json(pdir / "status.json", s)
+                    rs.append(r)
+            for p, r in zip(task, rs):
+                if r["state"] == "done":
+                    walls.append(r.get("wall_s") or 0.0)
+                else:
+                    nfail += 1
+                    stream.write(f"  point {p.id} ({_label(p)}) failed: {r.get('error')}\n")
         ndone = len(walls)
-        running = sum(effective_state(read_status(ws / "points" / futs[f].id)) == "running" for f in pending)
+        running = sum(effective_state(read_status(ws / "points" / p.id)) == "running" for f in pending for p in futs[f])
         left = total - ndone - nfail - running
         eta = ""
         if walls and left + running:

@@ -25,6 +25,11 @@
 #                                             # stepping time summed over the calls, ms/step, cells
 #   bash benchmarks/gpu_session.sh lammps     # LAMMPS on all CPU cores (OpenMP) vs warpfilm on the GPU,
 #                                             # same network, 1e5 and 1e6 particles (LAMMPS_SIZES, _STEPS)
+#   bash benchmarks/gpu_session.sh worlds BASE  # issue 15 (~6-8 min): B = 1 step time of this checkout
+#                                             # against BASE (cell_throughput, alternated), then
+#                                             # worlds_throughput: colony B = 1..256, g2-small B = 1, 4, 16,
+#                                             # each against B separate processes (WORLDS_COLONY, WORLDS_G2,
+#                                             # WORLDS_STEPS, WORLDS_PROCS override)
 #   Sizes for a rehearsal on the CPU (no GPU needed, seconds): SPEED_DEVICE=cpu SPEED_SIZES="2e4"
 #   SPEED_STEPS=5 SPEED_REPEAT=2 SPEED_G2="g2-small" bash benchmarks/gpu_session.sh speed BASE
 #
@@ -165,6 +170,27 @@ lammpsrun() {  # issue 16: LAMMPS on every CPU core (OpenMP styles) vs warpfilm 
   with new timeout 540 $py benchmarks/lammps_baseline.py --device "$SPEED_DEVICE" --precision float32 --omp "$cores" \
     --sizes ${LAMMPS_SIZES:-1e5 1e6} --steps "${LAMMPS_STEPS:-200}" --out benchmarks/results/lammps_gpu_machine.json; keep
 }
+worlds() {  # $1 = baseline folder (the code before worlds): issue 15
+  local d=$SPEED_DEVICE steps=${WORLDS_STEPS:-2000}
+  pkg new . >/dev/null || return 1
+  local base=1; pkg base "${1:-.dev/preworlds}" >/dev/null || base=
+  if [ -n "$base" ]; then
+    log "one world: cell step time, baseline (before worlds) and this checkout alternated ($d)"
+    for i in 1 2; do
+      with base timeout 60 $py benchmarks/cell_throughput.py --device "$d" --sizes ${WORLDS_CELLS:-256 2000} --steps "$steps" \
+        --out benchmarks/results/worlds_b1_base$i.json | tail -3 | sed 's/^/base /'
+      with new timeout 60 $py benchmarks/cell_throughput.py --device "$d" --sizes ${WORLDS_CELLS:-256 2000} --steps "$steps" \
+        --out benchmarks/results/worlds_b1_new$i.json | tail -3 | sed 's/^/new  /'
+    done
+    keep
+  fi
+  log "colony worlds (B = ${WORLDS_COLONY:-1 4 16 64 256}) against B processes on $d"
+  with new timeout 300 $py benchmarks/worlds_throughput.py --device "$d" --worlds ${WORLDS_COLONY:-1 4 16 64 256} \
+    --steps "$steps" --max-procs "${WORLDS_PROCS:-16}" --out benchmarks/results/worlds_colony_gpu.json; keep
+  log "g2-small worlds (B = ${WORLDS_G2:-1 4 16}) against B processes on $d"
+  with new timeout 300 $py benchmarks/worlds_throughput.py --scene g2-small --device "$d" --worlds ${WORLDS_G2:-1 4 16} \
+    --steps "$((steps / 4))" --max-procs "${WORLDS_PROCS:-16}" --out benchmarks/results/worlds_g2_gpu.json; keep
+}
 diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   log "step_check g2-small float32"
   timeout 70 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
@@ -188,9 +214,10 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     speedg2) speedg2 run "${2:-480}" ;;
     speedg2resume) speedg2 resume "${2:-480}" ;;
     lammps) lammpsrun ;;
+    worlds) worlds "${2:-.dev/preworlds}" ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;
-    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S, speed BASE, speedcheck BASE, speedg2 S, speedg2resume S, lammps)"; exit 2 ;;
+    *) echo "unknown mode $1 (bench, quick, g2 S, g2resume S, diag, vert N S, glass S, physics N S, speed BASE, speedcheck BASE, speedg2 S, speedg2resume S, lammps, worlds BASE)"; exit 2 ;;
   esac
   log "end"
 } 2>&1 | tee "$OUT/log.txt"

@@ -4,9 +4,10 @@ Colony worlds: one colony is grown on the device to ``--cells`` (256) cells, and
 batch starts from that state (its own seed: the noise and the daughters' growth rates differ, so
 the worlds diverge); the batch then steps ``--steps`` steps (after a warm-up that compiles and
 captures the graphs) and the aggregate cell-steps/s is B × mean cells × steps / wall time. The
-baseline: B separate processes started together, each stepping one such world the same way
-(their aggregate rate: Σ cell-steps / the wall time until the last one finished; processes
-beyond ``--max-procs`` are not run and their rows say so). ``--scene g2-small``: gel worlds
+baseline: B separate processes, each stepping one such world the same way: each builds, compiles
+and warms up, then waits; when all are ready they start their timed steps together, and their
+aggregate rate is Σ cell-steps / (last end − first start) (processes beyond ``--max-procs`` are
+not run and their rows say so). ``--scene g2-small``: gel worlds
 (``g2-small`` as it starts: one cell in its void, the gel network), B = 1, 4, 16.
 
 Memory per world: the device bytes of the batch's arrays (states, accumulators, cell lists,
@@ -75,7 +76,7 @@ def array_bytes(obj, seen=None, depth=0) -> int:
     return tot
 
 
-def run_batch_bench(scene, nworlds, device, steps, start_state):
+def run_batch_bench(scene, nworlds, device, steps, start_state, barrier=None):
     """Step ``nworlds`` worlds; returns the row of the batch."""
     from warpfilm.model import Model
     from warpfilm.simulation import Simulation
@@ -97,17 +98,21 @@ def run_batch_bench(scene, nworlds, device, steps, start_state):
     sim.step(2 * ci)  # compile, capture, warm
     wp.synchronize_device(model.device)
     c0 = sim.state.live_count()
+    if barrier is not None:
+        barrier()
+    t_start = time.time()
     t0 = time.perf_counter()
     sim.step(steps)
     wp.synchronize_device(model.device)
     wall = time.perf_counter() - t0
+    t_end = time.time()
     c1 = sim.state.live_count()
     gel = model.gel.count if model.gel is not None else 0
     mem = array_bytes(sim)
     return {"worlds": nworlds, "steps": steps, "wall_s": wall, "step_ms": 1e3 * wall / steps,
             "cells_start": c0, "cells_end": c1, "gel_particles": gel, "build_s": build,
             "cell_steps_per_s": 0.5 * (c0 + c1) * steps / wall, "agent_steps_per_s": (0.5 * (c0 + c1) + gel) * steps / wall,
-            "bytes_per_world": mem / nworlds}
+            "bytes_per_world": mem / nworlds, "t_start": t_start, "t_end": t_end}
 
 
 def one_world(args):
@@ -115,31 +120,47 @@ def one_world(args):
     state = None
     if args.scene == "colony":
         state = tuple(np.load(args.state)[k] for k in ("x", "d", "ln", "ids"))
-    r = run_batch_bench(args.scene, 1, args.device, args.steps, state)
-    print("ROW " + json.dumps(r))
+    def barrier():  # ready; wait for the parent's go
+        print("READY", flush=True)
+        sys.stdin.readline()
+
+    r = run_batch_bench(args.scene, 1, args.device, args.steps, state, barrier)
+    print("ROW " + json.dumps(r), flush=True)
 
 
 def separate(args, nproc):
-    """``nproc`` processes at once, one world each: aggregate rate until the last finished."""
+    """``nproc`` processes, one world each, timed together after all have warmed up."""
+    import tempfile
+
     env = dict(os.environ)
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", "--scene", args.scene, "--device", args.device,
            "--steps", str(args.steps), "--state", args.state or ""]
     t0 = time.perf_counter()
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-             for _ in range(nproc)]
-    rows = []
+    errs = [tempfile.TemporaryFile(mode="w+") for _ in range(nproc)]
+    procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=e, text=True, env=env)
+             for e in errs]
+    for p, e in zip(procs, errs):  # every process built, compiled and warm
+        line = p.stdout.readline()
+        while line and not line.startswith("READY"):
+            line = p.stdout.readline()
+        if not line:
+            e.seek(0)
+            raise RuntimeError(f"baseline process failed before its timed steps: {e.read()[-2000:]}")
     for p in procs:
-        out, err = p.communicate()
+        p.stdin.write("go\n")
+        p.stdin.flush()
+    rows = []
+    for p, e in zip(procs, errs):
+        out, _ = p.communicate()
         line = [ln for ln in out.splitlines() if ln.startswith("ROW ")]
         if p.returncode or not line:
-            raise RuntimeError(f"baseline process failed ({p.returncode}): {err[-2000:]}")
+            e.seek(0)
+            raise RuntimeError(f"baseline process failed ({p.returncode}): {e.read()[-2000:]}")
         rows.append(json.loads(line[-1][4:]))
     total = time.perf_counter() - t0
-    # the processes' stepping windows overlap only partly (each compiles and warms first): the
-    # aggregate over the union of their timed windows is what B processes deliver at best
     cs = sum(r["cell_steps_per_s"] * r["wall_s"] for r in rows)
-    longest = max(r["wall_s"] for r in rows)
-    return {"procs": nproc, "cell_steps_per_s": cs / longest, "wall_total_s": total,
+    span = max(r["t_end"] for r in rows) - min(r["t_start"] for r in rows)
+    return {"procs": nproc, "cell_steps_per_s": cs / span, "span_s": span, "wall_total_s": total,
             "per_process_step_ms": float(np.mean([r["step_ms"] for r in rows]))}
 
 

@@ -123,3 +123,15 @@ def test_resume_of_a_batch_is_bit_identical(separate, tmp_path):
     for a, b in zip(separate, outs):
         _same(_frames(a), _frames(b))
     assert resume_batch(outs, device="cpu") == [None] * len(WORLDS)  # all finished: nothing to do
+
+
+def test_a_world_file_resumes_alone(separate, tmp_path):
+    """A batch's world file is an ordinary run file: ``warpfilm resume`` continues it as a single
+    run, and its frames are those of the uninterrupted run alone."""
+    from warpfilm.runner import resume
+
+    outs = [tmp_path / f"s{k}.h5" for k in range(2)]
+    run_batch([_scene(**s) for s in WORLDS[:2]], outs, device="cpu", wall_limit=0.0)
+    for k, o in enumerate(outs):
+        resume(o, device="cpu", progress=False)
+        _same(_frames(separate[k]), _frames(o))

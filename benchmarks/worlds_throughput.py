@@ -90,7 +90,7 @@ def run_batch_bench(scene, nworlds, device, steps, start_state, barrier=None):
         s0 = scenes[0]
         model = Model(s0.params, s0.effects, s0.box, device=device, worlds=[s.params for s in scenes])
         x, d, ln, ids = start_state
-        sim = Simulation(model, capacity=2 * len(ln))
+        sim = Simulation(model, capacity=4 * len(ln))  # no capacity growth in the timed steps
         for w in range(nworlds):
             sim.add_cells(x, d, ln, ids=ids, world=w)
     build = time.perf_counter() - t0

@@ -7,6 +7,13 @@ gather with no atomics) and angle springs (``ang_ab[i, a]`` packs the two bond s
 (b₁, b₂) of the a-th angle at vertex i as b₁·64 + b₂, ``ang_c0`` its rest cosine; forces on
 the three particles by atomics). Rest lengths and angles are the initial ones, so the gel
 starts stress-free (docs/model.md §5 Decision). Units: µm, s, pN.
+
+Worlds (a batch of independent systems, ``warpfilm.model.Model(worlds=...)``): the gel
+particles are the worlds' networks one after the other, ``m/B`` slots each (B =
+``GelNetwork.k_unit.shape[0]``; a world's network padded by parked particles, see
+``warpfilm.gel.Gel.concatenate``); bonds and angles never leave a world, the excluded volume's
+list and every cell list are keyed by world, and per-world constants are arrays indexed by the
+particle's world (``net_world``), so no force crosses worlds.
 """
 import functools
 import math
@@ -27,13 +34,14 @@ def gel_kernels(real):
     @wp.struct
     class GelNetwork:
         """The network of the model (``warpfilm.gel.Gel``), as the bond and angle kernels read
-        it: ``k_unit`` [pN/µm] spring constant per unit modulus factor, ``k_angle`` [pN·µm/rad²],
-        ``bond_j``/``bond_l0`` (m, 32) neighbours and rest lengths [µm], ``bond_n`` (m,),
-        ``ang_ab``/``ang_c0`` (m, 24) packed bond-slot pairs and rest cosines, ``ang_n`` (m,),
-        ``ymod`` (m,) local modulus / Y."""
+        it: ``k_unit`` (B,) [pN/µm] spring constant per unit modulus factor and ``k_angle`` (B,)
+        [pN·µm/rad²], one per world (B = 1 for a single system; particle i is in world
+        ``net_world(net, i)``), ``bond_j``/``bond_l0`` (m, 32) neighbours and rest lengths [µm],
+        ``bond_n`` (m,), ``ang_ab``/``ang_c0`` (m, 24) packed bond-slot pairs and rest cosines,
+        ``ang_n`` (m,), ``ymod`` (m,) local modulus / Y."""
 
-        k_unit: real
-        k_angle: real
+        k_unit: wp.array(dtype=real)
+        k_angle: wp.array(dtype=real)
         bond_j: wp.array2d(dtype=wp.int32)
         bond_l0: wp.array2d(dtype=real)
         bond_n: wp.array(dtype=wp.int32)
@@ -103,7 +111,8 @@ def gel_kernels(real):
         far]. The build's own cell list (a counting sort, every step gated by the flag):
         ``inv_width`` [1/µm] and ``dims`` (cell width r_ex + skin), per particle ``key`` its
         cell, per cell ``count``, ``start`` (exclusive scan of count) and ``fill``, and
-        ``order`` the particles by cell."""
+        ``order`` the particles by cell; ``worlds`` B: the cells are B grids of ``dims``, a
+        particle's key offset by its world's first (``geometry.cl_world_offset``)."""
 
         skin: real
         pair_j: wp.array2d(dtype=wp.int32)
@@ -117,6 +126,7 @@ def gel_kernels(real):
         start: wp.array(dtype=wp.int32)
         fill: wp.array(dtype=wp.int32)
         order: wp.array(dtype=wp.int32)
+        worlds: int
 
     @wp.struct
     class CompressionParams:
@@ -126,6 +136,11 @@ def gel_kernels(real):
         start: wp.float64
         ramp: wp.float64
         strain: real
+
+    @wp.func
+    def net_world(net: GelNetwork, i: int) -> int:
+        """The world of gel particle ``i``: the particles are the worlds' in turn, m/B each."""
+        return i // (net.ymod.shape[0] // net.k_unit.shape[0])
 
     @wp.kernel
     def pack_relax(
@@ -245,12 +260,13 @@ def gel_kernels(real):
         ymod = net.ymod
         bond_j = net.bond_j
         yi = ymod[i]
+        k_unit = net.k_unit[net_world(net, i)]
         fi = vec(real(0.0), real(0.0), real(0.0))
         ji = mat()
         ei = real(0.0)
         for b in range(net.bond_n[i]):
             j = bond_j[i, b]
-            k = net.k_unit * harmonic_mean(yi, ymod[j])
+            k = k_unit * harmonic_mean(yi, ymod[j])
             r, fb, e, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
             fi += fb
             ji += wp.outer(e, e) * (k * stiff_dt)
@@ -328,14 +344,16 @@ def gel_kernels(real):
             ymod = net.ymod
             yi = ymod[i]
             xr = p.x_ref[i]
-            k0 = p.exclusion_stiffness * net.k_unit
+            wld = net_world(net, i)
+            k0 = p.exclusion_stiffness * net.k_unit[wld]
             fi = vec(real(0.0), real(0.0), real(0.0))
             ji = mat()
             ei = real(0.0)
             acc = mat()
+            key0 = g.cl_world_offset(wld, grid.dims)
             cells, ncells = g.cl_cells(xi, reach, grid.inv_width, grid.dims)
             for t in range(ncells):
-                c = cells[t]
+                c = key0 + cells[t]
                 q = grid.start[c]
                 q_end = grid.end[c]
                 while q < q_end:
@@ -407,11 +425,12 @@ def gel_kernels(real):
 
     @wp.kernel
     def pairs_count(pl: GelPairList, x: wp.array(dtype=vec)):
-        """Gated: each particle's cell (``key``) and the per-cell counts."""
+        """Gated: each particle's cell (``key``, in its world's grid) and the per-cell counts."""
         i = wp.tid()
         if pl.rebuild[0] == 0:
             return
-        c = g.cl_point(x[i], pl.inv_width, pl.dims)
+        wld = i // (x.shape[0] // pl.worlds)
+        c = g.cl_world_offset(wld, pl.dims) + g.cl_point(x[i], pl.inv_width, pl.dims)
         pl.key[i] = c
         wp.atomic_add(pl.count, c, 1)
 
@@ -447,9 +466,10 @@ def gel_kernels(real):
         cap = pl.pair_j.shape[1]
         nb = net.bond_n[i]
         n = int(0)
+        key0 = g.cl_world_offset(net_world(net, i), pl.dims)
         cells, ncells = g.cl_cells(xi, reach, pl.inv_width, pl.dims)
         for t in range(ncells):
-            c = cells[t]
+            c = key0 + cells[t]
             q = pl.start[c]
             q_end = q + pl.count[c]
             while q < q_end:
@@ -499,7 +519,7 @@ def gel_kernels(real):
         reach2 = reach * reach
         ymod = net.ymod
         yi = ymod[i]
-        k0 = p.exclusion_stiffness * net.k_unit
+        k0 = p.exclusion_stiffness * net.k_unit[net_world(net, i)]
         fi = vec(real(0.0), real(0.0), real(0.0))
         ji = mat()
         ei = real(0.0)
@@ -591,7 +611,7 @@ def gel_kernels(real):
         i = wp.tid()
         xi = x[i]
         bond_j = net.bond_j
-        ka = net.k_angle * net.ymod[i]
+        ka = net.k_angle[net_world(net, i)] * net.ymod[i]
         ei = real(0.0)
         fi_sum = vec(real(0.0), real(0.0), real(0.0))
         for a in range(net.ang_n[i]):
@@ -689,7 +709,8 @@ def gel_kernels(real):
             bond_j = net.bond_j
             yi = ymod[i]
             fi, ji, ei = bond_row(net, stiff_dt, x, i)
-            ka = net.k_angle * yi
+            k_angle = net.k_angle[net_world(net, i)]  # an angle's three particles share a world
+            ka = k_angle * yi
             for a in range(net.ang_n[i]):
                 code = net.ang_ab[i, a]
                 ea, fj, fk = angle_term(x[bond_j[i, code // ANG_PACK]] - xi, x[bond_j[i, code % ANG_PACK]] - xi,
@@ -700,7 +721,7 @@ def gel_kernels(real):
             for s in range(a0, a0 + inc.inc_n[i]):
                 v = inc.inc_i[s]
                 xv = x[v]
-                ea, fj, fk = angle_term(xi - xv, x[inc.inc_o[s]] - xv, inc.inc_c0[s], net.k_angle * ymod[v])
+                ea, fj, fk = angle_term(xi - xv, x[inc.inc_o[s]] - xv, inc.inc_c0[s], k_angle * ymod[v])
                 fi += fj
             if wp.static(exclusion):
                 fx, jx, ex, wx = exclusion_list_sum(net, p, pl, i, xi, x, stiff_dt)
@@ -780,8 +801,8 @@ def gel_kernels(real):
         on both (``w`` unused) or the cell–gel part of the per-cell virial (only ``w``)."""
 
         def walk(
-            # Model:
-            p: CellGelParams,
+            # Model (one per world):
+            params: wp.array(dtype=CellGelParams),
             grid: g.CellGrid,
             stiff_dt: real,
             # State in:
@@ -804,8 +825,10 @@ def gel_kernels(real):
             wg: wp.array(dtype=mat),
         ):
             i = wp.tid()
-            if i >= count[0]:
+            wld, base, live = g.world_slot(i, x.shape[0], count)
+            if not live:
                 return
+            p = params[wld]
             xi = x[i]
             ni = n[i]
             h = real(0.5) * length[i]
@@ -819,9 +842,10 @@ def gel_kernels(real):
             jw = mat()
             ei = real(0.0)
             acc = mat()
+            key0 = g.cl_world_offset(wld, grid.dims)  # the gel particles of the cell's world
             cells, ncells = g.cl_cells(xi, p.search_radius, grid.inv_width, grid.dims)
             for t in range(ncells):
-                c = cells[t]
+                c = key0 + cells[t]
                 q = grid.start[c]
                 q_end = grid.end[c]
                 while q < q_end:
@@ -881,8 +905,8 @@ def gel_kernels(real):
 
     @wp.kernel
     def cell_gel(
-        # Model:
-        p: CellGelParams,
+        # Model (one per world):
+        params: wp.array(dtype=CellGelParams),
         grid: g.CellGrid,
         stiff_dt: real,
         # State in:
@@ -906,7 +930,9 @@ def gel_kernels(real):
         juw = mat()
         jw = mat()
         ei = real(0.0)
-        if i < count[0]:
+        wld, base, live = g.world_slot(i, x.shape[0], count)
+        if live:
+            p = params[wld]
             xi = x[i]
             ni = n[i]
             h = real(0.5) * length[i]
@@ -915,7 +941,7 @@ def gel_kernels(real):
             r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
             cells, ncells = g.cl_cells(xi, p.search_radius, grid.inv_width, grid.dims)
             if t < ncells:
-                c = cells[t]
+                c = g.cl_world_offset(wld, grid.dims) + cells[t]
                 q = grid.start[c]
                 q_end = grid.end[c]
                 while q < q_end:
@@ -944,25 +970,31 @@ def gel_kernels(real):
 
     @wp.kernel
     def cell_gel_mark(
-        p: CellGelParams,
+        # Model (one per world):
+        params: wp.array(dtype=CellGelParams),
         cgrid: g.CellGrid,
+        # State in:
         count: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
+        # Out:
         flag: wp.array(dtype=wp.int32),
     ):
-        """Flag every cell of the cells' list (width ≥ the search radius) that the cube
-        x_i ± search radius of a live cell overlaps: a gel particle elsewhere touches no cell."""
+        """Flag every cell of the cells' list (width ≥ the search radius; in the cell's world's
+        grid) that the cube x_i ± search radius of a live cell overlaps: a gel particle
+        elsewhere touches no cell."""
         i = wp.tid()
-        if i >= count[0]:
+        wld, base, live = g.world_slot(i, x.shape[0], count)
+        if not live:
             return
-        cells, ncells = g.cl_cells(x[i], p.search_radius, cgrid.inv_width, cgrid.dims)
+        key0 = g.cl_world_offset(wld, cgrid.dims)
+        cells, ncells = g.cl_cells(x[i], params[wld].search_radius, cgrid.inv_width, cgrid.dims)
         for t in range(ncells):
-            flag[cells[t]] = 1
+            flag[key0 + cells[t]] = 1
 
     @wp.kernel
     def cell_gel_particles(
-        # Model:
-        p: CellGelParams,
+        # Model (one per world):
+        params: wp.array(dtype=CellGelParams),
         cgrid: g.CellGrid,
         flag: wp.array(dtype=wp.int32),
         stiff_dt: real,
@@ -980,26 +1012,32 @@ def gel_kernels(real):
         list of the cell centres (width ≥ the search radius, so every cell it can touch is in
         the ≤ 27 cells around it; returns at once where ``flag`` says no cell is near) and sums
         the forces ``cell_gel_pair`` gives the cells' side for the same pairs, bit for bit,
-        and Δt·max(k, k_floor) êêᵀ — no atomics, one order: the same every launch and device."""
+        and Δt·max(k, k_floor) êêᵀ — no atomics, one order: the same every launch and device.
+        Particle j of world w (the particles are the worlds' in turn) meets only world w's
+        cells: its world's grid of the cells' list, its world's live slots."""
         j = wp.tid()
         xj = xg[j]
-        if flag[g.cl_point(xj, cgrid.inv_width, cgrid.dims)] == 0:
+        wld = j // (xg.shape[0] // count.shape[0])
+        key0 = g.cl_world_offset(wld, cgrid.dims)
+        if flag[key0 + g.cl_point(xj, cgrid.inv_width, cgrid.dims)] == 0:
             return
+        p = params[wld]
         radius = p.radius
         r_gel = p.particle_radius
         r_eq = real(2.0) * r_gel * radius / (radius + r_gel)
-        live = count[0]
+        live = count[wld]
+        base = wld * (x.shape[0] // count.shape[0])
         fj = vec(real(0.0), real(0.0), real(0.0))
         jj = mat()
         cells, ncells = g.cl_cells(xj, p.search_radius, cgrid.inv_width, cgrid.dims)
         for t in range(ncells):
-            c = cells[t]
+            c = key0 + cells[t]
             q = cgrid.start[c]
             q_end = cgrid.end[c]
             while q < q_end:
                 i = cgrid.order[q]
                 q += 1
-                if i >= live:
+                if i - base >= live:
                     continue
                 u, fgel, s, delta, k, e = cell_gel_pair(x[i], n[i], real(0.5) * length[i], xj, radius, r_gel, r_eq,
                                                         p.shell_modulus, p.core_modulus, p.core_overlap,
@@ -1026,7 +1064,8 @@ def gel_kernels(real):
         """Each cell's 27 partial sums of ``cell_gel``, in the order of t, added into its
         accumulators (``energy`` may be empty)."""
         i = wp.tid()
-        if i >= count[0]:
+        wld, base, live = g.world_slot(i, f.shape[0], count)
+        if not live:
             return
         fi = vec(real(0.0), real(0.0), real(0.0))
         mi = vec(real(0.0), real(0.0), real(0.0))
@@ -1097,9 +1136,10 @@ def gel_kernels(real):
 
     @wp.kernel
     def gel_integrate(
+        # Model (one per world):
+        mass: wp.array(dtype=real),
+        drag: wp.array(dtype=real),
         # Model:
-        mass: real,
-        drag: real,
         dt: real,
         anchor: wp.array(dtype=wp.int32),
         x_ref: wp.array(dtype=vec),
@@ -1121,7 +1161,8 @@ def gel_kernels(real):
         """(m/Δt + η + Δt D) v⁺ = m/Δt v + F, x⁺ = x + Δt v⁺ per particle; anchored components
         (bit 0/1/2 of ``anchor`` for x/y/z) are set instead to x_ref + anchor_disp[0] +
         anchor_strain[0] ⊙ (x_ref − centre) (a uniform displacement [µm] plus a diagonal
-        affine strain about ``centre``, e.g. lateral compression). Clears f, jac."""
+        affine strain about ``centre``, e.g. lateral compression). ``mass`` [pN·s²/µm] and
+        ``drag`` [pN·s/µm]: one per world (particle i in world i // (m/B)). Clears f, jac."""
         i = wp.tid()
         if error[0] > 0:  # halted by a guard: the state is carried over unchanged
             x_out[i] = x[i]
@@ -1129,9 +1170,11 @@ def gel_kernels(real):
             f[i] = vec(real(0.0), real(0.0), real(0.0))
             jac[i] = mat()
             return
-        a = wp.identity(n=3, dtype=real) * (mass / dt + drag) + jac[i]
+        wld = i // (x.shape[0] // mass.shape[0])
+        mass_w = mass[wld]
+        a = wp.identity(n=3, dtype=real) * (mass_w / dt + drag[wld]) + jac[i]
         fi = f[i]
-        vn = wp.inverse(a) * (v[i] * (mass / dt) + fi)
+        vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi)
         xn = x[i] + vn * dt
         fl = anchor[i]
         if fl != 0:
@@ -1194,12 +1237,14 @@ def gel_kernels(real):
         xi = x[i]
         ymod = net.ymod
         bond_j = net.bond_j
+        wld = net_world(net, i)
+        k_unit = net.k_unit[wld]
         acc = mat()
         for b in range(net.bond_n[i]):
             j = bond_j[i, b]
-            r, fij, eb, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], net.k_unit * harmonic_mean(ymod[i], ymod[j]))
+            r, fij, eb, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k_unit * harmonic_mean(ymod[i], ymod[j]))
             acc += wp.outer(r, fij) * real(0.5)
-        ka = net.k_angle * ymod[i]
+        ka = net.k_angle[wld] * ymod[i]
         for a in range(net.ang_n[i]):
             code = net.ang_ab[i, a]
             rj = x[bond_j[i, code // ANG_PACK]] - xi
@@ -1212,7 +1257,7 @@ def gel_kernels(real):
         pass
 
     k = K()
-    for name in ("GelNetwork", "AngleIncidence", "incidence_count", "incidence_fill", "incidence_sort", "network_forces",
+    for name in ("GelNetwork", "net_world", "AngleIncidence", "incidence_count", "incidence_fill", "incidence_sort", "network_forces",
                  "network_forces_excl", "GelExclusionParams", "GelPairList", "pairs_check", "pairs_zero", "pairs_count",
                  "pairs_fill", "pairs_build", "pairs_finish", "exclusion_list_forces", "exclusion_list_virial", "exclusion_forces", "exclusion_virial", "sorted_positions", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
                  "cell_gel_pair", "cell_gel", "cell_gel_serial", "CellGelPartials", "cell_gel_reduce",

@@ -11,6 +11,11 @@ modulus Y by the affine estimate of the built network times a measured correctio
 (``NONAFFINE``; docs/model.md §Gel). Building fills ``model.gel``; the particles' positions
 and velocities are the state's (``State.gel_x``, ``State.gel_v``), the anchors' prescribed
 motion is the control's (``Control``), the force accumulators are the solver's.
+
+A batch of worlds (``Model(worlds=...)``): ``Gel.build_worlds(model, void_centres)`` builds each
+world's network exactly as its separate run would (its own seed, modulus and calibration) and
+installs their concatenation (``Gel.concatenate``) as ``model.gel``; the worlds' own networks
+stay available as ``model.gel.world_gels``.
 """
 from __future__ import annotations
 
@@ -75,6 +80,15 @@ class Gel:
     them (``kernels.gel.GelNetwork``). Constants: ``k_unit`` [pN/µm], ``k_angle``
     [pN·µm/rad²], numerical ``mass`` [pN·s²/µm] and ``drag`` [pN·s/µm] per particle,
     ``centre`` the box centre (vec3) about which the anchors are strained.
+
+    Worlds: ``nworlds`` B networks one after the other, ``world_size`` slots each (the largest
+    world's particle count; a smaller world's network is padded by parked particles: anchored,
+    unbonded, above the box on its centre axis, ``PARK_GAP`` apart, so they meet nothing and
+    never move); world w's particles are ``world_slice(w)`` of every per-particle array, its own
+    network ``world_gels[w]`` (for one world: ``(self,)``). The kernels read the per-world
+    constants from (B,) device arrays: ``net.k_unit``, ``net.k_angle``, ``world_mass``,
+    ``world_drag``; the host scalars ``k_unit``, ``k_angle``, ``mass``, ``drag`` are world 0's
+    (``k_angle`` the largest: it decides whether the angle kernel runs).
     """
 
     def __init__(self, model, x: np.ndarray, anchor: np.ndarray, ymod: np.ndarray, network: dict | None = None):
@@ -108,12 +122,122 @@ class Gel:
             for name in NETWORK_ARRAYS:
                 getattr(self, name).assign(np.asarray(network[name]))
         self._calibrate()
+        self.nworlds, self.world_size, self.world_counts, self.world_gels = 1, m, (m,), (self,)
+        self._install([self])
+        model.gel = self
+
+    def _install(self, gels):
+        """The kernels' view (``net``, ``world_mass``, ``world_drag``): the per-world constants of
+        ``gels`` as (B,) device arrays, the network arrays this object's."""
+        dev, real = self.model.device, self.model.real
         net = self.k.GelNetwork()
-        net.k_unit, net.k_angle = self.k_unit, self.k_angle
+        net.k_unit = wp.array([g.k_unit for g in gels], dtype=real, device=dev)
+        net.k_angle = wp.array([g.k_angle for g in gels], dtype=real, device=dev)
         for name in NETWORK_ARRAYS + ("ymod",):
             setattr(net, name, getattr(self, name))
         self.net = net
+        self.world_mass = wp.array([g.mass for g in gels], dtype=real, device=dev)
+        self.world_drag = wp.array([g.drag for g in gels], dtype=real, device=dev)
+
+    def world_slice(self, world: int = 0) -> slice:
+        """World ``world``'s particles in the per-particle arrays (``State.gel_x``, ``gel_v``, the
+        accumulators, ``stress.gel_virials``): its ``world_counts[world]`` particles from
+        ``world·world_size``, in the order of its own network (``world_gels[world]``)."""
+        if not 0 <= world < self.nworlds:
+            raise IndexError(f"world {world} is not in 0..{self.nworlds - 1}")
+        b = world * self.world_size
+        return slice(b, b + self.world_counts[world])
+
+    #: vertical distance between parked particles [gel.lattice_constant × this, in spacings of
+    #: the widest interaction range]: far beyond every cut-off (bonds, excluded volume + skin,
+    #: cell–gel search)
+    PARK_GAP = 4.0
+
+    @classmethod
+    def concatenate(cls, gels, model) -> "Gel":
+        """The gel of a batch ``model`` (``model.nworlds`` worlds): the worlds' networks
+        ``gels`` (one ``Gel`` each, built for that world's parameters) one after the other, each
+        padded to the largest one's count by parked particles (anchored in x, y, z; no bonds, no
+        angles; on the box's vertical centre axis, where the anchors' strain moves nothing,
+        above the box and ``PARK_GAP`` × the widest cut-off apart), bond indices offset by the
+        world's first slot. Fills ``model.gel``; the worlds' own networks are kept as
+        ``world_gels``."""
+        gels = list(gels)
+        if len(gels) != model.nworlds:
+            raise ValueError(f"Gel.concatenate: {len(gels)} networks for a model of {model.nworlds} worlds")
+        self = cls.__new__(cls)
+        g0 = gels[0]
+        gp = model.params.gel
+        dev, vec, real, npr = model.device, model.vec, model.real, model.np_real
+        self.model = model
+        self.k = gel_kernels(real)
+        self.nworlds = len(gels)
+        self.world_gels = tuple(gels)
+        self.world_counts = tuple(g.count for g in gels)
+        ng = self.world_size = max(self.world_counts)
+        self.count = m = ng * self.nworlds
+        b = model.box
+        self.centre = vec(*[npr(0.5 * (b.lo[a] + b.hi[a])) for a in range(3)])
+        for name in ("spacing", "cutoff", "cutoff3", "k_unit", "mass", "drag", "mean_bonds", "mean_angles",
+                     "mean_length"):
+            setattr(self, name, getattr(g0, name))
+        self.k_angle = max(g.k_angle for g in gels)
+        reach = max(self.cutoff, (gp.exclusion_range + gp.exclusion_skin) * gp.spacing,
+                    model.params.cell.division_length / 2 + model.params.cell.radius + gp.particle_radius)
+        gap = cls.PARK_GAP * reach
+        park = np.zeros((ng, 3))
+        park[:, 0] = 0.5 * (b.lo[0] + b.hi[0])
+        park[:, 1] = 0.5 * (b.lo[1] + b.hi[1])
+        park[:, 2] = b.hi[2] + gap * (2 + np.arange(ng))
+        x = np.zeros((m, 3))
+        anchor = np.full(m, 7, dtype=np.int32)
+        ymod = np.ones(m)
+        rows = {name: np.zeros((m,) + tuple(getattr(g0, name).shape[1:]), dtype=getattr(g0, name).numpy().dtype)
+                for name in NETWORK_ARRAYS}
+        for w, g in enumerate(gels):
+            s0, n = w * ng, g.count
+            x[s0:s0 + ng] = park
+            x[s0:s0 + n] = g.x_ref.numpy()
+            anchor[s0:s0 + n] = g.anchor.numpy()
+            ymod[s0:s0 + n] = g.ymod.numpy()
+            for name in NETWORK_ARRAYS:
+                rows[name][s0:s0 + n] = getattr(g, name).numpy()
+            bj = rows["bond_j"][s0:s0 + n]
+            valid = np.arange(bj.shape[1])[None, :] < rows["bond_n"][s0:s0 + n, None]
+            bj[valid] += s0
+        self.x_ref = wp.array(x.astype(npr), dtype=vec, device=dev)
+        self.anchor = wp.array(anchor, dtype=wp.int32, device=dev)
+        self.ymod = wp.array(ymod.astype(npr), dtype=real, device=dev)
+        for name in NETWORK_ARRAYS:
+            setattr(self, name, wp.array(rows[name], dtype=getattr(g0, name).dtype, device=dev))
+        self._install(gels)
         model.gel = self
+        return self
+
+    @classmethod
+    def build_worlds(cls, model, void_centres=(), progress=None, networks=None) -> "Gel":
+        """The gel of ``model``'s worlds: world w's network built exactly as its separate run
+        builds it (``Gel.build`` on a model of ``model.world_params[w]``: its seed, its
+        modulus; or, where ``networks[w]`` is given, the stored network of a run file: a dict
+        of ``x_ref``, ``anchor``, ``ymod`` and ``NETWORK_ARRAYS``), then their concatenation
+        installed as ``model.gel`` (``concatenate``). For one world: the plain build."""
+        from .model import Model
+
+        if networks is not None and len(networks) != model.nworlds:
+            raise ValueError(f"Gel.build_worlds: {len(networks)} stored networks for {model.nworlds} worlds")
+        gels = []
+        for w, p in enumerate(model.world_params):
+            mw = model if model.nworlds == 1 else Model(p, model.effects, model.box, device=model.device)
+            net = None if networks is None else networks[w]
+            if net is None:
+                gels.append(cls.build(mw, void_centres=void_centres, progress=progress))
+            else:
+                net = dict(net)
+                gels.append(cls(mw, np.asarray(net.pop("x_ref")), np.asarray(net.pop("anchor")),
+                                np.asarray(net.pop("ymod")), network=net))
+        if model.nworlds == 1:
+            return gels[0]
+        return cls.concatenate(gels, model)
 
     # -- construction
     @classmethod
@@ -268,6 +392,9 @@ class Gel:
         return tot / self.count + 5 * vec + mat + pairs + incidence
 
     def describe(self) -> str:
+        if self.nworlds > 1:
+            return (f"gel: {self.nworlds} worlds of {self.world_size} slots ({min(self.world_counts)}-"
+                    f"{max(self.world_counts)} particles); world 0: " + self.world_gels[0].describe()[5:])
         return (f"gel: {self.count} particles, spacing {self.spacing:.3f} um, {self.mean_bonds:.1f} bonds and "
                 f"{self.mean_angles:.1f} angles per particle, k_r = {self.k_unit:.4g} pN/um for Y = "
                 f"{self.model.params.gel.modulus:g} Pa, {self.memory_bytes_per_particle():.0f} B/particle")

@@ -412,7 +412,10 @@ class GelExclusion:
     one recorded sequence with no host synchronisation. The list only selects candidates: the
     forces are exactly those of every unbonded pair within r_ex, summed in index order, so
     the result does not depend on when the list was built. ``reference_ops`` gives the same
-    forces from a walk over a cell list of all particles (the former implementation; tests)."""
+    forces from a walk over a cell list of all particles (the former implementation; tests).
+    Worlds: the build's cell list is one grid per world (``pl.worlds``), so a particle's list
+    holds only its own world's particles; the rebuild flag is the batch's (a build in any
+    world rebuilds all, which does not change a bit of the forces)."""
 
     name = "gel_exclusion"
 
@@ -449,7 +452,8 @@ class GelExclusion:
         pl.rebuild = wp.array([1, 0], dtype=wp.int32, device=dev)  # the first step builds
         dims = gel_cell_dims(model, width)
         pl.inv_width, pl.dims = 1.0 / width, wp.vec3i(*dims)
-        self.ncell = int(np.prod(dims))
+        pl.worlds = model.nworlds
+        self.ncell = int(np.prod(dims)) * model.nworlds  # one grid per world
         pl.key = wp.zeros(m, dtype=wp.int32, device=dev)
         pl.count = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
         pl.start = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
@@ -613,7 +617,10 @@ class CellGel:
     """Cell–gel Hertz repulsion with R_eq and the hard core (3, 5) plus, when the scene
     declares ``cell_gel_adhesion``, the JKR-type adhesion π a² γ_cg (4, 6). Each cell queries
     a cell list over the gel particles (``CellList``, rebuilt every step) within
-    L_div/2 + R + R_gel of its centre, one thread per (cell, covering gel cell)."""
+    L_div/2 + R + R_gel of its centre, one thread per (cell, covering gel cell). Worlds: both
+    cell lists (the gel particles', the cells') are one grid per world and the parameters one
+    ``CellGelParams`` per world (E₀, E_c, γ_cg may differ), so a cell meets only its world's gel
+    particles and a gel particle only its world's cells."""
 
     name = "cell_gel"
 
@@ -640,7 +647,8 @@ class CellGel:
 
     def __init__(self, model, capacity: int):
         self.k = gel_kernels(model.real)
-        self.p = self.bind(model.params, model.real, effects=model.effects)
+        #: one ``CellGelParams`` per world (device array)
+        self.p = model.bind_worlds(self.bind, model.real, effects=model.effects)
         # queries visit ≤ 3 cells per axis: radius ≤ width
         self.cells = gel_cell_list(model, self.search_radius(model.params))
         self.resize(model, capacity)
@@ -660,7 +668,7 @@ class CellGel:
         self.part = part
 
     def _walk(self, model, kernel, state, stiff_dt, outputs):
-        return launch(model, kernel, state.capacity,
+        return launch(model, kernel, state.slots,
                       [self.p, self.cells.grid, stiff_dt, state.count, state.x, state.n, state.length, state.gel_x],
                       outputs)
 
@@ -672,14 +680,14 @@ class CellGel:
         (``cell_gel_particles``). No atomics: bit-identical on every launch and device."""
         cc, sdt = self.cell_cells, model.stiff_factor * dt
         return self.cells.ops(model, state.gel_x, "gel") + [
-            launch(model, self.k.cell_gel, (state.capacity, 27),
+            launch(model, self.k.cell_gel, (state.slots, 27),
                    [self.p, self.cells.grid, sdt, state.count, state.x, state.n, state.length, state.gel_x],
                    [self.part]),
-            launch(model, self.k.cell_gel_reduce, state.capacity, [state.count, self.part],
+            launch(model, self.k.cell_gel_reduce, state.slots, [state.count, self.part],
                    [acc.f, acc.m, acc.jac_uu, acc.jac_uw, acc.jac_ww, acc.energy]),
         ] + cc.ops(model, state.x, "cells for the gel") + [
             launch(model, self.k.cell_gel_clear, cc.ncell, [self.flag]),
-            launch(model, self.k.cell_gel_mark, state.capacity, [self.p, cc.grid, state.count, state.x, self.flag]),
+            launch(model, self.k.cell_gel_mark, state.slots, [self.p, cc.grid, state.count, state.x, self.flag]),
             launch(model, self.k.cell_gel_particles, model.gel.count,
                    [self.p, cc.grid, self.flag, sdt, state.count, state.x, state.n, state.length, state.gel_x],
                    [acc.gel_f, acc.gel_jac]),

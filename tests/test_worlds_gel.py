@@ -229,3 +229,19 @@ def test_build_worlds_from_stored_networks_equals_the_build():
     np.testing.assert_array_equal(ga.world_mass.numpy(), gb.world_mass.numpy())
     with pytest.raises(ValueError, match="3 stored networks for 2 worlds"):
         Gel.build_worlds(b, networks=nets + nets[:1])
+
+
+def test_build_worlds_with_a_void_per_world():
+    """Each world may have its own seed cells, so its own void (``void_centres`` per world)."""
+    scene = load_scene("g2-small", SMALL)
+    worlds = _worlds(scene.params, 2)
+    voids = [np.array([[0.0, 0.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])]
+    m = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
+    g = Gel.build_worlds(m, voids)
+    assert m.world_gels == g.world_gels
+    for w, p in enumerate(worlds):
+        mw = Model(p, scene.effects, scene.box, device="cpu")
+        np.testing.assert_array_equal(g.world_gels[w].x_ref.numpy(), Gel.build(mw, voids[w]).x_ref.numpy())
+        np.testing.assert_array_equal(g.x_ref.numpy()[g.world_slice(w)], g.world_gels[w].x_ref.numpy())
+    with pytest.raises(ValueError, match="void centres of 1 worlds for 2 worlds"):
+        Gel.build_worlds(m, voids[:1])

@@ -125,6 +125,7 @@ class Gel:
         self.nworlds, self.world_size, self.world_counts, self.world_gels = 1, m, (m,), (self,)
         self._install([self])
         model.gel = self
+        model.world_gels = self.world_gels
 
     def _install(self, gels):
         """The kernels' view (``net``, ``world_mass``, ``world_drag``): the per-world constants of
@@ -148,9 +149,8 @@ class Gel:
         b = world * self.world_size
         return slice(b, b + self.world_counts[world])
 
-    #: vertical distance between parked particles [gel.lattice_constant × this, in spacings of
-    #: the widest interaction range]: far beyond every cut-off (bonds, excluded volume + skin,
-    #: cell–gel search)
+    #: vertical distance between parked (padding) particles, in units of the widest interaction
+    #: range (bond cut-off, excluded volume + skin, cell–gel search radius): far beyond all
     PARK_GAP = 4.0
 
     @classmethod
@@ -212,6 +212,7 @@ class Gel:
             setattr(self, name, wp.array(rows[name], dtype=getattr(g0, name).dtype, device=dev))
         self._install(gels)
         model.gel = self
+        model.world_gels = self.world_gels
         return self
 
     @classmethod
@@ -220,17 +221,24 @@ class Gel:
         builds it (``Gel.build`` on a model of ``model.world_params[w]``: its seed, its
         modulus; or, where ``networks[w]`` is given, the stored network of a run file: a dict
         of ``x_ref``, ``anchor``, ``ymod`` and ``NETWORK_ARRAYS``), then their concatenation
-        installed as ``model.gel`` (``concatenate``). For one world: the plain build."""
+        installed as ``model.gel`` (``concatenate``); also ``model.world_gels``. For one world:
+        the plain build. ``void_centres``: the seed cells' centres (k, 3) of every world, or
+        one such array per world (a list of 2-D arrays)."""
         from .model import Model
 
         if networks is not None and len(networks) != model.nworlds:
             raise ValueError(f"Gel.build_worlds: {len(networks)} stored networks for {model.nworlds} worlds")
+        per_world = (isinstance(void_centres, (list, tuple)) and len(void_centres) > 0
+                     and all(np.ndim(v) == 2 for v in void_centres))
+        if per_world and len(void_centres) != model.nworlds:
+            raise ValueError(f"Gel.build_worlds: void centres of {len(void_centres)} worlds for {model.nworlds} worlds")
         gels = []
         for w, p in enumerate(model.world_params):
             mw = model if model.nworlds == 1 else Model(p, model.effects, model.box, device=model.device)
             net = None if networks is None else networks[w]
             if net is None:
-                gels.append(cls.build(mw, void_centres=void_centres, progress=progress))
+                gels.append(cls.build(mw, void_centres=void_centres[w] if per_world else void_centres,
+                                      progress=progress))
             else:
                 net = dict(net)
                 gels.append(cls(mw, np.asarray(net.pop("x_ref")), np.asarray(net.pop("anchor")),

@@ -132,6 +132,9 @@ class Simulation:
         where = f"step {int(err[3])} (t ~ {st.time:.6g} s)"
         if code in (ERR_NONFINITE_GEL, ERR_GEL_PAIR_OVERFLOW):
             who = f"gel particle {slot}"
+            if self.model.nworlds > 1:  # its index in its world's own network
+                ng = self.model.gel.world_size
+                who = f"world {slot // ng}: gel particle {slot % ng}"
             term = "gel network (forces on gel particles)" if code == ERR_NONFINITE_GEL else "gel excluded volume"
             probe = None
         else:

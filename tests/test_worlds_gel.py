@@ -245,3 +245,54 @@ def test_build_worlds_with_a_void_per_world():
         np.testing.assert_array_equal(g.x_ref.numpy()[g.world_slice(w)], g.world_gels[w].x_ref.numpy())
     with pytest.raises(ValueError, match="void centres of 1 worlds for 2 worlds"):
         Gel.build_worlds(m, voids[:1])
+
+
+# -- the batch runner with a gel (warpfilm.worlds): each world's run file is its run alone's
+def _gel_scene(**sets):
+    extra = [f"{k}={v}" for k, v in sets.items()]
+    return load_scene("g2-small", SMALL + ["run.duration=540", "run.frame_interval=180", "run.gel_every=1",
+                                           "run.checkpoint_every=1",
+                                           'effects=["cell_contact", "growth", "substrate", "noise", "gel", '
+                                           '"gel_substrate", "cell_gel", "cell_gel_adhesion", "stress"]'] + extra)
+
+
+GEL_WORLDS = [{"dynamics.seed": 21}, {"dynamics.seed": 22, "gel.modulus": 2000.0, "gel.cell_adhesion": 80.0},
+              {"dynamics.seed": 23, "cell.shell_modulus": 400.0, "run.duration": 360}]
+
+
+def _datasets(path):
+    import h5py
+
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+    return out
+
+
+def test_gel_batch_run_files_equal_separate_runs_and_resume(tmp_path):
+    from warpfilm.runner import start
+    from warpfilm.worlds import resume_batch, run_batch
+
+    scenes = [_gel_scene(**s) for s in GEL_WORLDS]
+    seps = []
+    for k, s in enumerate(scenes):
+        seps.append(tmp_path / f"s{k}.h5")
+        start(s, seps[-1], device="cpu", progress=False)
+    outs = [tmp_path / f"b{k}.h5" for k in range(len(scenes))]
+    run_batch(scenes, outs, device="cpu")
+    res = [tmp_path / f"r{k}.h5" for k in range(len(scenes))]
+    run_batch(scenes, res, device="cpu", wall_limit=0.0)  # stops at its first host check
+    resume_batch(res, device="cpu")
+    for a, b, r in zip(seps, outs, res):
+        da = _datasets(a)
+        assert any(k.startswith("gel") for k in da) and any("stress" in k for k in da), sorted(da)
+        for other in (b, r):
+            db = _datasets(other)
+            assert da.keys() == db.keys(), (a, other)
+            for k in [k for k in da if k.endswith("/ints")]:  # (count, next_id, step, overflow, capped,
+                # capacity): ``capped`` (cell-steps held by the trust region) is the batch's shared counter
+                da[k], db[k] = np.delete(da[k], 4), np.delete(db[k], 4)
+            # a resumed file holds other checkpoints (the one at its stop): every other dataset equal
+            keys = [k for k in da if other == b or not k.startswith("checkpoint/")]
+            diff = [k for k in keys if not np.array_equal(da[k], db[k], equal_nan=True)]
+            assert not diff, (other.name, diff)

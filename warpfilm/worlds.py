@@ -120,9 +120,8 @@ class _WorldState:
             return _Part(lambda: getattr(self._v.batch.state, name), self._st.world_range(w))
         if name in ("count", "next_id"):
             return _Part(lambda: getattr(self._v.batch.state, name), slice(w, w + 1))
-        if name in ("gel_x", "gel_v"):
-            m = self._v.gel.count
-            return _Part(lambda: getattr(self._v.batch.state, name), slice(w * m, (w + 1) * m))
+        if name in ("gel_x", "gel_v"):  # the world's particles (its network may be padded)
+            return _Part(lambda: getattr(self._v.batch.state, name), self._v.batch.model.gel.world_slice(w))
         if name in self._SHARED:
             return getattr(self._st, name)
         raise AttributeError(name)
@@ -193,8 +192,7 @@ def batch_gel_virials(view) -> np.ndarray:
     if cache is None or cache[0] != key:
         cache = (key, gel_virials(b))
         b._gel_virial_cache = cache
-    m = view.gel.count
-    return cache[1][view.world * m:(view.world + 1) * m]
+    return cache[1][b.model.gel.world_slice(view.world)]
 
 
 def _end_step(settings: dict, dt: float) -> int:
@@ -438,12 +436,11 @@ def _restore_batch(sim, cks):
     st0.clock.assign(ck["clock"])
     st0.error.zero_()
     if sim.gel is not None:
-        m = sim.model.world_gels[0].count
         for st in sim.states:
             for name in ("x", "v"):
                 a = getattr(st, "gel_" + name).numpy()
                 for w, c in enumerate(cks):
-                    a[w * m:(w + 1) * m] = c["gel_" + name]
+                    a[sim.model.gel.world_slice(w)] = c["gel_" + name]
                 getattr(st, "gel_" + name).assign(a)
         for name in ("anchor_disp", "anchor_strain"):
             getattr(sim.control, name).assign(ck["gel_" + name])

@@ -138,9 +138,17 @@ def gel_kernels(real):
         strain: real
 
     @wp.func
+    def particle_world(i: int, m: int, worlds: int) -> int:
+        """The world of particle ``i`` of ``m``, the ``worlds`` worlds' in turn (m/worlds each);
+        no division for one world (a uniform branch)."""
+        if worlds == 1:
+            return 0
+        return i // (m // worlds)
+
+    @wp.func
     def net_world(net: GelNetwork, i: int) -> int:
-        """The world of gel particle ``i``: the particles are the worlds' in turn, m/B each."""
-        return i // (net.ymod.shape[0] // net.k_unit.shape[0])
+        """The world of gel particle ``i`` of the network ``net`` (``particle_world``)."""
+        return particle_world(i, net.ymod.shape[0], net.k_unit.shape[0])
 
     @wp.kernel
     def pack_relax(
@@ -429,7 +437,7 @@ def gel_kernels(real):
         i = wp.tid()
         if pl.rebuild[0] == 0:
             return
-        wld = i // (x.shape[0] // pl.worlds)
+        wld = particle_world(i, x.shape[0], pl.worlds)
         c = g.cl_world_offset(wld, pl.dims) + g.cl_point(x[i], pl.inv_width, pl.dims)
         pl.key[i] = c
         wp.atomic_add(pl.count, c, 1)
@@ -1017,7 +1025,7 @@ def gel_kernels(real):
         cells: its world's grid of the cells' list, its world's live slots."""
         j = wp.tid()
         xj = xg[j]
-        wld = j // (xg.shape[0] // count.shape[0])
+        wld = particle_world(j, xg.shape[0], count.shape[0])
         key0 = g.cl_world_offset(wld, cgrid.dims)
         if flag[key0 + g.cl_point(xj, cgrid.inv_width, cgrid.dims)] == 0:
             return
@@ -1170,7 +1178,7 @@ def gel_kernels(real):
             f[i] = vec(real(0.0), real(0.0), real(0.0))
             jac[i] = mat()
             return
-        wld = i // (x.shape[0] // mass.shape[0])
+        wld = particle_world(i, x.shape[0], mass.shape[0])
         mass_w = mass[wld]
         a = wp.identity(n=3, dtype=real) * (mass_w / dt + drag[wld]) + jac[i]
         fi = f[i]
@@ -1257,7 +1265,7 @@ def gel_kernels(real):
         pass
 
     k = K()
-    for name in ("GelNetwork", "net_world", "AngleIncidence", "incidence_count", "incidence_fill", "incidence_sort", "network_forces",
+    for name in ("GelNetwork", "particle_world", "net_world", "AngleIncidence", "incidence_count", "incidence_fill", "incidence_sort", "network_forces",
                  "network_forces_excl", "GelExclusionParams", "GelPairList", "pairs_check", "pairs_zero", "pairs_count",
                  "pairs_fill", "pairs_build", "pairs_finish", "exclusion_list_forces", "exclusion_list_virial", "exclusion_forces", "exclusion_virial", "sorted_positions", "GelSubstrateParams", "CellGelParams", "CompressionParams", "pack_relax", "build_bonds", "build_angles", "bond_forces", "angle_forces", "gel_substrate",
                  "cell_gel_pair", "cell_gel", "cell_gel_serial", "CellGelPartials", "cell_gel_reduce",

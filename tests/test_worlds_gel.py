@@ -296,3 +296,23 @@ def test_gel_batch_run_files_equal_separate_runs_and_resume(tmp_path):
             keys = [k for k in da if other == b or not k.startswith("checkpoint/")]
             diff = [k for k in keys if not np.array_equal(da[k], db[k], equal_nan=True)]
             assert not diff, (other.name, diff)
+
+
+def test_world_networks_are_stored_once():
+    """The worlds' own networks are views of the batch's arrays (the device holds each network
+    once), their bond rows the world's own indices."""
+    scene = load_scene("g2-small", SMALL)
+    worlds = _worlds(scene.params, 2)
+    m = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
+    g = Gel.build_worlds(m, scene.seeds["position"])
+    for w, own in enumerate(g.world_gels):
+        sl = g.world_slice(w)
+        for name in ("x_ref", "anchor", "ymod", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n"):
+            a = getattr(own, name)
+            assert a.deleter is None and a.ptr == getattr(g, name)[sl].ptr, name  # a view, not a copy
+        bj, n = own.bond_j.numpy(), own.bond_n.numpy()
+        valid = np.arange(bj.shape[1])[None, :] < n[:, None]
+        np.testing.assert_array_equal(g.bond_j.numpy()[sl][valid], bj[valid] + sl.start)
+        assert bj[valid].max() < own.count
+        with pytest.raises(RuntimeError, match="batch"):
+            own.angle_incidence()

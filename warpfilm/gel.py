@@ -85,7 +85,8 @@ class Gel:
     world's particle count; a smaller world's network is padded by parked particles: anchored,
     unbonded, above the box on its centre axis, ``PARK_GAP`` apart, so they meet nothing and
     never move); world w's particles are ``world_slice(w)`` of every per-particle array, its own
-    network ``world_gels[w]`` (for one world: ``(self,)``). The kernels read the per-world
+    network ``world_gels[w]`` (for one world: ``(self,)``; in a batch a record for reading
+    whose arrays are views of the batch's and whose bond rows are a host copy). The kernels read the per-world
     constants from (B,) device arrays: ``net.k_unit``, ``net.k_angle``, ``world_mass``,
     ``world_drag``; the host scalars ``k_unit``, ``k_angle``, ``mass``, ``drag`` are world 0's
     (``k_angle`` the largest: it decides whether the angle kernel runs).
@@ -211,9 +212,24 @@ class Gel:
         for name in NETWORK_ARRAYS:
             setattr(self, name, wp.array(rows[name], dtype=getattr(g0, name).dtype, device=dev))
         self._install(gels)
+        for w, g in enumerate(gels):  # the worlds' networks: views of the batch's arrays (stored once)
+            g._as_world_view(self, slice(w * ng, w * ng + g.count))
         model.gel = self
         model.world_gels = self.world_gels
         return self
+
+    def _as_world_view(self, batch: "Gel", sl: slice):
+        """Turn this world's network into a record of it inside the batch's gel ``batch``: its
+        per-particle arrays become views of the batch's (slots ``sl``), its bond rows a host
+        copy (the batch's rows hold indices offset by the world's first slot), and the
+        kernels' view is dropped: the device holds each network once. The record is for
+        reading (run files, analysis), not for stepping."""
+        bond_j = wp.array(self.bond_j.numpy(), dtype=wp.int32, device="cpu")
+        for name in ("x_ref", "anchor", "ymod") + NETWORK_ARRAYS:
+            if name != "bond_j":
+                setattr(self, name, getattr(batch, name)[sl])
+        self.bond_j = bond_j
+        self.net = self.world_mass = self.world_drag = self._incidence = None
 
     @classmethod
     def build_worlds(cls, model, void_centres=(), progress=None, networks=None) -> "Gel":
@@ -367,6 +383,9 @@ class Gel:
         rows sorted): built on the device at the first call, then kept (the gathered layout of
         ``warpfilm.terms.GelNetwork``)."""
         if getattr(self, "_incidence", None) is None:
+            if self.net is None:
+                raise RuntimeError("a world's network record inside a batch has no kernels' view: use the batch's "
+                                   "gel (model.gel)")
             m, dev, k, real = self.count, self.model.device, self.k, self.model.real
             count = wp.zeros(m, dtype=wp.int32, device=dev)
             wp.launch(k.incidence_count, dim=m, inputs=[self.net], outputs=[count], device=dev)

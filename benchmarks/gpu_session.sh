@@ -173,8 +173,9 @@ lammpsrun() {  # issue 16: LAMMPS on every CPU core (OpenMP styles) vs warpfilm 
 worlds() {  # $1 = baseline folder (the code before worlds): issue 15
   local d=$SPEED_DEVICE steps=${WORLDS_STEPS:-2000}
   pkg new . >/dev/null || return 1
+  local parts=${WORLDS_PARTS:-b1 colony g2}
   local base=1; pkg base "${1:-.dev/preworlds}" >/dev/null || base=
-  if [ -n "$base" ]; then
+  if [ -n "$base" ] && [[ " $parts " == *" b1 "* ]]; then
     log "one world: cell step time, baseline (before worlds) and this checkout alternated ($d)"
     for i in 1 2; do
       with base timeout 60 $py benchmarks/cell_throughput.py --device "$d" --sizes ${WORLDS_CELLS:-256 2000} --steps "$steps" \
@@ -184,12 +185,16 @@ worlds() {  # $1 = baseline folder (the code before worlds): issue 15
     done
     keep
   fi
-  log "colony worlds (B = ${WORLDS_COLONY:-1 4 16 64 256}) against B processes on $d"
-  with new timeout 300 $py benchmarks/worlds_throughput.py --device "$d" --worlds ${WORLDS_COLONY:-1 4 16 64 256} \
-    --steps "$steps" --max-procs "${WORLDS_PROCS:-16}" --out benchmarks/results/worlds_colony_gpu.json; keep
-  log "g2-small worlds (B = ${WORLDS_G2:-1 4 16}) against B processes on $d"
-  with new timeout 300 $py benchmarks/worlds_throughput.py --scene g2-small --device "$d" --worlds ${WORLDS_G2:-1 4 16} \
-    --steps "$((steps / 4))" --max-procs "${WORLDS_PROCS:-16}" --out benchmarks/results/worlds_g2_gpu.json; keep
+  if [[ " $parts " == *" colony "* ]]; then
+    log "colony worlds (B = ${WORLDS_COLONY:-1 4 16 64 256}) against B processes on $d"
+    with new timeout "${WORLDS_TIMEOUT:-300}" $py benchmarks/worlds_throughput.py --device "$d" --worlds ${WORLDS_COLONY:-1 4 16 64 256} \
+      --steps "$steps" --max-procs "${WORLDS_PROCS:-16}" --out benchmarks/results/worlds_colony_gpu.json; keep
+  fi
+  if [[ " $parts " == *" g2 "* ]]; then
+    log "g2-small worlds (B = ${WORLDS_G2:-1 4 16}) against B processes on $d"
+    with new timeout "${WORLDS_TIMEOUT:-300}" $py benchmarks/worlds_throughput.py --scene g2-small --device "$d" --worlds ${WORLDS_G2:-1 4 16} \
+      --steps "$((steps / 4))" --max-procs "${WORLDS_PROCS:-16}" --out benchmarks/results/worlds_g2_gpu.json; keep
+  fi
 }
 diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   log "step_check g2-small float32"

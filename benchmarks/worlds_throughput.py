@@ -54,15 +54,15 @@ def grown_colony(device, cells):
     return d["position"], d["director"], d["length"], d["id"]
 
 
-def array_bytes(obj, seen=None, depth=0) -> int:
-    """Bytes of the distinct Warp arrays reachable from ``obj`` (attributes, lists, dicts, structs)."""
-    seen = set() if seen is None else seen
+def _intervals(obj, out, seen, depth=0):
+    """(address, bytes) of every Warp array reachable from ``obj`` (attributes, lists, dicts, structs)."""
     if depth > 6 or id(obj) in seen:
-        return 0
+        return
     seen.add(id(obj))
     if isinstance(obj, wp.array):
-        return int(obj.capacity) if obj.ptr is not None else 0
-    tot = 0
+        if obj.ptr is not None and obj.capacity:
+            out.append((int(obj.ptr), int(obj.capacity)))
+        return
     if isinstance(obj, (list, tuple)):
         items = obj
     elif isinstance(obj, dict):
@@ -70,9 +70,22 @@ def array_bytes(obj, seen=None, depth=0) -> int:
     elif hasattr(obj, "__dict__") and type(obj).__module__.startswith(("warpfilm", "warp")):
         items = vars(obj).values()
     else:
-        return 0
+        return
     for v in items:
-        tot += array_bytes(v, seen, depth + 1)
+        _intervals(v, out, seen, depth + 1)
+
+
+def array_bytes(obj) -> int:
+    """Device bytes held by the Warp arrays reachable from ``obj``, each byte once (views of a
+    larger array, e.g. a world's part of the batch's gel, are not counted again)."""
+    iv = []
+    _intervals(obj, iv, set())
+    tot, end = 0, -1
+    for a, n in sorted(iv):
+        if a + n <= end:
+            continue
+        tot += a + n - max(a, end)
+        end = a + n
     return tot
 
 
@@ -159,8 +172,10 @@ def separate(args, nproc):
         rows.append(json.loads(line[-1][4:]))
     total = time.perf_counter() - t0
     cs = sum(r["cell_steps_per_s"] * r["wall_s"] for r in rows)
+    ag = sum(r["agent_steps_per_s"] * r["wall_s"] for r in rows)
     span = max(r["t_end"] for r in rows) - min(r["t_start"] for r in rows)
-    return {"procs": nproc, "cell_steps_per_s": cs / span, "span_s": span, "wall_total_s": total,
+    return {"procs": nproc, "cell_steps_per_s": cs / span, "agent_steps_per_s": ag / span, "span_s": span,
+            "wall_total_s": total,
             "per_process_step_ms": float(np.mean([r["step_ms"] for r in rows]))}
 
 
@@ -195,17 +210,18 @@ def main():
         print(f"  B = {b}: {r['step_ms']:.3f} ms/step", flush=True)
     dev = wp.get_device(a.device)
     name = dev.name if dev.is_cuda else (platform.processor() or platform.machine())
-    base = rows[0]["cell_steps_per_s"] if rows[0]["worlds"] == 1 else float("nan")
+    key = "cell_steps_per_s" if a.scene == "colony" else "agent_steps_per_s"  # agents: cells + gel particles
+    what = "cell" if a.scene == "colony" else "agent"
+    base = rows[0][key] if rows[0]["worlds"] == 1 else float("nan")
     print(f"\n{a.scene} worlds on {a.device} ({name}), {date.today()}, {a.steps} timed steps; "
           f"load {os.getloadavg()[0]:.1f}")
-    print(f"{'B':>5} {'step [ms]':>10} {'cells':>8} {'cell-steps/s':>13} {'x one world':>12} "
-          f"{'B procs [c-s/s]':>16} {'batch/procs':>12} {'MB/world':>9}")
+    print(f"{'B':>5} {'step [ms]':>10} {'cells':>8} {'gel':>9} {what + '-steps/s':>14} {'x one world':>12} "
+          f"{'B procs [/s]':>13} {'batch/procs':>12} {'MB/world':>9}")
     for r in rows:
         sep = r.get("separate")
-        sp = f"{sep['cell_steps_per_s']:16.3g} {r['cell_steps_per_s'] / sep['cell_steps_per_s']:12.2f}" if sep else \
-            f"{'not run':>16} {'':>12}"
-        print(f"{r['worlds']:5d} {r['step_ms']:10.3f} {r['cells_end']:8d} {r['cell_steps_per_s']:13.3g} "
-              f"{r['cell_steps_per_s'] / base:12.1f} {sp} {r['bytes_per_world'] / 1e6:9.2f}")
+        sp = f"{sep[key]:13.3g} {r[key] / sep[key]:12.2f}" if sep else f"{'not run':>13} {'':>12}"
+        print(f"{r['worlds']:5d} {r['step_ms']:10.3f} {r['cells_end']:8d} {r['gel_particles']:9d} {r[key]:14.3g} "
+              f"{r[key] / base:12.1f} {sp} {r['bytes_per_world'] / 1e6:9.2f}")
     out = Path(a.out or HERE / "results" / f"worlds_throughput_{a.scene}_{a.device.replace(':', '')}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"scene": a.scene, "device": a.device, "device_name": name, "date": str(date.today()),

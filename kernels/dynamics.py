@@ -158,7 +158,7 @@ def dynamics_kernels(real):
         blocks ``jac_*`` (6×6 as three 3×3). Spin about n̂ is dropped (irrelevant for an
         axisymmetric body), so ω×Iω ≡ 0. ρ = 0 is the overdamped limit. Trust region:
         with ``disp_cap`` > 0, a step that would move any point of the cell's centre line
-        further than ``disp_cap`` [µm] is scaled down to it (``capped[0]`` counts these
+        further than ``disp_cap`` [µm] is scaled down to it (``capped[w]`` counts these, per world
         cell-steps). Global scheme (``solved_u`` not empty): q⁺ is the conjugate-gradient solution
         of the coupled system (``cg_*`` kernels) instead of the per-cell solve, and the trust
         region bounds the *change* q⁺ − q by ``disp_cap`` (a coherent motion, exact in the coupled
@@ -246,7 +246,7 @@ def dynamics_kernels(real):
                     wp_ = wp_ * sc
                     hit = True
             if hit:
-                wp.atomic_add(capped, 0, 1)
+                wp.atomic_add(capped, w, 1)
         dx = up * dt
         code = int(0)
         if not (wp.isfinite(fi) and wp.isfinite(mi)):

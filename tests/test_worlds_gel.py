@@ -3,7 +3,6 @@ state of the separate runs; no gel force (network, excluded volume, gel on glass
 ever crosses worlds, though all worlds fill the same box."""
 import numpy as np
 import pytest
-import warp as wp
 
 import warpfilm as wf
 from warpfilm import stress
@@ -289,9 +288,7 @@ def test_gel_batch_run_files_equal_separate_runs_and_resume(tmp_path):
         for other in (b, r):
             db = _datasets(other)
             assert da.keys() == db.keys(), (a, other)
-            for k in [k for k in da if k.endswith("/ints")]:  # (count, next_id, step, overflow, capped,
-                # capacity): ``capped`` (cell-steps held by the trust region) is the batch's shared counter
-                da[k], db[k] = np.delete(da[k], 4), np.delete(db[k], 4)
+            # the checkpoints' counters too (count, next_id, step, overflow, capped per world, capacity)
             # a resumed file holds other checkpoints (the one at its stop): every other dataset equal
             keys = [k for k in da if other == b or not k.startswith("checkpoint/")]
             diff = [k for k in keys if not np.array_equal(da[k], db[k], equal_nan=True)]

@@ -262,7 +262,7 @@ class State:
     Worlds (``model.nworlds`` = B > 1): every per-cell array holds ``slots`` = B × capacity
     entries, world w the slots [w·capacity, (w+1)·capacity); ``count``, ``next_id`` are (B,)
     (world w's live cells are its first ``count[w]`` slots); ``clock``, ``step``, ``error``,
-    ``overflow``, ``capped`` are shared by the batch (its worlds step together). The gel
+    ``overflow`` are shared by the batch (its worlds step together); ``capped`` is (B,). The gel
     particles are the worlds' networks one after the other (``model.gel``).
 
     Kinematic arrays (double-buffered by the simulation): ``x`` centres [µm] (capacity,)
@@ -272,7 +272,7 @@ class State:
     [1/s], ``cell_id`` and ``parent_id`` (persistent ids, −1 = none), ``count`` (1,) int32,
     ``next_id`` (1,) int32, ``clock`` (1,) float64 time [s], ``step`` (1,) int64,
     ``error`` (4,) int32 guard record [count, code, slot, step] (codes: ``kernels.guards``),
-    ``overflow`` (1,) int32, ``capped`` (1,) int32 count of cell-steps limited by the trust region.
+    ``overflow`` (1,) int32, ``capped`` (1,) int32 count of cell-steps limited by the trust region (per world).
     Gel particles (double-buffered; m = ``model.gel.count``, 0 without a gel): ``gel_x`` (m,)
     vec3 positions [µm], starting at the network's reference positions, ``gel_v`` (m,) vec3
     velocities [µm/s].
@@ -306,7 +306,7 @@ class State:
             self.step = wp.zeros(1, dtype=wp.int64, device=dev)
             self.error = wp.zeros(4, dtype=wp.int32, device=dev)
             self.overflow = wp.zeros(1, dtype=wp.int32, device=dev)
-            self.capped = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.capped = wp.zeros(nw, dtype=wp.int32, device=dev)
         else:
             for k in _SHARED:
                 setattr(self, k, getattr(shared, k))

@@ -99,7 +99,7 @@ class _WorldState:
     """The state of one world as the run-file writer reads a single-world ``State``."""
 
     _CELLS = ("x", "n", "length", "u", "omega", "gamma", "cell_id", "parent_id")
-    _SHARED = ("clock", "step", "overflow", "capped", "error")
+    _SHARED = ("clock", "step", "overflow", "error")
 
     def __init__(self, view):
         self._v = view
@@ -118,7 +118,7 @@ class _WorldState:
         w = self._v.world
         if name in self._CELLS:
             return _Part(lambda: getattr(self._v.batch.state, name), self._st.world_range(w))
-        if name in ("count", "next_id"):
+        if name in ("count", "next_id", "capped"):
             return _Part(lambda: getattr(self._v.batch.state, name), slice(w, w + 1))
         if name in ("gel_x", "gel_v"):  # the world's particles (its network may be padded)
             return _Part(lambda: getattr(self._v.batch.state, name), self._v.batch.model.gel.world_slice(w))
@@ -432,7 +432,7 @@ def _restore_batch(sim, cks):
     ck = cks[0]
     st0.step.assign(np.array([ck["ints"]["step"]], dtype=np.int64))
     st0.overflow.assign(np.array([max(int(c["ints"]["overflow"]) for c in cks)], dtype=np.int32))
-    st0.capped.assign(np.array([sum(int(c["ints"]["capped"]) for c in cks)], dtype=np.int32))
+    st0.capped.assign(np.array([int(c["ints"]["capped"]) for c in cks], dtype=np.int32))
     st0.clock.assign(ck["clock"])
     st0.error.zero_()
     if sim.gel is not None:

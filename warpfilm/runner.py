@@ -257,29 +257,37 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
     return stats
 
 
-def _go(sim, writer, settings, end_step, progress, stream, wall_limit=None):
-    """Run with SIGTERM and SIGINT turned into a clean stop: at the next host check a
-    checkpoint is written and the run returns (a second signal interrupts at once)."""
+def clean_stop(fn, stream, what="a checkpoint"):
+    """``fn(should_stop)`` with SIGTERM and SIGINT turned into a clean stop: ``should_stop()``
+    becomes true, the run writes ``what`` at its next host check and returns (a second signal
+    interrupts at once). Returns (fn's result, the signal number or None)."""
     signals = []
 
     def handler(signum, frame):
         if signals:
             raise KeyboardInterrupt
         signals.append(signum)
-        stream.write(f"\nwarpfilm: {signal.Signals(signum).name}: stopping at the next host check with a checkpoint\n")
+        stream.write(f"\nwarpfilm: {signal.Signals(signum).name}: stopping at the next host check with {what}\n")
 
     old = {}
     if threading.current_thread() is threading.main_thread():
         for s in (signal.SIGTERM, signal.SIGINT):
             old[s] = signal.signal(s, handler)
     try:
-        stats = sim.run(settings["duration"], writer=writer, frame_interval=settings.get("frame_interval") or None,
-                        progress=progress, stop_count=settings.get("stop_count") or None, stream=stream,
-                        end_step=end_step, wall_limit=wall_limit, should_stop=lambda: bool(signals))
+        res = fn(lambda: bool(signals))
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    stats["signal"] = signals[0] if signals else None
+    return res, (signals[0] if signals else None)
+
+
+def _go(sim, writer, settings, end_step, progress, stream, wall_limit=None):
+    """``sim.run`` into ``writer`` with a clean stop on SIGTERM/SIGINT (``clean_stop``)."""
+    stats, sig = clean_stop(lambda should_stop: sim.run(
+        settings["duration"], writer=writer, frame_interval=settings.get("frame_interval") or None, progress=progress,
+        stop_count=settings.get("stop_count") or None, stream=stream, end_step=end_step, wall_limit=wall_limit,
+        should_stop=should_stop), stream)
+    stats["signal"] = sig
     return stats
 
 

@@ -24,9 +24,7 @@ unfinished worlds of a batch from their newest checkpoints (one checkpoint step 
 from __future__ import annotations
 
 import math
-import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -297,26 +295,13 @@ def _drive(sim, writers, settings, progress, stream, wall_limit, should_stop):
 
 
 def _with_signals(fn, stream):
-    """Run ``fn(should_stop)`` with SIGTERM/SIGINT turned into a clean stop at the next check."""
-    signals = []
+    """``fn(should_stop)`` with a clean stop on SIGTERM/SIGINT (``runner.clean_stop``); the
+    signal goes into every world's counters."""
+    from .runner import clean_stop
 
-    def handler(signum, frame):
-        if signals:
-            raise KeyboardInterrupt
-        signals.append(signum)
-        stream.write(f"\nwarpfilm: {signal.Signals(signum).name}: stopping at the next host check with checkpoints\n")
-
-    old = {}
-    if threading.current_thread() is threading.main_thread():
-        for s in (signal.SIGTERM, signal.SIGINT):
-            old[s] = signal.signal(s, handler)
-    try:
-        stats = fn(lambda: bool(signals))
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+    stats, sig = clean_stop(fn, stream, "checkpoints")
     for st in stats:
-        st["signal"] = signals[0] if signals else None
+        st["signal"] = sig
     return stats
 
 

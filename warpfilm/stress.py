@@ -25,6 +25,9 @@ def cell_virials(sim, all_slots: bool = False) -> tuple[np.ndarray, np.ndarray]:
 
         return batch_cell_virials(sim)
     m, st = sim.model, sim.state
+    if st.nworlds > 1 and not all_slots:
+        raise ValueError("cell_virials of a batch of worlds: pass all_slots=True (every world's slots) or one "
+                         "world's view (warpfilm.worlds.WorldView)")
     p, dev = m.params, m.device
     w_int = wp.zeros(st.slots, dtype=m.mat, device=dev)
     w_vis = wp.zeros(st.slots, dtype=m.mat, device=dev)

@@ -201,15 +201,28 @@ def main():
         state = grown_colony(a.device, a.cells)
         a.state = str(Path("/tmp") / f"worlds_state_{os.getpid()}.npz")
         np.savez(a.state, x=state[0], d=state[1], ln=state[2], ids=state[3])
+    dev = wp.get_device(a.device)
+    name = dev.name if dev.is_cuda else (platform.processor() or platform.machine())
+    out = Path(a.out or HERE / "results" / f"worlds_throughput_{a.scene}_{a.device.replace(':', '')}.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(rows, complete):  # after every B: a run cut short by a time limit keeps what it measured
+        out.write_text(json.dumps({"scene": a.scene, "device": a.device, "device_name": name, "date": str(date.today()),
+                                   "steps": a.steps, "cells": a.cells, "command": " ".join(sys.argv),
+                                   "complete": complete, "rows": rows}, indent=1))
+
     rows = []
     for b in worlds:
         r = run_batch_bench(a.scene, b, a.device, a.steps, state)
+        print(f"  B = {b}: {r['step_ms']:.3f} ms/step", flush=True)
+        rows.append(r)
+        write(rows, False)
         if not a.no_baseline and b <= a.max_procs:
             r["separate"] = separate(a, b)
-        rows.append(r)
-        print(f"  B = {b}: {r['step_ms']:.3f} ms/step", flush=True)
-    dev = wp.get_device(a.device)
-    name = dev.name if dev.is_cuda else (platform.processor() or platform.machine())
+            s = r["separate"]
+            k = "cell_steps_per_s" if a.scene == "colony" else "agent_steps_per_s"
+            print(f"  B = {b} separate processes: {s[k]:.3g} {k.replace('_per_s', '')}/s", flush=True)
+            write(rows, False)
     key = "cell_steps_per_s" if a.scene == "colony" else "agent_steps_per_s"  # agents: cells + gel particles
     what = "cell" if a.scene == "colony" else "agent"
     base = rows[0][key] if rows[0]["worlds"] == 1 else float("nan")
@@ -222,11 +235,7 @@ def main():
         sp = f"{sep[key]:13.3g} {r[key] / sep[key]:12.2f}" if sep else f"{'not run':>13} {'':>12}"
         print(f"{r['worlds']:5d} {r['step_ms']:10.3f} {r['cells_end']:8d} {r['gel_particles']:9d} {r[key]:14.3g} "
               f"{r[key] / base:12.1f} {sp} {r['bytes_per_world'] / 1e6:9.2f}")
-    out = Path(a.out or HERE / "results" / f"worlds_throughput_{a.scene}_{a.device.replace(':', '')}.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"scene": a.scene, "device": a.device, "device_name": name, "date": str(date.today()),
-                               "steps": a.steps, "cells": a.cells, "command": " ".join(sys.argv),
-                               "rows": rows}, indent=1))
+    write(rows, True)
     print(f"wrote {out}")
     if a.state and not a.child:
         Path(a.state).unlink(missing_ok=True)

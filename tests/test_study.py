@@ -188,7 +188,10 @@ def test_killed_worker_loses_no_point(tmp_path):
             done = {k: s for k, s in st.items() if s.get("state") == "done"}
             for k, s in st.items():
                 run_file = ws / "points" / k / "run.h5"
-                if done and s.get("state") == "running" and s.get("pid") in pids and run_file.exists():
+                # a point started after another finished is far from its own end (the points
+                # take alike long): killing one about to finish would race its done write
+                fresh = done and s.get("started", 0) > max(d.get("finished", 0) for d in done.values())
+                if fresh and s.get("state") == "running" and s.get("pid") in pids and run_file.exists():
                     try:
                         with open_run(run_file) as r:
                             nf = len(r.frames)
@@ -199,6 +202,7 @@ def test_killed_worker_loses_no_point(tmp_path):
                         os.kill(s["pid"], signal.SIGKILL)
                         pids[s["pid"]].wait()  # reaped, as its parent (nanny, shell, batch system) would
                         victim = k
+                        assert read_status(ws / "points" / k)["state"] == "running", "killed after it finished"
                         break
         assert victim is not None, "no point was running with frames after another had finished"
         th.join(150)

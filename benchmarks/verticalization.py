@@ -50,8 +50,14 @@ def sample(sim, radius):
 
 
 def grow(seed, cells, sample_dt, device, overrides, recent):
-    scene = load_scene("colony", [f"dynamics.seed={seed}", "run.stop_count=100000000", *overrides])
+    scene = load_scene("colony", [f"dynamics.seed={seed}", "run.stop_count=100000000",
+                                  *(o for o in overrides if not o.startswith("@"))])
     model, sim = build_scene(scene, device=device)
+    for o in overrides:  # "@attribute=value": a Model attribute read when the step is recorded (diagnostics)
+        if o.startswith("@"):
+            k, _, v = o[1:].partition("=")
+            setattr(model, k, type(getattr(model, k))(json.loads(v)))
+            sim.solver.p = sim.solver.bind(model)
     p = model.params
     r = p.cell.radius
     reach = p.cell.division_length + 2 * r
@@ -172,7 +178,9 @@ def main():
     ap.add_argument("--sample", type=float, default=300.0, help="s of simulated time between samples")
     ap.add_argument("--recent", type=float, default=900.0, help="s: an event 'follows a division' within this")
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--set", action="append", default=[], help="scene override, as for warpfilm run")
+    ap.add_argument("--set", action="append", default=[],
+                    help="scene override, as for warpfilm run; '@name=value' sets a Model attribute (diagnostics, "
+                         "e.g. @updaters_first=false)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--no-figure", action="store_true")
     ap.add_argument("--from-json", type=Path, help="print and plot the results of an earlier run (e.g. a GPU one)")

@@ -108,13 +108,15 @@ def dynamics_kernels(real):
         """The binding of the integrator (``warpfilm.solver.Solver.bind``), fields named as the
         parameters: ``radius`` R [µm], ``density`` ρ [pN·s²/µm⁴], ``ambient_viscosity`` η₀
         [pN·s/µm], ``max_displacement`` [µm] (guard), ``displacement_cap`` [µm] (trust region,
-        0 = off)."""
+        0 = off), ``cap_change`` (global scheme: 1 = the trust region bounds the change of the
+        velocities from the previous step, 0 = the displacement itself, as the block scheme)."""
 
         radius: real
         density: real
         ambient_viscosity: real
         max_displacement: real
         displacement_cap: real
+        cap_change: int
 
     @wp.kernel
     def integrate(
@@ -220,8 +222,9 @@ def dynamics_kernels(real):
         if solved_u.shape[0] > 0:
             up = solved_u[i]
             wp_ = solved_w[i]
-            u0 = u[i]
-            w0 = omega[i]
+            if p.cap_change != 0:
+                u0 = u[i]
+                w0 = omega[i]
         else:
             auu_inv = wp.inverse(auu)
             awu = wp.transpose(auw)

@@ -193,11 +193,16 @@ class Model:
         self.stiff_factor = params.numerics.implicit_factor if self.implicit_stiffness else 0.0
         #: the globally implicit step (``numerics.scheme = "global"``): cell contacts coupled
         self.global_solve = self.implicit_stiffness and params.numerics.scheme == "global"
+        #: growth and division before the forces (on ``state_in``) instead of after the
+        #: integration: the global scheme's order (docs/numerics.md); a diagnostic may flip it
+        self.updaters_first = self.global_solve
         #: the factor of the cells' contact and substrate stiffness: 1 in the global scheme
         #: (the coupled matrix holds every pair), else ``stiff_factor`` (gel terms: always that)
         self.cell_stiff_factor = 1.0 if self.global_solve else self.stiff_factor
         #: trust-region radius of the implicit scheme [µm] (0 = off; never for explicit)
         self.displacement_cap = params.numerics.displacement_cap if self.implicit_stiffness else 0.0
+        #: global scheme: the trust region bounds the change of the velocities (else the displacement)
+        self.cap_change = self.global_solve
         self.kernels = dynamics_kernels(self.real)
         #: the gel network (``warpfilm.gel.Gel``), filled by its builder; None without a gel
         self.gel = None

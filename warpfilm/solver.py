@@ -42,6 +42,7 @@ class Solver:
         b.ambient_viscosity = p.dynamics.ambient_viscosity
         b.max_displacement = p.numerics.max_displacement
         b.displacement_cap = model.displacement_cap
+        b.cap_change = int(model.cap_change)
         return b
 
     @staticmethod
@@ -161,7 +162,7 @@ class Solver:
             prog = []
             for c in self.controls:
                 prog += c.ops(m, state_in, control, dt)
-            if m.global_solve:  # the drive at the end of the step: growth and division first
+            if m.updaters_first:  # global: the drive at the end of the step, growth and division first
                 for u in self.updaters:
                     prog += u.ops(m, state_in, acc, dt)
             for t in self.terms:
@@ -180,7 +181,7 @@ class Solver:
                                    [gl.world_mass, gl.world_drag, dt, gl.anchor, gl.x_ref, gl.centre, control.anchor_disp,
                                     control.anchor_strain, state_in.gel_x, state_in.gel_v],
                                    [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error]))
-            if not m.global_solve:
+            if not m.updaters_first:
                 for u in self.updaters:
                     prog += u.ops(m, state_out, acc, dt)
             if len(self._programs) > 8:

@@ -301,8 +301,15 @@ def main():
            "seeds": a.seeds, "workers": a.workers, "wall_total_s": total, "failed_runs": sorted(set(failed)),
            "command": "python benchmarks/accuracy_cost.py" + (" --quick" if a.quick else "")
            + (" --knobs " + " ".join(repr(k) for k in a.knobs) if a.knobs else ""), "knobs": []}
-    software = json.loads((ws / "colony" / "points" / ctab["run_id"][0] / "status.json").read_text()).get("software")
-    res["software"] = software
+    # the code of every point (a resumed study may have run its points on different commits)
+    versions = set()
+    for part, tab in (("colony", ctab), ("gel", gtab)):
+        for rid in tab["run_id"]:
+            st = ws / part / "points" / rid / "status.json"
+            if st.exists():
+                versions.add(json.loads(st.read_text()).get("software") or "?")
+    software = ", ".join(sorted(versions)) or "?"
+    res["software"] = sorted(versions)
     print(f"\ncolony {a.hours:g} h, gel block {a.gel_hours:g} h; {a.seeds} seeds per setting; {total:.0f} s in all "
           f"({software})")
     print("error = setting mean - reference mean ± 95% CI (relative for count/radius/height/pressure/gel disp); "

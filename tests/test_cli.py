@@ -203,3 +203,17 @@ def test_progress_to_a_pipe_is_periodic_lines(tmp_path):
     assert "\r" not in r.stderr
     bars = [ln for ln in r.stderr.splitlines() if "%  t =" in ln]
     assert len(bars) >= 2 and bars[-1].lstrip().startswith("[") and "cells" in bars[-1], r.stderr
+
+
+def test_run_reports_the_trust_region_hits(tmp_path):
+    """The summary of a run counts the cell-steps the trust region limited (an accuracy hint),
+    and says nothing when there were none."""
+    def summary(cap):
+        r = run_cli("run", "colony", "--out", str(tmp_path / f"c{cap}.h5"), "--duration", "9000", "--device", "cpu",
+                    "--quiet", "--set", f"numerics.displacement_cap={cap}")
+        assert r.returncode == 0, r.stderr
+        return r.stderr
+    tight = summary(1e-5)  # far below the motion per step of 2–4 cells pushing apart
+    line = [x for x in tight.splitlines() if "trust region" in x]
+    assert line and int(line[0].split(":")[1].split()[0]) > 1000
+    assert "trust region" not in summary(0.0)  # off: nothing to report

@@ -207,6 +207,11 @@ def _report(stream, sim, stats, out, writer, t0, device=None):
     stream.write(f"done: {stats['cells']} cells at t = {sim.state.time / 3600:.3f} h after {stats['steps']} steps; "
                  f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s), {total:.1f} s in all; "
                  f"{writer.nframes} frames in {out}\n")
+    capped = int(sim.state.capped.numpy().sum())
+    if capped:  # an accuracy hint: these cell-steps moved less than their solve asked for
+        steps = max(stats["steps"], 1)
+        stream.write(f"  trust region (numerics.displacement_cap): {capped} cell-steps limited since the run "
+                     f"started (about {capped / steps:.3g} per step)\n")
 
 
 def exit_status(stats: dict) -> int:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
+from verticalization import scene_overrides, set_model_attributes  # benchmarks/ is on the path
 
 from warpfilm.scene import load_scene
 from warpfilm.simulation import build_scene
@@ -63,13 +64,9 @@ def grown(seed, cells, device):
 
 
 def window(start, seed, sets, duration, device):
-    sc = scene(seed, ["dynamics.noise=0.0", *(s for s in sets if not s.startswith("@"))])
+    sc = scene(seed, ["dynamics.noise=0.0", *scene_overrides(sets)])
     model, sim = build_scene(sc, device=device)
-    for s in sets:  # "@attribute=value": a Model attribute read when the step is recorded
-        if s.startswith("@"):
-            k, _, v = s[1:].partition("=")
-            setattr(model, k, type(getattr(model, k))(json.loads(v)))
-            sim.solver.p = sim.solver.bind(model)
+    set_model_attributes(sim, sets)
     transplant(start, sim)
     dt = model.dt
     n = int(round(duration / dt))

@@ -49,15 +49,25 @@ def sample(sim, radius):
     return s, nz, low
 
 
-def grow(seed, cells, sample_dt, device, overrides, recent):
-    scene = load_scene("colony", [f"dynamics.seed={seed}", "run.stop_count=100000000",
-                                  *(o for o in overrides if not o.startswith("@"))])
-    model, sim = build_scene(scene, device=device)
-    for o in overrides:  # "@attribute=value": a Model attribute read when the step is recorded (diagnostics)
+def scene_overrides(overrides):
+    """The scene overrides among ``overrides`` (those not starting with "@")."""
+    return [o for o in overrides if not o.startswith("@")]
+
+
+def set_model_attributes(sim, overrides):
+    """Apply the "@attribute=value" entries of ``overrides`` to ``sim.model`` (diagnostic switches
+    read when the step is recorded, e.g. ``@updaters_first=false``) and rebind the integrator."""
+    for o in overrides:
         if o.startswith("@"):
             k, _, v = o[1:].partition("=")
-            setattr(model, k, type(getattr(model, k))(json.loads(v)))
-            sim.solver.p = sim.solver.bind(model)
+            setattr(sim.model, k, type(getattr(sim.model, k))(json.loads(v)))
+            sim.solver.p = sim.solver.bind(sim.model)
+
+
+def grow(seed, cells, sample_dt, device, overrides, recent):
+    scene = load_scene("colony", [f"dynamics.seed={seed}", "run.stop_count=100000000", *scene_overrides(overrides)])
+    model, sim = build_scene(scene, device=device)
+    set_model_attributes(sim, overrides)
     p = model.params
     r = p.cell.radius
     reach = p.cell.division_length + 2 * r

@@ -226,7 +226,8 @@ class NumericsParams(_Validated):
                          doc="implicit: drag and each cell's own contact stiffness implicit; explicit: drag only")
     scheme: str = _p("block", "", choices=("block", "global"),
                      doc="implicit: block = each cell's own stiffness (neighbours lagged); global = all cells' contact "
-                         "stiffness coupled, solved by conjugate gradients (docs/numerics.md)")
+                         "stiffness coupled, solved by conjugate gradients — larger steps, but the growth phases differ "
+                         "from block by ~0.02 in vertical fraction at any step (docs/numerics.md)")
     cg_tolerance: float = _p(1e-3, "", 0.0, 0.1, lo_open=True,
                              doc="global: converged when |r| <= tol |b| (block-Jacobi-preconditioned norm)")
     cg_iterations: int = _p(60, "", 1, 1000, doc="global: iteration cap per step (a step at the cap is counted)")

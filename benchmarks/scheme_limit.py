@@ -93,6 +93,12 @@ def main():
         rows.append(r)
         print(f"{scheme:>7} {dt:9.4g} {r['rms_u']:9.3g} {r['rms_du']:9.3g} {r['max_du']:9.3g} {r['rms_dw']:9.3g} "
               f"{r['rms_dtilt']:10.3g} {flip:10.3f} {its:11.1f}")
+    print("\nglobal against block at the same Δt: RMS |Δu| / RMS |u| (block)")
+    for dt in a.dts:
+        ub, ug = res[("block", dt)][0], res[("global", dt)][0]
+        rel = float(np.sqrt(np.mean(np.sum((ug - ub) ** 2, 1))) / np.sqrt(np.mean(np.sum(ub**2, 1))))
+        print(f"  dt {dt:9.4g} s: {rel:.3f}")
+        rows.append({"scheme": "global-vs-block", "dt": dt, "rel_du": rel})
     out = Path(a.out or HERE / "results" / f"scheme_limit_{a.cells}_s{a.seed}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"cells": a.cells, "seed": a.seed, "device": a.device, "sets": a.set,

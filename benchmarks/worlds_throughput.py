@@ -211,6 +211,7 @@ def main():
                                    "steps": a.steps, "cells": a.cells, "command": " ".join(sys.argv),
                                    "complete": complete, "rows": rows}, indent=1))
 
+    key = "cell_steps_per_s" if a.scene == "colony" else "agent_steps_per_s"  # agents: cells + gel particles
     rows = []
     for b in worlds:
         r = run_batch_bench(a.scene, b, a.device, a.steps, state)
@@ -219,11 +220,8 @@ def main():
         write(rows, False)
         if not a.no_baseline and b <= a.max_procs:
             r["separate"] = separate(a, b)
-            s = r["separate"]
-            k = "cell_steps_per_s" if a.scene == "colony" else "agent_steps_per_s"
-            print(f"  B = {b} separate processes: {s[k]:.3g} {k.replace('_per_s', '')}/s", flush=True)
+            print(f"  B = {b} separate processes: {r['separate'][key]:.3g} {key.replace('_per_s', '')}/s", flush=True)
             write(rows, False)
-    key = "cell_steps_per_s" if a.scene == "colony" else "agent_steps_per_s"  # agents: cells + gel particles
     what = "cell" if a.scene == "colony" else "agent"
     base = rows[0][key] if rows[0]["worlds"] == 1 else float("nan")
     print(f"\n{a.scene} worlds on {a.device} ({name}), {date.today()}, {a.steps} timed steps; "

@@ -277,7 +277,7 @@ class State:
     [1/s], ``cell_id`` and ``parent_id`` (persistent ids, −1 = none), ``count`` (1,) int32,
     ``next_id`` (1,) int32, ``clock`` (1,) float64 time [s], ``step`` (1,) int64,
     ``error`` (4,) int32 guard record [count, code, slot, step] (codes: ``kernels.guards``),
-    ``overflow`` (1,) int32, ``capped`` (1,) int32 count of cell-steps limited by the trust region (per world).
+    ``overflow`` (1,) int32, ``capped`` (B,) int32 count of cell-steps limited by the trust region, per world.
     Gel particles (double-buffered; m = ``model.gel.count``, 0 without a gel): ``gel_x`` (m,)
     vec3 positions [µm], starting at the network's reference positions, ``gel_v`` (m,) vec3
     velocities [µm/s].

@@ -98,8 +98,8 @@ def run_cellmodeller(python: str, cells: int, reps: int) -> list[dict]:
 
 def run_warpfilm(cells: int, scheme: str, dt: float, reps: int) -> list[dict]:
     import warpfilm as wf  # noqa: F401
+    from warpfilm.runner import build_scene
     from warpfilm.scene import load_scene
-    from warpfilm.simulation import build_scene
 
     out = []
     for rep in range(reps + 1):  # the first run loads the kernels and is not reported

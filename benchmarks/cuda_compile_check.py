@@ -26,7 +26,6 @@ def exercise(name, tmp, sets=(), worlds=2):
     """Run scene ``name`` for a few steps as ``worlds`` worlds (seeds 1, 2, …) into ``tmp``."""
     from warpfilm.runner import start
     from warpfilm.scene import load_scene
-    from warpfilm.worlds import run_batch
 
     scenes = []
     for seed in range(1, worlds + 1):
@@ -40,10 +39,8 @@ def exercise(name, tmp, sets=(), worlds=2):
                                         f"run.frame_interval={steps * dt}", *sets]))
     outs = [Path(tmp) / f"{name}_{k}.h5" for k in range(worlds)]
     with open("/dev/null", "w") as quiet:
-        if worlds == 1:
-            start(scenes[0], outs[0], device="cpu", overwrite=True, progress=False, stream=quiet)
-        else:
-            run_batch(scenes, outs, device="cpu", overwrite=True, stream=quiet)
+        start(scenes if worlds > 1 else scenes[0], outs if worlds > 1 else outs[0], device="cpu", overwrite=True,
+              progress=False, stream=quiet)
 
 
 def main():

@@ -9,7 +9,8 @@ Scenes: ``colony`` to 64 cells (cell contact, substrate, noise, growth, stress),
 1800 s with stress, the gel in every frame and a seed void of 1.5 µm so that the cell presses on
 the gel from the start (gel network, gel on glass, cell–gel contact and adhesion, their
 virials), ``lateral-compression-small`` the same with the ramp moved to t = 300 s (the
-compression control). Every dataset (frames, gel, network, checkpoints) and every attribute
+compression control), ``patterned-gel-small`` for 1200 s (the patterned stiffness), and each of
+the four as a 3-world batch (seeds 1, 2, 3; ``batch-NAME-wK.h5``: the worlds path). Every dataset (frames, gel, network, checkpoints) and every attribute
 of the run files must be equal bit for bit.
 """
 from __future__ import annotations
@@ -31,15 +32,56 @@ RUNS = {
     "lateral-compression-small": ["lateral-compression-small", "--duration", "1200", "--set", "run.frame_interval=240",
                                   "--set", "run.gel_every=1", "--set", "gel.void_radius=1.5",
                                   "--set", "compression.start=300", "--set", "compression.ramp=600"],
+    "patterned-gel-small": ["patterned-gel-small", "--duration", "1200", "--set", "run.frame_interval=240",
+                            "--set", "run.gel_every=1", "--set", "gel.void_radius=1.5"],
 }
+BATCH_SEEDS = (1, 2, 3)
+
+_BATCH = """
+import sys, warpfilm
+from warpfilm.scene import load_scene
+name, out, duration, *sets = sys.argv[1:]
+scenes = [load_scene(name, [*sets, f"dynamics.seed={{s}}"]) for s in {seeds}]
+for s in scenes:
+    if duration != "-":
+        s.run["duration"] = float(duration)
+outs = [f"{{out}}-w{{k}}.h5" for k in range(len(scenes))]
+import warpfilm.worlds as worlds
+if hasattr(worlds, "run_batch"):  # the code before "a run is a batch of one" (issue 25)
+    worlds.run_batch(scenes, outs, device="cpu", overwrite=True)
+else:
+    from warpfilm.runner import start
+    start(scenes, outs, device="cpu", overwrite=True, progress=False)
+"""
 
 
-def run(out: Path):
+def _batch_args(args):
+    """(duration or '-', the --set overrides) of a RUNS entry."""
+    duration, sets, it = "-", [], iter(args[1:])
+    for a in it:
+        if a == "--duration":
+            duration = next(it)
+        elif a == "--set":
+            sets.append(next(it))
+    return duration, sets
+
+
+def names():
+    return [*RUNS, *(f"batch-{n}-w{k}" for n in RUNS for k in range(len(BATCH_SEEDS)))]
+
+
+def run(out: Path, only=None):
     out.mkdir(parents=True, exist_ok=True)
-    for name, args in RUNS.items():
+    for name, args in RUNS.items() if only in (None, "single") else ():
         cmd = [sys.executable, "-m", "warpfilm", "run", *args, "--device", "cpu", "--quiet", "--overwrite",
                "--out", str(out / f"{name}.h5")]
         print(" ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True)
+    code = _BATCH.format(seeds=BATCH_SEEDS)
+    for name, args in RUNS.items() if only in (None, "batch") else ():
+        duration, sets = _batch_args(args)
+        cmd = [sys.executable, "-c", code, args[0], str(out / f"batch-{name}"), duration, *sets]
+        print(f"batch of {len(BATCH_SEEDS)} worlds: {name}", flush=True)
         subprocess.run(cmd, check=True)
 
 
@@ -80,6 +122,7 @@ def main(argv=None):
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
     r.add_argument("dir", type=Path)
+    r.add_argument("--only", choices=("single", "batch"), default=None, help="only the single runs or the batches")
     c = sub.add_parser("compare")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
@@ -88,13 +131,15 @@ def main(argv=None):
     c.add_argument("--label-b", default="", help="what B ran")
     args = ap.parse_args(argv)
     if args.cmd == "run":
-        run(args.dir)
+        run(args.dir, args.only)
         return 0
     bad, rows = [], {}
-    for name in RUNS:
+    for name in names():
         n, d = compare_files(args.a / f"{name}.h5", args.b / f"{name}.h5")
-        rows[name] = {"command": "warpfilm run " + " ".join(RUNS[name]) + " --device cpu", "datasets": n,
-                      "differences": d}
+        base = name.split("-w")[0].removeprefix("batch-") if name.startswith("batch-") else name
+        what = ("warpfilm run " + " ".join(RUNS[base]) + " --device cpu" if name == base else
+                f"a {len(BATCH_SEEDS)}-world batch of: warpfilm run " + " ".join(RUNS[base]))
+        rows[name] = {"command": what, "datasets": n, "differences": d}
         bad += d
     for d in bad:
         print("  " + d)

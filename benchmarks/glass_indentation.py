@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 
 def run(modulus, seed, hours, sample, device):

@@ -23,6 +23,9 @@
 #   bash benchmarks/gpu_session.sh speedg2 S  # full-size G-II on this checkout for S s of stepping
 #   bash benchmarks/gpu_session.sh speedg2resume S  # continue it; the last call prints the chain:
 #                                             # stepping time summed over the calls, ms/step, cells
+#   bash benchmarks/gpu_session.sh g2rate S   # ms/step of the paper-size G-II for S s of stepping (SPEED_G2_SETS:
+#                                             # overrides, e.g. 'gel.grading="on"'; the baseline of a chain)
+#   bash benchmarks/gpu_session.sh unpack     # unpack the carried .dev/part_* (also those copied to /tmp/parts)
 #   bash benchmarks/gpu_session.sh lammps     # LAMMPS on all CPU cores (OpenMP) vs warpfilm on the GPU,
 #                                             # same network, 1e5 and 1e6 particles (LAMMPS_SIZES, _STEPS)
 #   bash benchmarks/gpu_session.sh worlds BASE  # issue 15 (~6-8 min): B = 1 step time of this checkout
@@ -104,7 +107,7 @@ pkg() {  # $1 = tag, $2 = a folder with warpfilm/ and kernels/ [scenarios/]: an 
   [ -d "$2/warpfilm" ] && [ -d "$2/kernels" ] || { echo "no warpfilm/ and kernels/ under $2"; return 1; }
   cp -r "$2/warpfilm" "/tmp/imp_$1/" && rm -rf "/tmp/imp_$1/warpfilm/kernels" && cp -r "$2/kernels" "/tmp/imp_$1/warpfilm/kernels"
   if [ -d "$2/scenarios" ]; then cp -r "$2/scenarios" "/tmp/imp_$1/warpfilm/scenarios"; else cp -r scenarios "/tmp/imp_$1/warpfilm/scenarios"; fi
-  (cd /tmp && PYTHONPATH="/tmp/imp_$1${PYTHONPATH:+:$PYTHONPATH}" $py -c "import warpfilm, warpfilm.kernels.gel as g; print('$1: warpfilm from', warpfilm.__file__, '- kernels', g.__file__)")
+  (cd /tmp && PYTHONPATH="/tmp/imp_$1${PYTHONPATH:+:$PYTHONPATH}" $py -c "import warpfilm, warpfilm.kernels as g; print('$1: warpfilm from', warpfilm.__file__, '- kernels', g.__file__)")
 }
 # scripts under benchmarks/ see PYTHONPATH before the working directory; "python -m" and "-c" see the
 # working directory first, so those run from /tmp (run files and logs are absolute paths)
@@ -149,7 +152,9 @@ speedg2() {  # $1 = run | resume, $2 = seconds of stepping: G-II on this checkou
   log "$scene ($1) on $SPEED_DEVICE, new kernels, $2 s of stepping"
   if [ "$1" = run ]; then
     rm -f "$OUT"/speedg2_*.log /tmp/speedg2_chain_*.log
-    (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2.h5 --overwrite --wall-limit "$2") 2>&1 | tr '\r' '\n' > "$OUT/speedg2_run.log"
+    # SPEED_G2_SETS: extra overrides, e.g. 'gel.grading="on"' (one --set each, space-separated)
+    local sets=(); for x in ${SPEED_G2_SETS:-}; do sets+=(--set "$x"); done
+    (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2.h5 --overwrite --wall-limit "$2" "${sets[@]}") 2>&1 | tr '\r' '\n' > "$OUT/speedg2_run.log"
     cp "$OUT/speedg2_run.log" /tmp/speedg2_chain_0.log
   else
     local n; n=$(ls /tmp/speedg2_chain_*.log 2>/dev/null | wc -l)
@@ -196,6 +201,20 @@ worlds() {  # $1 = baseline folder (the code before worlds): issue 15
       --steps "$((steps / 4))" --max-procs "${WORLDS_PROCS:-16}" --out benchmarks/results/worlds_g2_gpu.json; keep
   fi
 }
+g2rate() {  # $1 = seconds of stepping: ms per step of the paper-size G-II with SPEED_G2_SETS (a baseline in the same call)
+  pkg new . >/dev/null || return 1
+  local sets=(); for x in ${SPEED_G2_SETS:-}; do sets+=(--set "$x"); done
+  log "${SPEED_G2:-g2} ${SPEED_G2_SETS:-} on $SPEED_DEVICE for $1 s of stepping (rate only)"
+  (cd /tmp && with new $py -m warpfilm run "${SPEED_G2:-g2}" --device "$SPEED_DEVICE" --out /tmp/g2rate.h5 --overwrite \
+    --wall-limit "$1" --progress-every 20 "${sets[@]}") 2>&1 | tr '\r' '\n' > "$OUT/g2rate.log"
+  grep -v "^  \[" "$OUT/g2rate.log" | tail -5
+  $py benchmarks/g2_chain.py "$OUT/g2rate.log" | tee "$OUT/g2rate_chain.txt"
+}
+unpack() {  # the carried parts of shared/tools/pack-for-device.sh (copied to /tmp/parts by earlier calls)
+  mkdir -p /tmp/parts; cp -f .dev/part_* /tmp/parts/ 2>/dev/null
+  ls -la /tmp/parts
+  cat /tmp/parts/part_* | xz -d | tar x -C /tmp && echo "unpacked into /tmp/site"
+}
 diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   log "step_check g2-small float32"
   timeout 70 $py benchmarks/step_check.py g2-small --steps 3 2>&1 | grep -v release_now | head -12
@@ -210,6 +229,8 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
   case "${1:-bench}" in
     g2) g2 run "${2:-300}" ;;
     g2resume) g2 resume "${2:-300}" ;;
+    g2rate) g2rate "${2:-120}" ;;
+    unpack) unpack ;;
     diag) diag ;;
     vert) vert "${2:-5000}" "${3:-540}" ;;
     glass) glass "${2:-240}" ;;

@@ -9,8 +9,8 @@ import sys
 
 import numpy as np
 
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 ap = argparse.ArgumentParser()
 ap.add_argument("scene", nargs="?", default="g2-small")

@@ -11,7 +11,8 @@ into 256 types), Stokes drag by ``fix viscous`` with warpfilm's numerical drag a
 ``fix nve`` (velocity Verlet), ``pair_style zero`` (no non-bonded forces, as in the network).
 The integrators differ (warpfilm: linearly implicit heavy ball), the force work per step is
 the same: the ratio is cost per step of the same network. LAMMPS is the PyPI ``lammps``
-wheel (``pip install "lammps[mpi]"``, see ../shared/tools/lammps-baseline.md).
+wheel (``pip install "lammps[mpi]"``; its libmpi.so.12 must be loadable: this script loads it from the
+mpich wheel's lib folder).
 
     python benchmarks/lammps_baseline.py [--sizes 1e4 1e5] [--steps 200] [--device cuda:0]
         [--precision float32] [--omp N] [--out benchmarks/results/lammps_baseline.json]
@@ -38,7 +39,7 @@ import warp as wp
 
 import warpfilm as wf
 from warpfilm.gel import ANGLE_SLOTS, Gel
-from warpfilm.kernels.gel import ANG_PACK
+from warpfilm.kernels.gel_network import ANG_PACK
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -21,8 +21,9 @@ import numpy as np
 import warp as wp
 
 from warpfilm.model import Model
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import Simulation, build_scene
+from warpfilm.simulation import Simulation
 
 HERE = Path(__file__).resolve().parent
 BOX = ["box.lo=[-100.0,-100.0,0.0]", "box.hi=[100.0,100.0,40.0]"]

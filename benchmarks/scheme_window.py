@@ -22,8 +22,8 @@ import numpy as np
 import warp as wp
 from verticalization import scene_overrides, set_model_attributes  # benchmarks/ is on the path
 
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 HERE = Path(__file__).resolve().parent
 BOX = ["box.lo=[-100.0,-100.0,0.0]", "box.hi=[100.0,100.0,40.0]"]

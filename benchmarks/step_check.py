@@ -25,8 +25,8 @@ def main():
     wp.config.verify_cuda = True
     from step_profile import name_of
 
+    from warpfilm.runner import build_scene
     from warpfilm.scene import load_scene
-    from warpfilm.simulation import build_scene
 
     sc = load_scene(a.scene, a.set + ['numerics.graph="off"'])
     model, sim = build_scene(sc, device=a.device)

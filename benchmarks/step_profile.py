@@ -11,8 +11,8 @@ import time
 
 import warp as wp
 
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 
 def name_of(op):

@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 import warpfilm as wf
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 
 def restart(s, effects, box, **num):

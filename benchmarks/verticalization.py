@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 from warpfilm.stress import cell_stress
 
 ROOT = Path(__file__).resolve().parent.parent

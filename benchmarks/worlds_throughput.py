@@ -44,7 +44,7 @@ def _scene(name, seed):
 
 def grown_colony(device, cells):
     """(positions, directors, lengths, ids) of the default colony grown to ``cells`` cells."""
-    from warpfilm.simulation import build_scene
+    from warpfilm.runner import build_scene
 
     sc = _scene("colony", 1)
     _, sim = build_scene(sc, device=device)
@@ -92,13 +92,13 @@ def array_bytes(obj) -> int:
 def run_batch_bench(scene, nworlds, device, steps, start_state, barrier=None):
     """Step ``nworlds`` worlds; returns the row of the batch."""
     from warpfilm.model import Model
+    from warpfilm.runner import build
     from warpfilm.simulation import Simulation
-    from warpfilm.worlds import build_batch
 
     scenes = [_scene(scene, 1 + w) for w in range(nworlds)]
     t0 = time.perf_counter()
     if start_state is None:
-        model, sim = build_batch(scenes, device=device)
+        model, sim = build(scenes, device=device)
     else:
         s0 = scenes[0]
         model = Model(s0.params, s0.effects, s0.box, device=device, worlds=[s.params for s in scenes])

@@ -3,9 +3,12 @@
 Every family of kernels is built by a memoised factory ``*_kernels(real)`` for one
 floating-point type (``wp.float32`` or ``wp.float64``), so a run compiles only the
 variants it uses. Modules: ``geometry`` (``@wp.func`` helpers and the cell-list query struct),
-``contact`` (cell–cell), ``substrate`` (cell–plane), ``gel`` (network, gel–glass, cell–gel,
-gel integration, compression ramp), ``dynamics`` (integration, noise, growth, division),
-``guards`` (the guard codes). Each family defines the ``@wp.struct`` of its kernels'
+``contact`` (cell–cell), ``substrate`` (cell–plane); the gel in four: ``gel_network`` (the
+network's structs and its build), ``gel_forces`` (springs, angles, excluded volume, virial),
+``cell_gel`` (cell–gel contact), ``gel_motion`` (gel–glass, gel integration, compression ramp);
+the cells' dynamics in three: ``integrator`` (noise, integration, drag virial), ``implicit``
+(the coupled solve), ``population`` (growth, division, cell-list keys), joined as one
+namespace by ``dynamics``; ``guards`` (the guard codes). Each family defines the ``@wp.struct`` of its kernels'
 parameters; ``warpfilm.terms`` fills them from ``Parameters``. Installed as
 ``warpfilm.kernels``.
 """

@@ -36,7 +36,7 @@ def contact_kernels(real):
 
     @wp.struct
     class CellContactParams:
-        """The binding of the cell–cell term (``warpfilm.terms.CellContact.bind``): field names
+        """The binding of the cell–cell term (``warpfilm.terms.contact.CellContact.bind``): field names
         are the parameter names. ``radius`` R [µm], ``shell_modulus`` E₀ and ``core_modulus``
         E_c [Pa], ``core_overlap`` δ_c = R − R_c [µm], ``parallel_tolerance`` [1],
         ``line_contact`` 1 for the line law of near-parallel pairs (``contact_law``), else 0;

@@ -239,7 +239,7 @@ def geometry(real):
         return ju + wp.outer(e, e) * kdt, juw + wp.outer(e, q) * kdt, jw + wp.outer(q, q) * kdt
 
     # -- cell lists (warpfilm's spatial hash: cells of width w, coordinates floor(p/w) wrapped
-    # into dims, as wp.HashGrid does; built by kernels.dynamics cell_list_keys/ranges)
+    # into dims, as wp.HashGrid does; built by kernels.population cell_list_keys/ranges)
     @wp.func
     def cl_wrap(c: int, d: int) -> int:
         r = c % d
@@ -317,7 +317,7 @@ def geometry(real):
 
     @wp.struct
     class CellGrid:
-        """A query of a cell list (``warpfilm.terms.CellList``): 1/cell width [1/µm], wrapped
+        """A query of a cell list (``warpfilm.terms.base.CellList``): 1/cell width [1/µm], wrapped
         cell counts, and per cell the range [start, end) of its entries in ``order``."""
 
         inv_width: real

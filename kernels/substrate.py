@@ -42,7 +42,7 @@ def substrate_kernels(real):
 
     @wp.struct
     class SubstrateParams:
-        """The binding of the substrate term (``warpfilm.terms.Substrate.bind``), fields named as
+        """The binding of the substrate term (``warpfilm.terms.substrate.Substrate.bind``), fields named as
         the parameters: ``radius`` R [µm], ``shell_modulus`` E₀ and ``core_modulus`` E_c [Pa],
         ``core_overlap`` δ_c = R − R_c [µm], ``adhesion`` Σ₀ [pN/µm], ``friction`` η₁ [Pa·s],
         ``adhesion_regularization`` δ_reg [µm]; ``nodes``, ``weights`` the Gauss–Legendre rule

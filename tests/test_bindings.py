@@ -8,9 +8,12 @@ import warp as wp
 
 import warpfilm as wf
 from warpfilm.gel import Gel
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
-from warpfilm.terms import EFFECTS, CellContact, CellGel, GelExclusion, GelSubstrate, LateralCompression, Substrate
+from warpfilm.terms.contact import CellContact
+from warpfilm.terms.gel import CellGel, GelExclusion, GelSubstrate, LateralCompression
+from warpfilm.terms.registry import EFFECTS
+from warpfilm.terms.substrate import Substrate
 
 #: binding fields that are derived from several parameters (documented on each struct)
 DERIVED = {"search_radius", "k_floor", "line_contact", "nodes", "weights", "exclusion_distance", "bond_distance", "x_ref"}

@@ -172,7 +172,7 @@ def test_scenes_show_prints_a_template_that_runs(tmp_path):
 def test_params_lists_every_field():
     from warpfilm.params import SECTIONS, Parameters
     from warpfilm.scene import _RUN, _SEED
-    from warpfilm.terms import EFFECTS
+    from warpfilm.terms.registry import EFFECTS
 
     r = run_cli("params")
     assert r.returncode == 0, r.stderr

@@ -2,14 +2,14 @@
 import numpy as np
 
 import warpfilm as wf
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 
 def test_colony_on_glass_grows_to_200_cells(tmp_path):
     scene = load_scene("colony", ["run.stop_count=200"])
     model, sim = build_scene(scene, device="cpu")
-    with wf.io.RunWriter(tmp_path / "colony.h5", sim, scene) as w:
+    with wf.io.RunWriter(tmp_path / "colony.h5", sim.model, scene, capacity=sim.capacity) as w:
         stats = sim.run(scene.run["duration"], writer=w, frame_interval=3600.0, stop_count=200)
     s = sim.state.to_numpy()
     n = s["id"].shape[0]

@@ -2,15 +2,15 @@
 import numpy as np
 
 import warpfilm as wf
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 
 def test_g2_small_cells_grow_into_gel(tmp_path):
     scene = load_scene("g2-small", ["run.stop_count=8"])
     model, sim = build_scene(scene, device="cpu")
     x0 = sim.state.gel_x.numpy().astype(np.float64)
-    with wf.io.RunWriter(tmp_path / "g2.h5", sim, scene) as w:
+    with wf.io.RunWriter(tmp_path / "g2.h5", sim.model, scene, capacity=sim.capacity) as w:
         sim.run(4.2 * 3600, writer=w, frame_interval=1800.0, stop_count=8)
     s = sim.state.to_numpy()
     x = sim.state.gel_x.numpy().astype(np.float64)

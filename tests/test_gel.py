@@ -3,9 +3,10 @@ import numpy as np
 import pytest
 
 import warpfilm as wf
-from warpfilm.gel import Gel, gel_equilibrium_overlap
+from warpfilm.gel import Gel
 from warpfilm.stress import gel_stress
-from warpfilm.terms import Accumulators, GelNetwork, GelSubstrate
+from warpfilm.terms.base import Accumulators
+from warpfilm.terms.gel import GelNetwork, GelSubstrate, gel_equilibrium_overlap
 
 
 def small_model(effects=("gel",), box=((0, 0, 0), (6, 6, 6)), **gel):
@@ -253,7 +254,7 @@ def _exclusion_setup(rng, k=14):
 
 
 def test_exclusion_forces_are_the_energy_gradient_and_only_unbonded(rng):
-    from warpfilm.terms import GelExclusion
+    from warpfilm.terms.gel import GelExclusion
 
     model, gel, st, xs = _exclusion_setup(rng)
     ex = GelExclusion(model)
@@ -292,7 +293,7 @@ def test_exclusion_forces_are_the_energy_gradient_and_only_unbonded(rng):
 
 
 def test_built_network_feels_no_exclusion_and_reach_is_checked():
-    from warpfilm.terms import GelExclusion
+    from warpfilm.terms.gel import GelExclusion
 
     model = small_model(effects=("gel",), box=((0, 0, 0), (8, 8, 8)))
     Gel.build(model)

@@ -7,7 +7,8 @@ import warp as wp
 
 import warpfilm as wf
 from warpfilm.gel import Gel
-from warpfilm.terms import Accumulators, GelExclusion
+from warpfilm.terms.base import Accumulators
+from warpfilm.terms.gel import GelExclusion
 
 
 def _model(box=((0, 0, 0), (8, 8, 8)), **gel):
@@ -84,7 +85,7 @@ def test_verlet_list_rebuilds_only_past_half_the_skin_and_result_is_independent_
 
 
 def test_verlet_list_overflow_halts_the_run_with_a_named_guard(monkeypatch):
-    import warpfilm.gel as wg
+    import warpfilm.terms.gel as wg
     from warpfilm.params import CompressionParams
 
     monkeypatch.setattr(wg, "pair_slots", lambda gp: 2)
@@ -122,7 +123,7 @@ def test_gathered_network_equals_the_scattered_one(rng, exclusion):
     """The gathered layout (bonds, angles as vertex and as end from the incidence rows, excluded
     volume, one kernel) gives the scattered layout's forces, stiffness and energy to round-off,
     with a patterned modulus (the angle stiffness is its vertex's)."""
-    from warpfilm.terms import GelNetwork
+    from warpfilm.terms.gel import GelNetwork
 
     model = _model(exclusion_stiffness=exclusion)
     gel, st, x = _squeezed(rng, model)
@@ -141,7 +142,7 @@ def test_gathered_network_equals_the_scattered_one(rng, exclusion):
 
 
 def test_gathered_network_is_the_energy_gradient(rng):
-    from warpfilm.terms import GelNetwork
+    from warpfilm.terms.gel import GelNetwork
 
     model = _model(box=((0, 0, 0), (4, 4, 4)))
     gel, st, x = _squeezed(rng, model, factor=0.9)
@@ -181,7 +182,7 @@ def test_cell_gel_parallel_over_gel_cells_equals_the_serial_walk(rng):
     """The cell–gel term parallel over (cell, covering gel cell) with a per-cell sum in fixed
     order gives the one-thread-per-cell walk's forces, moments, stiffness blocks and energy (cells
     and gel particles) to round-off; several cells share gel particles."""
-    from warpfilm.terms import CellGel
+    from warpfilm.terms.gel import CellGel
 
     p = wf.Parameters(gel=wf.GelParams(void_radius=0.0), numerics=wf.NumericsParams(precision="float64"))
     model = wf.Model(p, effects=("gel", "cell_gel", "cell_gel_adhesion"), box=wf.Box((-6, -6, 0), (6, 6, 6)),

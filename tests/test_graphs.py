@@ -3,8 +3,8 @@ bit for bit, as step-by-step launches — through divisions, capacity growth and
 import numpy as np
 import pytest
 
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 
 def _run(name, overrides, graph, duration):
@@ -55,7 +55,7 @@ def test_gel_cell_list_finds_every_neighbour():
     particles, random query points, wrap-around included), against brute force."""
     import warpfilm as wf
     from warpfilm.gel import Gel
-    from warpfilm.terms import gel_cell_list
+    from warpfilm.terms.gel import gel_cell_list
 
     p = wf.Parameters(gel=wf.GelParams(void_radius=2.0))
     m = wf.Model(p, effects=["gel"], box=wf.Box((-5, -4, 0), (5, 4, 6)), device="cpu")

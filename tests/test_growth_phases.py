@@ -6,8 +6,8 @@ no cell's centre line below z = 0 at 10 kPa (1 kPa: tests/test_g2_small.py)."""
 import numpy as np
 import pytest
 
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 
 FRAME = 300.0  # s between the samples
 

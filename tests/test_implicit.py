@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import warpfilm as wf
+from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
-from warpfilm.simulation import build_scene
 from warpfilm.testing import packed_colony
 
 EFFECTS = ("cell_contact", "substrate", "noise", "growth")

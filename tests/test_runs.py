@@ -227,7 +227,7 @@ def test_broken_run_files_fail_in_one_line_within_seconds(tmp_path):
 def test_writer_lock_refuses_a_second_writer_and_recognises_a_stale_one(tmp_path):
     from test_cli import run_cli
 
-    from warpfilm.io import WriterLock, lock_path
+    from warpfilm.lock import WriterLock, lock_path
 
     out = tmp_path / "live.h5"
     p = subprocess.Popen([sys.executable, "-m", "warpfilm", "run", "colony", "--out", str(out), "--device", "cpu",
@@ -241,7 +241,7 @@ def test_writer_lock_refuses_a_second_writer_and_recognises_a_stale_one(tmp_path
             r = run_cli(*args)
             assert r.returncode == 2 and f"is being written by pid {p.pid} on host" in r.stderr, r.stderr
             assert f"delete {lock_path(out)}" in r.stderr and "Traceback" not in r.stderr
-        with pytest.raises(wf.io.RunLocked, match=f"pid {p.pid}"):
+        with pytest.raises(wf.lock.RunLocked, match=f"pid {p.pid}"):
             WriterLock(out).acquire()
         with wf.open_run(out) as run:  # readers are not locked out
             assert len(run.frames) >= 1
@@ -254,6 +254,35 @@ def test_writer_lock_refuses_a_second_writer_and_recognises_a_stale_one(tmp_path
     assert f"removed the stale writer lock {lock_path(out)}: pid {p.pid}" in r.stderr and "no longer runs" in r.stderr
     assert not lock_path(out).exists()  # released at the end
     _consistent(out)
+
+
+def test_writer_lock_recognises_a_killed_unreaped_writer(tmp_path):
+    """A writer killed but not yet reaped by its parent (a zombie) still answers kill(pid, 0):
+    its lock is stale all the same."""
+    import json
+    import socket
+
+    from warpfilm.lock import WriterLock, _proc_start, lock_path
+
+    out = tmp_path / "z.h5"
+    p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    start = _proc_start(p.pid)
+    lock_path(out).write_text(json.dumps({"host": socket.gethostname(), "pid": p.pid, "start": start,
+                                          "since": "now", "command": "a writer"}))
+    with pytest.raises(wf.lock.RunLocked, match=f"pid {p.pid}"):  # alive: refused
+        WriterLock(out).acquire()
+    os.kill(p.pid, signal.SIGKILL)
+    for _ in range(200):  # not reaped (no wait()): the process stays a zombie
+        with open(f"/proc/{p.pid}/stat") as fh:
+            if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
+                break
+        time.sleep(0.01)
+    lk = WriterLock(out).acquire()
+    try:
+        assert lk.note is not None and "zombie" in lk.note
+    finally:
+        lk.release()
+        p.wait()
 
 
 def json_pid(path):

@@ -8,8 +8,8 @@ import pytest
 
 import warpfilm as wf
 from warpfilm.params import ParameterError
+from warpfilm.runner import build_scene
 from warpfilm.scene import builtin_scenes, load_scene
-from warpfilm.simulation import build_scene
 
 SMALL = ["colony", "g1-small", "g2-small", "lateral-compression-small", "patterned-gel-small"]
 FULL = ["g1", "g2", "lateral-compression", "patterned-gel"]
@@ -36,10 +36,10 @@ def test_an_undeclared_effect_launches_nothing():
 def test_a_scene_without_gel_builds_no_gel_kernels():
     """Run the colony in a fresh interpreter: the gel kernel family is never even defined
     (nothing compiled, nothing allocated)."""
-    code = ("import warpfilm, warpfilm.kernels.gel as g; from warpfilm.scene import load_scene;"
-            "from warpfilm.simulation import build_scene;"
+    code = ("import warpfilm, warpfilm.kernels.gel_network as g; from warpfilm.scene import load_scene;"
+            "from warpfilm.runner import build_scene;"
             "m, s = build_scene(load_scene('colony'), device='cpu'); s.step(20); s.check();"
-            "print(g.gel_kernels.cache_info().currsize, s.gel is None)")
+            "print(g.gel_network_kernels.cache_info().currsize, s.gel is None)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split()[-2:] == ["0", "True"]

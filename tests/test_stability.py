@@ -19,8 +19,8 @@ def packed(precision="float32", **num):
 
 @pytest.fixture(scope="module")
 def grown_colony():
+    from warpfilm.runner import build_scene
     from warpfilm.scene import load_scene
-    from warpfilm.simulation import build_scene
 
     scene = load_scene("colony", ["run.stop_count=40"])
     model, sim = build_scene(scene, device="cpu")

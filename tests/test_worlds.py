@@ -10,10 +10,10 @@ import pytest
 
 from warpfilm.model import Model
 from warpfilm.params import ParameterError
-from warpfilm.runner import start
+from warpfilm.runner import resume, start
 from warpfilm.scene import load_scene, scene_from_dict
 from warpfilm.simulation import Simulation
-from warpfilm.worlds import check_batch, resume_batch, run_batch
+from warpfilm.worlds import check_batch
 
 FRAME_SETS = ("cells", "frames")
 
@@ -67,7 +67,7 @@ def separate(tmp_path_factory):
 
 def test_batch_frames_equal_separate_runs_bit_for_bit(separate, tmp_path):
     outs = [tmp_path / f"b{k}.h5" for k in range(len(WORLDS))]
-    stats = run_batch([_scene(**s) for s in WORLDS], outs, device="cpu")
+    stats = start([_scene(**s) for s in WORLDS], outs, device="cpu", progress=False)
     for k, (a, b) in enumerate(zip(separate, outs)):
         _same(_frames(a), _frames(b))
     # the early stops happened where they should: world 2 at its stop_count, world 3 at its duration
@@ -116,22 +116,21 @@ def test_no_force_crosses_worlds():
 def test_resume_of_a_batch_is_bit_identical(separate, tmp_path):
     outs = [tmp_path / f"r{k}.h5" for k in range(len(WORLDS))]
     scenes = [_scene(**s) for s in WORLDS]
-    first = run_batch(scenes, outs, device="cpu", wall_limit=0.0)  # stops at its first host check
+    first = start(scenes, outs, device="cpu", wall_limit=0.0, progress=False)  # stops at its first host check
     assert all(s["wall_limited"] for s in first)
-    res = resume_batch(outs, device="cpu")
+    res = resume(outs, device="cpu", progress=False)
     assert sum(r is not None for r in res) == len(WORLDS)
     for a, b in zip(separate, outs):
         _same(_frames(a), _frames(b))
-    assert resume_batch(outs, device="cpu") == [None] * len(WORLDS)  # all finished: nothing to do
+    assert resume(outs, device="cpu", progress=False) == [None] * len(WORLDS)  # all finished: nothing to do
 
 
 def test_a_world_file_resumes_alone(separate, tmp_path):
     """A batch's world file is an ordinary run file: ``warpfilm resume`` continues it as a single
     run, and its frames are those of the uninterrupted run alone."""
-    from warpfilm.runner import resume
 
     outs = [tmp_path / f"s{k}.h5" for k in range(2)]
-    run_batch([_scene(**s) for s in WORLDS[:2]], outs, device="cpu", wall_limit=0.0)
+    start([_scene(**s) for s in WORLDS[:2]], outs, device="cpu", wall_limit=0.0, progress=False)
     for k, o in enumerate(outs):
         resume(o, device="cpu", progress=False)
         _same(_frames(separate[k]), _frames(o))

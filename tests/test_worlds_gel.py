@@ -10,7 +10,9 @@ from warpfilm.gel import Gel
 from warpfilm.model import Model
 from warpfilm.scene import load_scene
 from warpfilm.simulation import Simulation
-from warpfilm.terms import Accumulators, CellGel, GelNetwork, GelSubstrate
+from warpfilm.terms.base import Accumulators
+from warpfilm.terms.gel import CellGel, GelNetwork, GelSubstrate
+from warpfilm.worlds import build_gels
 
 #: a 12 x 12 x 8 µm block (~1300 particles) with a seed void of 1.5 µm: the cell presses on the
 #: gel within the first steps
@@ -44,7 +46,7 @@ def _separate(scene, p, steps, position=None):
 
 def _batch(scene, worlds, steps, positions=None):
     m = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
-    Gel.build_worlds(m, void_centres=scene.seeds["position"])
+    build_gels(m, void_centres=scene.seeds["position"])
     s = Simulation(m, capacity=16)
     for w in range(len(worlds)):
         pos = scene.seeds["position"] if positions is None else positions[w]
@@ -92,7 +94,7 @@ def test_gel_worlds_equal_separate_runs_bit_for_bit(name):
         assert _cell_gel_force(sep) > 1.0  # the cell presses on the gel
         _assert_world_equal(batch, w, sep)
         # the per-particle virials: world w's slice is its separate run's
-        np.testing.assert_array_equal(stress.gel_virials(batch)[gel.world_slice(w)], stress.gel_virials(sep))
+        np.testing.assert_array_equal(stress.gel_virials(batch, all_worlds=True)[gel.world_slice(w)], stress.gel_virials(sep))
     # the moduli differ: so do the networks' spring constants
     assert len({g.k_unit for g in gel.world_gels}) == 3
     # the parked padding never moved (anchored on the centre axis, where the strain moves nothing)
@@ -132,7 +134,7 @@ def _pressed_states(scene, worlds, rng):
     (unbonded pairs within the excluded volume's reach) and a cell lengthened into it (placed
     a little differently in each world), the same configuration in the batch's world slots and in each separate state."""
     batch = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
-    Gel.build_worlds(batch, void_centres=scene.seeds["position"])
+    build_gels(batch, void_centres=scene.seeds["position"])
     bst = wf.State(batch, 4)
     seps = []
     xb = bst.gel_x.numpy()
@@ -202,7 +204,7 @@ def test_every_gel_kernel_keeps_to_its_world(term, rng):
 def test_one_world_build_is_the_plain_build():
     scene = load_scene("g2-small", SMALL)
     m1 = Model(scene.params, scene.effects, scene.box, device="cpu")
-    g1 = Gel.build_worlds(m1, void_centres=scene.seeds["position"])
+    g1 = build_gels(m1, void_centres=scene.seeds["position"])
     m2 = Model(scene.params, scene.effects, scene.box, device="cpu")
     g2 = Gel.build(m2, void_centres=scene.seeds["position"])
     assert m1.gel is g1 and g1.world_gels == (g1,) and g1.world_slice(0) == slice(0, g1.count)
@@ -217,17 +219,17 @@ def test_build_worlds_from_stored_networks_equals_the_build():
     scene = load_scene("g2-small", SMALL)
     worlds = _worlds(scene.params, 2)
     a = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
-    ga = Gel.build_worlds(a, void_centres=scene.seeds["position"])
+    ga = build_gels(a, void_centres=scene.seeds["position"])
     nets = [{k: getattr(g, k).numpy() for k in ("x_ref", "anchor", "ymod", "bond_j", "bond_l0", "bond_n", "ang_ab",
                                                   "ang_c0", "ang_n")} for g in ga.world_gels]
     b = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
-    gb = Gel.build_worlds(b, networks=nets)
+    gb = build_gels(b, networks=nets)
     for name in ("x_ref", "anchor", "ymod", "bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n"):
         np.testing.assert_array_equal(getattr(ga, name).numpy(), getattr(gb, name).numpy())
     np.testing.assert_array_equal(ga.net.k_unit.numpy(), gb.net.k_unit.numpy())
     np.testing.assert_array_equal(ga.world_mass.numpy(), gb.world_mass.numpy())
     with pytest.raises(ValueError, match="3 stored networks for 2 worlds"):
-        Gel.build_worlds(b, networks=nets + nets[:1])
+        build_gels(b, networks=nets + nets[:1])
 
 
 def test_build_worlds_with_a_void_per_world():
@@ -236,14 +238,14 @@ def test_build_worlds_with_a_void_per_world():
     worlds = _worlds(scene.params, 2)
     voids = [np.array([[0.0, 0.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])]
     m = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
-    g = Gel.build_worlds(m, voids)
+    g = build_gels(m, voids)
     assert m.world_gels == g.world_gels
     for w, p in enumerate(worlds):
         mw = Model(p, scene.effects, scene.box, device="cpu")
         np.testing.assert_array_equal(g.world_gels[w].x_ref.numpy(), Gel.build(mw, voids[w]).x_ref.numpy())
         np.testing.assert_array_equal(g.x_ref.numpy()[g.world_slice(w)], g.world_gels[w].x_ref.numpy())
     with pytest.raises(ValueError, match="void centres of 1 worlds for 2 worlds"):
-        Gel.build_worlds(m, voids[:1])
+        build_gels(m, voids[:1])
 
 
 # -- the batch runner with a gel (warpfilm.worlds): each world's run file is its run alone's
@@ -269,8 +271,7 @@ def _datasets(path):
 
 
 def test_gel_batch_run_files_equal_separate_runs_and_resume(tmp_path):
-    from warpfilm.runner import start
-    from warpfilm.worlds import resume_batch, run_batch
+    from warpfilm.runner import resume, start
 
     scenes = [_gel_scene(**s) for s in GEL_WORLDS]
     seps = []
@@ -278,10 +279,10 @@ def test_gel_batch_run_files_equal_separate_runs_and_resume(tmp_path):
         seps.append(tmp_path / f"s{k}.h5")
         start(s, seps[-1], device="cpu", progress=False)
     outs = [tmp_path / f"b{k}.h5" for k in range(len(scenes))]
-    run_batch(scenes, outs, device="cpu")
+    start(scenes, outs, device="cpu", progress=False)
     res = [tmp_path / f"r{k}.h5" for k in range(len(scenes))]
-    run_batch(scenes, res, device="cpu", wall_limit=0.0)  # stops at its first host check
-    resume_batch(res, device="cpu")
+    start(scenes, res, device="cpu", wall_limit=0.0, progress=False)  # stops at its first host check
+    resume(res, device="cpu", progress=False)
     for a, b, r in zip(seps, outs, res):
         da = _datasets(a)
         assert any(k.startswith("gel") for k in da) and any("stress" in k for k in da), sorted(da)
@@ -295,13 +296,33 @@ def test_gel_batch_run_files_equal_separate_runs_and_resume(tmp_path):
             assert not diff, (other.name, diff)
 
 
+def test_a_retired_gel_world_is_not_stepped():
+    """A retired world's gel particles get no forces and do not move; the others go on."""
+    from warpfilm.runner import build
+
+    model, sim = build([_gel_scene(**{"dynamics.seed": 21}), _gel_scene(**{"dynamics.seed": 22})], device="cpu")
+    sim.step(20)
+    sim.retire(1)
+    s0, s1 = model.gel.world_slice(0), model.gel.world_slice(1)
+    before = sim.state.gel_x.numpy().copy()
+    sim.step(20)
+    after = sim.state.gel_x.numpy()
+    assert np.array_equal(before[s1], after[s1])
+    assert not np.array_equal(before[s0], after[s0])
+    sim.solver.eval_forces(sim.state)
+    f = sim.solver.acc.gel_f.numpy()
+    assert not np.any(f[s1]) and np.any(f[s0])
+    sim.unretire({1: 1})
+    assert sim.state.live.numpy().tolist() == [1, 1]
+
+
 def test_world_networks_are_stored_once():
     """The worlds' own networks are views of the batch's arrays (the device holds each network
     once), their bond rows the world's own indices."""
     scene = load_scene("g2-small", SMALL)
     worlds = _worlds(scene.params, 2)
     m = Model(scene.params, scene.effects, scene.box, device="cpu", worlds=worlds)
-    g = Gel.build_worlds(m, scene.seeds["position"])
+    g = build_gels(m, scene.seeds["position"])
     for w, own in enumerate(g.world_gels):
         sl = g.world_slice(w)
         for name in ("x_ref", "anchor", "ymod", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n"):

@@ -25,7 +25,8 @@ from .params import (  # noqa: E402
     Parameters,
     SubstrateParams,
 )
-from .simulation import Simulation, SimulationError, build_scene  # noqa: E402
+from .runner import build_scene  # noqa: E402
+from .simulation import Simulation, SimulationError  # noqa: E402
 
 __all__ = [
     "Box", "CellParams", "Control", "DynamicsParams", "GelParams", "Model", "NumericsParams", "ParameterError", "Parameters",

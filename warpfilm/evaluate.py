@@ -19,7 +19,9 @@ import warp as wp
 
 from .kernels.geometry import vec_type
 from .params import ParameterError, Parameters
-from .terms import CellContact, CellGel, Substrate
+from .terms.contact import CellContact
+from .terms.gel import CellGel
+from .terms.substrate import Substrate
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ modulus Y by the affine estimate of the built network times a measured correctio
 and velocities are the state's (``State.gel_x``, ``State.gel_v``), the anchors' prescribed
 motion is the control's (``Control``), the force accumulators are the solver's.
 
-A batch of worlds (``Model(worlds=...)``): ``Gel.build_worlds(model, void_centres)`` builds each
+A batch of worlds (``Model(worlds=...)``): ``warpfilm.worlds.build_gels(model, void_centres)`` builds each
 world's network exactly as its separate run would (its own seed, modulus and calibration) and
 installs their concatenation (``Gel.concatenate``) as ``model.gel``; the worlds' own networks
 stay available as ``model.gel.world_gels``.
@@ -25,31 +25,17 @@ import time
 import numpy as np
 import warp as wp
 
-from .kernels.gel import gel_kernels
+from .kernels.gel_network import gel_network_kernels
 from .params import ParameterError
+from .terms.gel import gel_equilibrium_overlap, pair_slots
 
 #: Y_measured / Y_affine of the default network: mean of uniaxial loading of 14³ and 18³ µm³
 #: blocks along x, y and z (0.785, 0.735, 0.753, 0.793, 0.770; `python benchmarks/gel_modulus.py`)
 NONAFFINE = 0.767
 BOND_SLOTS = 32
 ANGLE_SLOTS = 24
-def pair_slots(gp) -> int:
-    """Verlet-list row of the excluded volume: twice the particles within r_ex + skin at the
-    built density, in multiples of 8 (48 for the defaults, which hold ~6 unbonded neighbours
-    in the built network, ≤ 26 after 20% biaxial compression and ≤ 35 in the first steps of a
-    20% step compression next to the anchors; docs/analysis.md)."""
-    r = gp.exclusion_range + gp.exclusion_skin  # in spacings: ρ r³ s³ = r³ particles per r-ball volume / (4π/3)
-    return max(16, 8 * math.ceil(2.0 * 4.0 / 3.0 * math.pi * r**3 / 8.0))
 #: the network arrays fixed at build time (stored in run files so that a resumed run uses them)
 NETWORK_ARRAYS = ("bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n")
-
-
-def gel_equilibrium_overlap(gp) -> float:
-    """δ of a gel particle resting on the glass: 5/2 E₁R^½δ^{3/2} = Σ₁πR [µm]."""
-    if gp.substrate_adhesion <= 0 or gp.substrate_modulus <= 0:
-        return 0.0
-    return (gp.substrate_adhesion * math.pi * gp.particle_radius
-            / (2.5 * gp.substrate_modulus * math.sqrt(gp.particle_radius))) ** (2.0 / 3.0)
 
 
 def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
@@ -77,7 +63,7 @@ class Gel:
     modulus / Y, ``bond_j`` (m, 32) int32 and ``bond_l0`` (m, 32) rest lengths [µm],
     ``bond_n`` (m,), ``ang_ab`` (m, 24) packed bond-slot pairs, ``ang_c0`` rest cosines,
     ``ang_n`` (m,); ``net`` the same arrays with ``k_unit`` and ``k_angle`` as the kernels read
-    them (``kernels.gel.GelNetwork``). Constants: ``k_unit`` [pN/µm], ``k_angle``
+    them (``kernels.gel_network.GelNetwork``). Constants: ``k_unit`` [pN/µm], ``k_angle``
     [pN·µm/rad²], numerical ``mass`` [pN·s²/µm] and ``drag`` [pN·s/µm] per particle,
     ``centre`` the box centre (vec3) about which the anchors are strained.
 
@@ -99,7 +85,7 @@ class Gel:
         gp = model.params.gel
         dev, vec, real = model.device, model.vec, model.real
         self.model = model
-        self.k = gel_kernels(real)
+        self.k = gel_network_kernels(real)
         self.count = int(x.shape[0])
         m = self.count
         npr = model.np_real
@@ -171,7 +157,7 @@ class Gel:
         gp = model.params.gel
         dev, vec, real, npr = model.device, model.vec, model.real, model.np_real
         self.model = model
-        self.k = gel_kernels(real)
+        self.k = gel_network_kernels(real)
         self.nworlds = len(gels)
         self.world_gels = tuple(gels)
         self.world_counts = tuple(g.count for g in gels)
@@ -231,38 +217,6 @@ class Gel:
         self.bond_j = bond_j
         self.net = self.world_mass = self.world_drag = self._incidence = None
 
-    @classmethod
-    def build_worlds(cls, model, void_centres=(), progress=None, networks=None) -> "Gel":
-        """The gel of ``model``'s worlds: world w's network built exactly as its separate run
-        builds it (``Gel.build`` on a model of ``model.world_params[w]``: its seed, its
-        modulus; or, where ``networks[w]`` is given, the stored network of a run file: a dict
-        of ``x_ref``, ``anchor``, ``ymod`` and ``NETWORK_ARRAYS``), then their concatenation
-        installed as ``model.gel`` (``concatenate``); also ``model.world_gels``. For one world:
-        the plain build. ``void_centres``: the seed cells' centres (k, 3) of every world, or
-        one such array per world (a list of 2-D arrays)."""
-        from .model import Model
-
-        if networks is not None and len(networks) != model.nworlds:
-            raise ValueError(f"Gel.build_worlds: {len(networks)} stored networks for {model.nworlds} worlds")
-        per_world = (isinstance(void_centres, (list, tuple)) and len(void_centres) > 0
-                     and all(np.ndim(v) == 2 for v in void_centres))
-        if per_world and len(void_centres) != model.nworlds:
-            raise ValueError(f"Gel.build_worlds: void centres of {len(void_centres)} worlds for {model.nworlds} worlds")
-        gels = []
-        for w, p in enumerate(model.world_params):
-            mw = model if model.nworlds == 1 else Model(p, model.effects, model.box, device=model.device)
-            net = None if networks is None else networks[w]
-            if net is None:
-                gels.append(cls.build(mw, void_centres=void_centres[w] if per_world else void_centres,
-                                      progress=progress))
-            else:
-                net = dict(net)
-                gels.append(cls(mw, np.asarray(net.pop("x_ref")), np.asarray(net.pop("anchor")),
-                                np.asarray(net.pop("ymod")), network=net))
-        if model.nworlds == 1:
-            return gels[0]
-        return cls.concatenate(gels, model)
-
     # -- construction
     @classmethod
     def build(cls, model, void_centres=(), progress=None):
@@ -271,7 +225,7 @@ class Gel:
         gp = model.params.gel
         box = model.box
         dev, vec, real = model.device, model.vec, model.real
-        k = gel_kernels(real)
+        k = gel_network_kernels(real)
         spacing = gp.spacing
         substrate = model.has("substrate")
         z_eq = gp.particle_radius - gel_equilibrium_overlap(gp) if substrate else box.lo[2]
@@ -379,7 +333,7 @@ class Gel:
         self.drag = max(gp.drag, gp.damping * crit)
 
     def angle_incidence(self):
-        """The angles as their end particles see them (``kernels.gel.AngleIncidence``, CSR,
+        """The angles as their end particles see them (``kernels.gel_network.AngleIncidence``, CSR,
         rows sorted): built on the device at the first call, then kept (the gathered layout of
         ``warpfilm.terms.GelNetwork``)."""
         if getattr(self, "_incidence", None) is None:

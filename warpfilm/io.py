@@ -17,26 +17,17 @@ from __future__ import annotations
 
 import json
 import os
-import socket
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .lock import RunFileError
+from .model import CHECKPOINT_CELLS, CHECKPOINT_INTS
 
 FORMAT = "warpfilm-run"
 FORMAT_VERSION = 2
 
-
-class RunFileError(ValueError):
-    """A path that is not a complete, readable warpfilm run file; the message is one line
-    naming the path and what is wrong with it."""
-
-
-class RunLocked(RunFileError):
-    """Another live process writes the run file (its ``RUN.h5.lock`` names host and pid)."""
 
 
 _SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -115,111 +106,6 @@ def _open_swmr_read(path):
     return h5py.File(fid)
 
 
-def _proc_start(pid: int):
-    """Start time of process ``pid`` (clock ticks since boot, Linux), or None when unknown."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        return int(stat.rsplit(")", 1)[1].split()[19])
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-def lock_path(path) -> Path:
-    """The writer lock beside a run file: ``RUN.h5.lock``."""
-    path = Path(path)
-    return path.with_name(path.name + ".lock")
-
-
-class WriterLock:
-    """``RUN.h5.lock`` beside a run file while a process writes it (``run``, ``resume``): JSON
-    with host, pid, the process's start time, since when and the command. Taking it refuses a
-    file that another live process writes, naming that process; a lock whose process no longer
-    runs on this host (a killed writer) is stale and is replaced, with a note. A lock from
-    another host cannot be checked: delete the ``.lock`` file once that writer is gone."""
-
-    def __init__(self, path):
-        self.run_path = Path(path)
-        self.path = lock_path(path)
-        self.held = False
-        self.note = None
-
-    def _mine(self) -> dict:
-        return {"host": socket.gethostname(), "pid": os.getpid(), "start": _proc_start(os.getpid()),
-                "since": time.strftime("%Y-%m-%d %H:%M:%S"), "command": " ".join(sys.argv)}
-
-    def _read(self):
-        try:
-            return json.loads(self.path.read_text())
-        except FileNotFoundError:
-            return None
-        except (OSError, ValueError):
-            return {}
-
-    def _stale(self, other: dict) -> str | None:
-        """Why the lock ``other`` is stale, or None while its writer may still run."""
-        if not other:  # unreadable: being written this instant, or left damaged long ago
-            age = time.time() - self.path.stat().st_mtime if self.path.exists() else 0.0
-            return "an unreadable lock file older than 10 s" if age > 10.0 else None
-        if other.get("host") != socket.gethostname():
-            return None
-        pid = int(other.get("pid", -1))
-        if pid == os.getpid():
-            return None
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return f"pid {pid} on {other['host']} no longer runs (a killed or crashed writer)"
-        except PermissionError:
-            pass
-        start = other.get("start")
-        now = _proc_start(pid)
-        if start is not None and now is not None and now != start:
-            return f"pid {pid} on {other['host']} is now another process (the writer is gone)"
-        return None
-
-    def acquire(self):
-        for _ in range(5):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                other = self._read()
-                if other is None:
-                    continue  # released meanwhile
-                why = self._stale(other)
-                if why is None:
-                    who = (f"pid {other.get('pid')} on host {other.get('host')} (since {other.get('since')}: "
-                           f"{other.get('command', '?')})" if other else "a process that is creating its lock now")
-                    raise RunLocked(f"{self.run_path} is being written by {who}; wait for it to finish, stop it "
-                                    f"(SIGTERM writes a checkpoint), or, if that process is gone, delete {self.path}")
-                self.note = f"removed the stale writer lock {self.path}: {why}"
-                try:
-                    self.path.unlink()
-                except FileNotFoundError:
-                    pass
-                continue
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self._mine(), fh)
-            self.held = True
-            return self
-        raise RunLocked(f"{self.run_path}: could not take the writer lock {self.path} (other writers keep taking it)")
-
-    def release(self):
-        if not self.held:
-            return
-        self.held = False
-        other = self._read()
-        if other and other.get("pid") == os.getpid() and other.get("host") == socket.gethostname():
-            try:
-                self.path.unlink()
-            except FileNotFoundError:
-                pass
-
-    def __enter__(self):
-        return self.acquire()
-
-    def __exit__(self, *exc):
-        self.release()
-
 #: per-cell frame fields: name → (dtype, trailing shape, unit)
 CELL_FIELDS = {
     "position": ("f8", (3,), "um"), "director": ("f8", (3,), "1"), "length": ("f8", (), "um"),
@@ -234,12 +120,9 @@ def cell_fields(model) -> dict:
     return {**CELL_FIELDS, **(STRESS_FIELDS if model.has("stress") else {})}
 
 
-#: per-cell checkpoint arrays (State attribute → trailing shape); full capacity, model precision
-_CK_CELLS = {"x": (3,), "n": (3,), "length": (), "u": (3,), "omega": (3,), "gamma": (), "cell_id": (), "parent_id": ()}
-_CK_INTS = ("count", "next_id", "step", "overflow", "capped")
 #: gel checkpoint arrays: "gel_" + name ← State.gel_x, gel_v; Control.anchor_disp, anchor_strain
-_CK_GEL = {"x": (3,), "v": (3,)}
-_CK_GEL_ONE = ("anchor_disp", "anchor_strain")
+CK_GEL = {"x": (3,), "v": (3,)}
+CK_GEL_ONE = ("anchor_disp", "anchor_strain")
 
 
 def _h5():
@@ -257,15 +140,22 @@ def _extendible(g, name, dtype, trailing, rows=0, chunk_rows=4096, unit=None):
 
 
 class RunWriter:
-    """Writes frames and checkpoints of a ``Simulation`` into a run file.
+    """Writes frames and checkpoints of one world into a run file.
 
-    ``RunWriter(path, sim, scene=None, settings=None, overwrite=False)`` creates the file;
-    ``_file``: a run file reopened by ``prepare_resume`` instead. ``settings`` are
-    the run's cadence (duration [s], frame_interval [s], stop_count, checkpoint_every frames)."""
+    ``RunWriter(path, model, scene=None, settings=None, capacity=64, overwrite=False)`` creates
+    the file; ``model`` is the world's own model (its parameters, effects, precision, time step,
+    gel network: a single-world ``Model``); ``capacity`` sizes the checkpoint's per-cell rows
+    (they grow with the population); ``_file``: a run file reopened by ``prepare_resume``
+    instead. ``settings`` are the run's cadence (duration [s], frame_interval [s], stop_count,
+    checkpoint_every frames, gel_every frames).
 
-    def __init__(self, path, sim, scene=None, settings: dict | None = None, overwrite: bool = False, _file=None):
+    The writer is given data, never a simulation: ``write_frame(frame)`` takes a dict of host
+    arrays (``Simulation.frame``), ``write_checkpoint(ck)`` the world's checkpoint
+    (``Simulation.checkpoint``); ``gel_due`` says whether the next frame stores the gel."""
+
+    def __init__(self, path, model, scene=None, settings: dict | None = None, *, capacity: int = 64,
+                 overwrite: bool = False, _file=None):
         self.path = Path(path)
-        self.sim = sim
         h5py = _h5()
         settings = dict(settings or {})
         self.checkpoint_every = int(settings.get("checkpoint_every", 1))
@@ -274,12 +164,12 @@ class RunWriter:
             self.f = _file
             self.f.swmr_mode = True
             self.nframes = int(self.f["frames/committed"][0])
+            self.has_gel = "gel" in self.f
             return
         if self.path.exists() and not overwrite:
             raise FileExistsError(f"{self.path} exists: choose another --out or pass --overwrite")
         tmp = self.path.with_name(self.path.name + ".part")
         f = h5py.File(tmp, "w", libver="latest")
-        model = sim.model
         a = f.attrs
         a["format"] = FORMAT
         a["format_version"] = FORMAT_VERSION
@@ -301,7 +191,8 @@ class RunWriter:
         cg = f.create_group("cells")
         for name, (dt, tr, unit) in cell_fields(model).items():
             _extendible(cg, name, dt, tr, unit=unit)
-        gel = sim.gel
+        gel = model.gel
+        self.has_gel = gel is not None
         if gel is not None:
             gg = f.create_group("gel")
             m = gel.count
@@ -329,20 +220,19 @@ class RunWriter:
         ck = f.create_group("checkpoint")
         ck.create_dataset("step", data=np.full(2, -1, dtype=np.int64))
         ck.create_dataset("frame", data=np.full(2, -1, dtype=np.int64))
-        st = sim.state
         real = model.np_real
         for s in (0, 1):
             g = ck.create_group(f"slot{s}")
-            for name, tr in _CK_CELLS.items():
+            for name, tr in CHECKPOINT_CELLS.items():
                 dt = np.int32 if name in ("cell_id", "parent_id") else real
-                _extendible(g, name, dt, tr, rows=st.capacity, chunk_rows=min(st.capacity, 1 << 16))
-            g.create_dataset("ints", shape=(len(_CK_INTS) + 1,), dtype="i8")
+                _extendible(g, name, dt, tr, rows=capacity, chunk_rows=min(capacity, 1 << 16))
+            g.create_dataset("ints", shape=(len(CHECKPOINT_INTS) + 1,), dtype="i8")
             g.create_dataset("clock", shape=(1,), dtype="f8")
             if gel is not None:
-                for name, tr in _CK_GEL.items():
+                for name, tr in CK_GEL.items():
                     g.create_dataset("gel_" + name, shape=(gel.count, *tr), dtype=real,
                                      chunks=(min(gel.count, 1 << 16), *tr))
-                for name in _CK_GEL_ONE:
+                for name in CK_GEL_ONE:
                     g.create_dataset("gel_" + name, shape=(1, 3), dtype=real)
         f.swmr_mode = True
         f.flush()
@@ -351,18 +241,19 @@ class RunWriter:
         self.nframes = 0
 
     # -- frames
-    def write_frame(self, sim=None):
-        """Append the live cells (and gel positions) as one frame; commit it last."""
-        sim = sim or self.sim
-        st = sim.state
-        d = st.to_numpy()
-        n = d["length"].shape[0]
-        d["radius"] = np.full(n, sim.model.params.cell.radius)
-        stress = sim.model.has("stress")
-        if stress:
-            from .stress import cell_stress
+    @property
+    def gel_due(self) -> bool:
+        """Whether the next frame stores the gel (every ``gel_every``-th frame of a gel run)."""
+        return self.has_gel and bool(self.gel_every) and self.nframes % self.gel_every == 0
 
-            d["stress"], d["stress_viscous"] = cell_stress(sim)
+    def write_frame(self, frame: dict, checkpoint=None):
+        """Append one frame and commit it last: ``frame`` holds ``time`` [s], ``step``, ``cells``
+        (a dict of the live cells' arrays, ``cell_fields``) and, when ``gel_due``,
+        ``gel_position`` (m, 3) [µm] and, with stress, ``gel_stress`` (m, 6) [Pa].
+        ``checkpoint``: a callable giving the checkpoint written after every
+        ``checkpoint_every``-th frame (``write_checkpoint``)."""
+        d = frame["cells"]
+        n = d["length"].shape[0]
         f = self.f
         k = self.nframes
         cg = f["cells"]
@@ -372,58 +263,55 @@ class RunWriter:
             ds.resize(off + n, axis=0)
             ds[off:off + n] = d[name]
         gi = -1
-        if sim.gel is not None and self.gel_every and k % self.gel_every == 0:
+        if self.gel_due:
             ds = f["gel/position"]
             gi = ds.shape[0]
             ds.resize(gi + 1, axis=0)
-            ds[gi] = st.gel_x.numpy().astype(np.float32)
-            if stress:
-                from .stress import gel_particle_stress
-
+            ds[gi] = frame["gel_position"]
+            if "gel/stress" in f:
                 ds = f["gel/stress"]
                 ds.resize(gi + 1, axis=0)
-                ds[gi] = gel_particle_stress(sim)
+                ds[gi] = frame["gel_stress"]
         fr = f["frames"]
-        for name, v in (("time", st.time), ("step", st.steps), ("count", n), ("offset", off), ("gel_index", gi)):
+        for name, v in (("time", frame["time"]), ("step", frame["step"]), ("count", n), ("offset", off),
+                        ("gel_index", gi)):
             fr[name].resize(k + 1, axis=0)
             fr[name][k] = v
         f.flush()
         fr["committed"][0] = k + 1
         f.flush()
         self.nframes = k + 1
-        if self.checkpoint_every and self.nframes % self.checkpoint_every == 0:
-            self.write_checkpoint(sim)
+        if checkpoint is not None and self.checkpoint_every and self.nframes % self.checkpoint_every == 0:
+            self.write_checkpoint(checkpoint())
 
     # -- checkpoints
-    def write_checkpoint(self, sim=None):
-        """Everything needed to continue exactly: full-capacity state arrays in the model's
-        precision, counters, clock, gel positions and velocities (the network and the RNG
-        need nothing: the network is stored once and the noise is keyed by seed, id and step)."""
-        sim = sim or self.sim
-        ck = self.f["checkpoint"]
-        steps = ck["step"][()]
+    def write_checkpoint(self, ck: dict):
+        """Everything needed to continue exactly (``Simulation.checkpoint``): full-capacity
+        per-cell arrays in the model's precision (``CHECKPOINT_CELLS``), the counters ``ints``
+        (``CHECKPOINT_INTS``), ``capacity``, the clock, gel positions and velocities and the control's
+        anchor arrays (the network and the RNG need nothing: the network is stored once and the
+        noise is keyed by seed, id and step)."""
+        cks = self.f["checkpoint"]
+        steps = cks["step"][()]
         s = int(np.argmin(steps))
-        ck["step"][s] = -1
+        cks["step"][s] = -1
         self.f.flush()
-        g = ck[f"slot{s}"]
-        st = sim.state
-        for name in _CK_CELLS:
-            v = getattr(st, name).numpy()
+        g = cks[f"slot{s}"]
+        for name in CHECKPOINT_CELLS:
+            v = ck[name]
             ds = g[name]
             if ds.shape[0] != v.shape[0]:
                 ds.resize(v.shape[0], axis=0)
             ds[...] = v
-        ints = [int(getattr(st, name).numpy()[0]) for name in _CK_INTS] + [st.capacity]
+        ints = [int(ck["ints"][name]) for name in CHECKPOINT_INTS] + [int(ck["ints"]["capacity"])]
         g["ints"][...] = np.array(ints, dtype=np.int64)
-        g["clock"][...] = st.clock.numpy()
-        if sim.gel is not None:
-            for name in _CK_GEL:
-                g["gel_" + name][...] = getattr(st, "gel_" + name).numpy()
-            for name in _CK_GEL_ONE:
-                g["gel_" + name][...] = getattr(sim.control, name).numpy()
+        g["clock"][...] = ck["clock"]
+        if self.has_gel:
+            for name in (*CK_GEL, *CK_GEL_ONE):
+                g["gel_" + name][...] = ck["gel_" + name]
         self.f.flush()
-        ck["frame"][s] = self.nframes
-        ck["step"][s] = ints[2]
+        cks["frame"][s] = self.nframes
+        cks["step"][s] = ints[2]
         self.f.flush()
 
     def close(self):
@@ -564,7 +452,7 @@ class Run:
         g = ck[f"slot{s}"]
         out = {name: g[name][()] for name in g.keys()}
         out["frame"] = int(ck["frame"][s])
-        out["ints"] = dict(zip(_CK_INTS + ("capacity",), (int(v) for v in out["ints"])))
+        out["ints"] = dict(zip(CHECKPOINT_INTS + ("capacity",), (int(v) for v in out["ints"])))
         return out
 
     def lineage(self) -> tuple[np.ndarray, np.ndarray]:
@@ -619,33 +507,6 @@ def _one_line(e) -> str:
 def open_run(path) -> Run:
     """Open a run file for reading: ``warpfilm.open_run("run.h5").frames[-1].cells["position"]``."""
     return Run(path)
-
-
-def restore(sim, ck: dict):
-    """Put a checkpoint (``Run.checkpoint()``) into a freshly built simulation."""
-    import warp as wp
-
-    ints = ck["ints"]
-    sim.reallocate(ints["capacity"])
-    for st in sim.states:
-        for name in ("x", "n", "length", "u", "omega"):
-            getattr(st, name).assign(ck[name])
-    st = sim.state
-    for name in ("gamma", "cell_id", "parent_id"):
-        getattr(st, name).assign(ck[name])
-    for name in _CK_INTS:
-        dt = np.int64 if name == "step" else np.int32
-        getattr(st, name).assign(np.array([ints[name]], dtype=dt))
-    st.clock.assign(ck["clock"])
-    st.error.zero_()
-    if sim.gel is not None:
-        for st in sim.states:
-            for name in _CK_GEL:
-                getattr(st, "gel_" + name).assign(ck["gel_" + name])
-        for name in _CK_GEL_ONE:
-            getattr(sim.control, name).assign(ck["gel_" + name])
-    wp.synchronize_device(sim.model.device)
-    sim.check()
 
 
 def prepare_resume(path, frames: int):

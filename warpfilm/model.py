@@ -19,7 +19,8 @@ import warp as wp
 from .kernels.dynamics import dynamics_kernels
 from .kernels.geometry import mat_type, vec_type
 from .params import Box, ParameterError, Parameters
-from .terms import DEFAULT_EFFECTS, check_effects, flat_equilibrium_overlap, hertz_stiffness
+from .terms.base import flat_equilibrium_overlap, hertz_stiffness
+from .terms.registry import DEFAULT_EFFECTS, check_effects
 
 __all__ = ["Box", "Control", "DEFAULT_EFFECTS", "Model", "State", "StabilityEstimate", "WORLD_FIELDS", "check_worlds",
            "flat_equilibrium_overlap", "hertz_stiffness", "stability_estimate"]
@@ -247,7 +248,15 @@ class Model:
 
 _KINEMATIC = ("x", "n", "length", "u", "omega")
 _PER_CELL_SHARED = ("gamma", "cell_id", "parent_id")
-_SHARED = ("gamma", "cell_id", "parent_id", "count", "next_id", "clock", "step", "error", "overflow", "capped")
+_SHARED = ("gamma", "cell_id", "parent_id", "count", "next_id", "clock", "step", "error", "overflow", "capped",
+           "live")
+#: a world's checkpoint (``Simulation.checkpoint``, ``warpfilm.io``): per-cell State arrays at full
+#: capacity (name → trailing shape; model precision, ids int32) and the counters, of which
+#: ``PER_WORLD_INTS`` are the world's own and the rest the batch's
+CHECKPOINT_CELLS = {"x": (3,), "n": (3,), "length": (), "u": (3,), "omega": (3,), "gamma": (), "cell_id": (),
+                    "parent_id": ()}
+CHECKPOINT_INTS = ("count", "next_id", "step", "overflow", "capped")
+PER_WORLD_INTS = ("count", "next_id", "capped")
 
 
 class Control:
@@ -277,7 +286,9 @@ class State:
     [1/s], ``cell_id`` and ``parent_id`` (persistent ids, −1 = none), ``count`` (1,) int32,
     ``next_id`` (1,) int32, ``clock`` (1,) float64 time [s], ``step`` (1,) int64,
     ``error`` (4,) int32 guard record [count, code, slot, step] (codes: ``kernels.guards``),
-    ``overflow`` (1,) int32, ``capped`` (B,) int32 count of cell-steps limited by the trust region, per world.
+    ``overflow`` (1,) int32, ``capped`` (B,) int32 count of cell-steps limited by the trust region, per world,
+    ``live`` (B,) int32: 1 while the world steps, 0 once it is retired (``warpfilm.driver``): every
+    gel kernel skips a retired world's particles (its cells are skipped through ``count``).
     Gel particles (double-buffered; m = ``model.gel.count``, 0 without a gel): ``gel_x`` (m,)
     vec3 positions [µm], starting at the network's reference positions, ``gel_v`` (m,) vec3
     velocities [µm/s].
@@ -312,6 +323,7 @@ class State:
             self.error = wp.zeros(4, dtype=wp.int32, device=dev)
             self.overflow = wp.zeros(1, dtype=wp.int32, device=dev)
             self.capped = wp.zeros(nw, dtype=wp.int32, device=dev)
+            self.live = wp.ones(nw, dtype=wp.int32, device=dev)
         else:
             for k in _SHARED:
                 setattr(self, k, getattr(shared, k))

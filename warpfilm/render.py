@@ -77,7 +77,7 @@ def lineage_generations(ids, parents, seeds: int):
     """Generation of every cell id from (id, parent id) pairs (all rows of a run): seeds (ids
     below ``seeds``, parent −1) are 0, daughters their mother's + 1. A mother that was born and
     divided between two stored frames is missing from the pairs; daughters get ids in pairs
-    (``seeds`` + 2k, ``seeds`` + 2k + 1, kernels/dynamics.py), so her parent is found through her
+    (``seeds`` + 2k, ``seeds`` + 2k + 1, kernels/population.py), so her parent is found through her
     sister when the sister was stored. Returns ({id: generation}, ids whose lineage could not
     be followed to a seed: their generation is a lower bound)."""
     parent = dict(zip((int(i) for i in ids), (int(p) for p in parents)))

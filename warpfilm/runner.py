@@ -1,13 +1,19 @@
 """Starting and resuming runs: a scene, a device, a run file (what ``warpfilm run/resume`` do).
 
-A run holds the writer lock ``RUN.h5.lock`` (``io.WriterLock``) from before the scene is built
-until the file is closed, so a second ``run``/``resume`` on a file that a live process writes
+One path for one world and many: ``build`` makes the model and simulation of one scene or of
+several (a batch of worlds, ``warpfilm.worlds``), ``start``/``resume`` take one scene / run file
+or lists of them, and every run steps through the one loop ``warpfilm.driver.drive``, writing
+one ordinary run file per world.
+
+A run holds the writer lock ``RUN.h5.lock`` (``lock.WriterLock``) of each of its files from
+before the scene is built until the file is closed, so a second ``run``/``resume`` on a file that a live process writes
 is refused. ``estimate_wall`` gives a scene's expected wall time per device from the measured
 rates of ``benchmarks/RESULTS.md``; a scene whose CPU estimate exceeds ``CPU_CONFIRM_S`` runs on
 a machine without a GPU only with an explicit ``device="cpu"``.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -20,7 +26,13 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from .driver import drive, end_step
+from .io import RunWriter, open_run, prepare_resume
+from .lock import WriterLock
+from .model import Model
 from .params import ParameterError
+from .simulation import Simulation
+from .worlds import build_gels, check_batch, world_model
 
 #: exit status of a run stopped at its ``--wall-limit`` (checkpoint written; resume continues);
 #: 75 is EX_TEMPFAIL of sysexits.h, "try again later". A signal N gives 128 + N.
@@ -196,21 +208,22 @@ def _resume_hint(out, device):
     return f"warpfilm resume {out}" + (f" --device {device}" if device else "")
 
 
-def _report(stream, sim, stats, out, writer, t0, device=None):
+def _report(stream, sim, stats, out, writer, t0, device=None, world: int = 0):
     total = time.perf_counter() - t0
+    who = f"world {world}: " if sim.model.nworlds > 1 else ""
     if stats.get("wall_limited"):
         why = signal.Signals(stats["signal"]).name if stats.get("signal") else "wall limit"
-        stream.write(f"{why}: stopped at t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
+        stream.write(f"{who}{why}: stopped at t = {stats['time'] / 3600:.3f} h (step {stats['step']}, "
                      f"{stats['cells']} cells) after {stats['wall_s']:.1f} s stepping, checkpoint written; "
                      f"continue with: {_resume_hint(out, device)}\n")
         return
-    stream.write(f"done: {stats['cells']} cells at t = {sim.state.time / 3600:.3f} h after {stats['steps']} steps; "
-                 f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s), {total:.1f} s in all; "
-                 f"{writer.nframes} frames in {out}\n")
-    capped = int(sim.state.capped.numpy().sum())
+    stream.write(f"{who}done: {stats['cells']} cells at t = {stats['time'] / 3600:.3f} h after {stats['steps']} steps; "
+                 f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s"
+                 f"{' of the batch' if who else ''}), {total:.1f} s in all; {writer.nframes} frames in {out}\n")
+    capped = stats.get("capped", 0)
     if capped:  # an accuracy hint: these cell-steps moved less than their solve asked for
         steps = max(stats["steps"], 1)
-        stream.write(f"  trust region (numerics.displacement_cap): {capped} cell-steps limited since the run "
+        stream.write(f"  {who}trust region (numerics.displacement_cap): {capped} cell-steps limited since the run "
                      f"started (about {capped / steps:.3g} per step)\n")
 
 
@@ -233,33 +246,88 @@ def check_output_path(out, what="--out"):
         raise ParameterError(f"{what} {out}: the folder {parent} is not writable")
 
 
+def build(scenes, device=None, gel_networks=None, progress=None):
+    """The model and simulation of one scene or of several (a batch of worlds,
+    ``warpfilm.worlds.check_batch``), every world's seed cells placed:
+    ``model, sim = build([load_scene("colony")], device="cpu")``. With a gel each world builds
+    its own network (``warpfilm.worlds.build_gels``; ``gel_networks``: their stored networks,
+    one per world, for a resume; ``progress``: a stream for the builder's progress)."""
+    scenes = list(scenes)
+    check_batch(scenes)
+    s0 = scenes[0]
+    worlds = [s.params for s in scenes] if len(scenes) > 1 else None
+    model = Model(s0.params, s0.effects, s0.box, device=device, worlds=worlds)
+    if model.has("gel"):
+        build_gels(model, [s.seeds["position"] for s in scenes] if len(scenes) > 1 else s0.seeds["position"],
+                   progress=progress, networks=gel_networks)
+    sim = Simulation(model, capacity=s0.run.get("capacity", 64))
+    for w, s in enumerate(scenes):
+        sim.add_cells(s.seeds["position"], s.seeds["director"], s.seeds["length"], world=w)
+    return model, sim
+
+
+def build_scene(scene, device=None, gel_network: dict | None = None, progress=None):
+    """The model of a scene (``warpfilm.scene.Scene``) and a Simulation with its seed cells
+    placed: ``model, sim = build_scene(load_scene("colony"), device="cpu")`` (``build`` of one
+    scene; ``gel_network``: the stored network of a run file, used instead of building one)."""
+    return build([scene], device=device, gel_networks=None if gel_network is None else [gel_network],
+                 progress=progress)
+
+
+def _many(x) -> bool:
+    return isinstance(x, (list, tuple))
+
+
+@contextlib.contextmanager
+def _locked(paths, stream):
+    """Every run file's writer lock, taken in order and released in reverse (``WriterLock``)."""
+    with contextlib.ExitStack() as stack:
+        for p in paths:
+            lock = stack.enter_context(WriterLock(p))
+            if lock.note:
+                stream.write(f"warpfilm: {lock.note}\n")
+        yield
+
+
 def start(scene, out, device=None, duration=None, overwrite=False, progress=True, stream=sys.stderr,
-          wall_limit=None, progress_interval=None) -> dict:
+          wall_limit=None, progress_interval=None):
     """Build ``scene`` on ``device`` and run it into the run file ``out`` (frames + checkpoints);
     with ``wall_limit`` [s] of stepping, stop there at a checkpoint (continue with ``resume``).
+    ``scene`` and ``out`` may be lists: the scenes run as the worlds of one batch
+    (``warpfilm.worlds``, docs/worlds.md), world w into its own ordinary run file ``out[w]``.
     ``progress_interval`` [s]: progress as one line per interval (default: a redrawn bar on a
-    terminal, a line every ``PROGRESS_INTERVAL`` s otherwise)."""
-    from .io import RunWriter, WriterLock
-    from .simulation import build_scene
-
+    terminal, a line every ``PROGRESS_INTERVAL`` s otherwise). Returns the counters of the run
+    (a dict; a list of them, one per world, for lists)."""
+    many = _many(scene)
+    scenes, outs = (list(scene), [Path(o) for o in out]) if many else ([scene], [Path(out)])
+    if len(outs) != len(scenes):
+        raise ParameterError(f"a batch of {len(scenes)} worlds needs {len(scenes)} run files, got {len(outs)}")
+    if len(set(map(str, outs))) != len(outs):
+        raise ParameterError("the run files of a batch must be distinct")
     t0 = time.perf_counter()
-    settings = scene.settings(duration)
-    check_output_path(out)
-    dev = pick_device(device, scene, settings)
-    with WriterLock(out) as lock:
-        if lock.note:
-            stream.write(f"warpfilm: {lock.note}\n")
-        if not overwrite and Path(out).exists():
-            raise FileExistsError(f"{out} exists: choose another --out or pass --overwrite")
-        model, sim = build_scene(scene, device=dev, progress=stream if progress else None)
-        stream.write(f"warpfilm run {scene.name}: {model.describe()}\n")
+    settings = [s.settings(duration) for s in scenes]
+    for o in outs:
+        check_output_path(o)
+    dev = pick_device(device, scenes[0], settings[0])
+    with _locked(outs, stream):
+        for o in outs:
+            if not overwrite and o.exists():
+                raise FileExistsError(f"{o} exists: choose another --out or pass --overwrite")
+        model, sim = build(scenes, device=dev, progress=stream if progress else None)
+        what = scenes[0].name if not many else f"batch of {len(scenes)} worlds ({scenes[0].name})"
+        stream.write(f"warpfilm run {what}: {model.describe()}\n")
         if sim.gel is not None:
             stream.write(sim.gel.describe() + "\n")
         pstream = _progress_stream(stream, progress_interval) if progress else stream
-        with RunWriter(out, sim, scene, settings, overwrite=overwrite) as writer:
-            stats = _go(sim, writer, settings, None, progress, pstream, wall_limit)
-        _report(stream, sim, stats, out, writer, t0, device)
-    return stats
+        with contextlib.ExitStack() as files:
+            writers = [files.enter_context(RunWriter(o, world_model(model, w), s, settings[w], capacity=sim.capacity,
+                                                     overwrite=overwrite))
+                       for w, (s, o) in enumerate(zip(scenes, outs))]
+            ends = [end_step(st["duration"], model.dt) for st in settings]
+            stats = _go(sim, writers, settings, ends, progress, pstream, wall_limit)
+        for w, st in enumerate(stats):
+            _report(stream, sim, st, outs[w], writers[w], t0, device, w)
+    return stats if many else stats[0]
 
 
 def clean_stop(fn, stream, what="a checkpoint"):
@@ -286,58 +354,94 @@ def clean_stop(fn, stream, what="a checkpoint"):
     return res, (signals[0] if signals else None)
 
 
-def _go(sim, writer, settings, end_step, progress, stream, wall_limit=None):
-    """``sim.run`` into ``writer`` with a clean stop on SIGTERM/SIGINT (``clean_stop``)."""
-    stats, sig = clean_stop(lambda should_stop: sim.run(
-        settings["duration"], writer=writer, frame_interval=settings.get("frame_interval") or None, progress=progress,
-        stop_count=settings.get("stop_count") or None, stream=stream, end_step=end_step, wall_limit=wall_limit,
-        should_stop=should_stop), stream)
-    stats["signal"] = sig
+def _go(sim, writers, settings, ends, progress, stream, wall_limit=None):
+    """``drive`` into ``writers`` with a clean stop on SIGTERM/SIGINT (``clean_stop``); the
+    signal goes into every world's counters."""
+    stats, sig = clean_stop(lambda should_stop: drive(
+        sim, writers, settings, ends, progress=progress, stream=stream, wall_limit=wall_limit,
+        should_stop=should_stop), stream, "a checkpoint" if len(writers) == 1 else "checkpoints")
+    for st in stats:
+        st["signal"] = sig
     return stats
+
+
+def _finished(scene, settings, ck) -> bool:
+    dt = Model(scene.params, scene.effects, scene.box, device="cpu").dt
+    return int(ck["ints"]["step"]) >= end_step(settings["duration"], dt) or bool(
+        settings.get("stop_count") and int(ck["ints"]["count"]) >= settings["stop_count"])
 
 
 def resume(path, device=None, duration=None, progress=True, stream=sys.stderr, wall_limit=None,
-           progress_interval=None) -> dict:
+           progress_interval=None):
     """Continue the run in ``path`` from its newest checkpoint, to the scene's duration (or to a
     new total ``duration`` [s] from t = 0). Frames after that checkpoint are dropped and
-    recomputed; on the same device the continuation is bit-identical on the CPU."""
-    from .io import RunWriter, WriterLock, open_run, prepare_resume, restore
-    from .simulation import build_scene
-
+    recomputed; on the same device the continuation is bit-identical on the CPU. ``path`` may
+    be a list (the run files of a batch): their unfinished worlds continue as one batch from
+    their newest checkpoints, which must be at one step; finished ones are left as they are
+    (their entries in the returned list are None)."""
+    many = _many(path)
+    paths = [Path(p) for p in path] if many else [Path(path)]
     t0 = time.perf_counter()
-    with open_run(path) as run:  # a file that is not a whole run file fails here, before the lock
-        pass
-    with WriterLock(path) as lock:
-        if lock.note:
-            stream.write(f"warpfilm: {lock.note}\n")
-        with open_run(path) as run:
+    for p in paths:  # a file that is not a whole run file fails here, before the lock
+        with open_run(p):
+            pass
+    info = []
+    for p in paths:
+        with open_run(p) as run:
             ck = run.checkpoint()
             if ck is None:
-                raise ParameterError(f"{path}: holds no checkpoint (killed before its first frame); start it again")
-            scene = run.scene
-            settings = run.settings
-            network = run.gel_network()
-            dt_file = float(run.attrs["time_step"])
-        t_ck = float(ck["clock"][0])
-        if duration is not None:
-            if not duration > 0:
-                raise ParameterError(f"--duration = {duration}: must be > 0 s (the new total simulated time)")
+                raise ParameterError(f"{p}: holds no checkpoint (killed before its first frame); start it again")
+            info.append({"scene": run.scene, "settings": run.settings, "ck": ck, "net": run.gel_network(),
+                         "dt": float(run.attrs["time_step"])})
+    if duration is not None:
+        if not duration > 0:
+            raise ParameterError(f"--duration = {duration}: must be > 0 s (the new total simulated time)")
+        for p, i in zip(paths, info):
+            t_ck = float(i["ck"]["clock"][0])
             if duration <= t_ck:
                 raise ParameterError(f"--duration = {duration} s is not after the checkpoint at t = {t_ck:.6g} s: "
                                      f"give the new total simulated time from t = 0, > {t_ck:.6g} s")
-            settings["duration"] = float(duration)
-        dev = pick_device(device, scene, settings, what="resume")
-        model, sim = build_scene(scene, device=dev, gel_network=network)
-        if model.dt != dt_file:
-            raise ParameterError(f"{path}: time step {dt_file} s in the file, {model.dt} s rebuilt: not the same model")
-        restore(sim, ck)
-        end_step = int(math.ceil(settings["duration"] / model.dt - 1e-9))
-        stream.write(f"warpfilm resume {scene.name}: from t = {sim.state.time / 3600:.3f} h (step {sim.state.steps}, "
-                     f"{sim.count} cells, frame {ck['frame']}) to t = {settings['duration'] / 3600:.3f} h on {model.device}\n")
-        f = prepare_resume(path, ck["frame"])
-        f.attrs["run_settings"] = json.dumps(settings)
+            i["settings"]["duration"] = float(duration)
+    todo = [k for k, i in enumerate(info) if not many or not _finished(i["scene"], i["settings"], i["ck"])]
+    if not todo:
+        return [None] * len(paths)
+    steps = {int(info[k]["ck"]["ints"]["step"]) for k in todo}
+    if len(steps) > 1:
+        raise ParameterError(f"resume: the unfinished worlds' checkpoints are at different steps {sorted(steps)}: "
+                             "resume their files one by one (warpfilm resume FILE)")
+    with _locked([paths[k] for k in todo], stream):
+        scenes = [info[k]["scene"] for k in todo]
+        settings = [info[k]["settings"] for k in todo]
+        dev = pick_device(device, scenes[0], settings[0], what="resume")
+        nets = [info[k]["net"] for k in todo] if info[todo[0]]["net"] is not None else None
+        model, sim = build(scenes, device=dev, gel_networks=nets)
+        for k in todo:
+            if model.dt != info[k]["dt"]:
+                raise ParameterError(f"{paths[k]}: time step {info[k]['dt']} s in the file, {model.dt} s rebuilt: "
+                                     "not the same model")
+        sim.restore([info[k]["ck"] for k in todo])
+        ends = [end_step(st["duration"], model.dt) for st in settings]
+        if many:
+            stream.write(f"warpfilm resume batch of {len(todo)} worlds from step {sim.state.steps} on {model.device}\n")
+        else:
+            ck = info[0]["ck"]
+            stream.write(f"warpfilm resume {scenes[0].name}: from t = {sim.state.time / 3600:.3f} h (step "
+                         f"{sim.state.steps}, {sim.count} cells, frame {ck['frame']}) to t = "
+                         f"{settings[0]['duration'] / 3600:.3f} h on {model.device}\n")
         pstream = _progress_stream(stream, progress_interval) if progress else stream
-        with RunWriter(path, sim, settings=settings, _file=f) as writer:
-            stats = _go(sim, writer, settings, end_step, progress, pstream, wall_limit)
-        _report(stream, sim, stats, path, writer, t0, device)
-    return stats
+        with contextlib.ExitStack() as files:
+            writers = []
+            for w, k in enumerate(todo):
+                f = prepare_resume(paths[k], info[k]["ck"]["frame"])
+                f.attrs["run_settings"] = json.dumps(settings[w])
+                writers.append(files.enter_context(RunWriter(paths[k], world_model(model, w),
+                                                             settings=settings[w], _file=f)))
+            stats = _go(sim, writers, settings, ends, progress, pstream, wall_limit)
+        for w, k in enumerate(todo):
+            _report(stream, sim, stats[w], paths[k], writers[w], t0, device, w)
+    if not many:
+        return stats[0]
+    out = [None] * len(paths)
+    for w, k in enumerate(todo):
+        out[k] = stats[w]
+    return out

@@ -22,7 +22,8 @@ else:  # pragma: no cover
 import numpy as np
 
 from .params import SECTIONS, Box, ParameterError, Parameters
-from .terms import DEFAULT_EFFECTS, EFFECTS, check_effects, check_owned, flat_equilibrium_overlap
+from .terms.base import flat_equilibrium_overlap
+from .terms.registry import DEFAULT_EFFECTS, EFFECTS, check_effects, check_owned
 
 _TOP = {"name", "description", "effects", "box", "seed", "run", *SECTIONS}
 #: run fields: name → (type, unit, smallest allowed, default, meaning)

@@ -8,13 +8,12 @@ the mothers concerned simply wait a step (division kernel) and nothing is lost.
 """
 from __future__ import annotations
 
-import math
 import sys
-import time as _time
 
 import numpy as np
 
-from .gel import Gel
+from . import stress
+from .driver import drive, end_step
 from .kernels.guards import (
     ERR_DISPLACEMENT,
     ERR_GEL_PAIR_OVERFLOW,
@@ -22,7 +21,7 @@ from .kernels.guards import (
     ERR_NONFINITE_GEL,
     ERR_NONFINITE_STATE,
 )
-from .model import Model, State
+from .model import _KINEMATIC, CHECKPOINT_CELLS, CHECKPOINT_INTS, PER_WORLD_INTS, Model, State
 from .solver import Solver
 
 _ERR_TEXT = {ERR_NONFINITE_FORCE: "non-finite force or moment",
@@ -30,7 +29,7 @@ _ERR_TEXT = {ERR_NONFINITE_FORCE: "non-finite force or moment",
              ERR_DISPLACEMENT: "displacement per step above numerics.max_displacement",
              ERR_NONFINITE_GEL: "non-finite force on a gel particle",
              ERR_GEL_PAIR_OVERFLOW: "more unbonded neighbours within gel.exclusion_range + gel.exclusion_skin than "
-                                    "the excluded volume's Verlet-list row holds (warpfilm.gel.pair_slots: twice the "
+                                    "the excluded volume's Verlet-list row holds (warpfilm.terms.gel.pair_slots: twice the "
                                     "particles within that distance at the built density)"}
 
 
@@ -51,7 +50,7 @@ class Simulation:
         self.states.append(State(model, self.capacity, shared=self.states[0]))
         self.control = model.control()
         self._cur = 0
-        self._since_check = 0
+        self.since_check = 0
         self.count = 0
         self.counts = np.zeros(model.nworlds, dtype=np.int64)
         g = model.params.numerics.graph
@@ -60,6 +59,7 @@ class Simulation:
         #: step costs about a second per 50-step graph and replaying them saves nothing)
         self.use_graphs = g == "on" or (g == "auto" and not (model.global_solve and model.device.is_cpu))
         self._graphs = {}
+        self._virial_cache = None
 
     @property
     def state(self) -> State:
@@ -72,7 +72,7 @@ class Simulation:
 
     @property
     def acc(self):
-        """The solver's accumulators (``terms.Accumulators``)."""
+        """The solver's accumulators (``terms.base.Accumulators``)."""
         return self.solver.acc
 
     def add_cells(self, position, director, length, world: int = 0, **kw):
@@ -123,7 +123,7 @@ class Simulation:
         self.count = count
         #: live cells per world at the last check (host copy)
         self.counts = counts
-        self._since_check = 0
+        self.since_check = 0
         return count
 
     def _diagnose(self, err) -> str:
@@ -167,14 +167,14 @@ class Simulation:
         ci = self.model.params.numerics.check_interval
         left = int(nsteps)
         while left > 0:
-            k = min(left, ci - self._since_check)
+            k = min(left, ci - self.since_check)
             if self.use_graphs and k > 1 and dt == self.model.dt:
                 self._replay(k, dt)
             else:
                 self._launch(k, dt)
-            self._since_check += k
+            self.since_check += k
             left -= k
-            if self._since_check >= ci:
+            if self.since_check >= ci:
                 self.check()
 
     def _launch(self, k: int, dt: float):
@@ -223,87 +223,144 @@ class Simulation:
 
     def run(self, duration: float, *, writer=None, frame_interval: float | None = None,
             progress: bool = False, stop_count: int | None = None, stream=sys.stderr, end_step: int | None = None,
-            wall_limit: float | None = None, should_stop=None):
-        """Advance by ``duration`` [s] (or up to the absolute step ``end_step``: a resumed run);
-        write a frame every ``frame_interval`` [s] of simulated time, counted from t = 0, plus
-        one at the start of a fresh run and one at the end, through ``writer.write_frame(sim)``
-        (which also checkpoints); stop early once ``stop_count`` cells exist. ``wall_limit`` [s]:
-        stop at the first host check after that much wall time and write a checkpoint there
-        (``writer.write_checkpoint``), so the run can be resumed (a batch queue's time limit);
-        ``should_stop()`` (a callable, e.g. set by a SIGTERM handler) stops the same way.
-        Progress: a bar with simulated time, cells, steps/s and ETA. Returns counters (steps,
-        wall time, cell-steps/s, and ``wall_limited``)."""
-        dt = self.model.dt
-        start = self.state.steps
-        if end_step is None:
-            end_step = start + int(math.ceil(duration / dt - 1e-9))
-        nsteps = max(0, end_step - start)
-        per_frame = (nsteps + start + 1) if not frame_interval else max(1, int(round(frame_interval / dt)))
-        ci = self.model.params.numerics.check_interval
-        t0 = _time.perf_counter()
-        cell_steps = 0
-        count = self.check()
-        if writer is not None and writer.nframes == 0:
-            writer.write_frame(self)
-        done = 0
-        last_print = 0.0
-        stopped = stop_count is not None and count >= stop_count
-        wall_limited = False
-        while done < nsteps and not stopped and not wall_limited:
-            step = start + done
-            chunk = min(ci - self._since_check, nsteps - done, per_frame - (step % per_frame))
-            self.step(chunk)
-            done += chunk
-            count_before = count
-            at_frame = (start + done) % per_frame == 0 or done == nsteps
-            if self._since_check != 0 and at_frame:
-                self.check()
-            count = self.count
-            cell_steps += chunk * 0.5 * (count_before + count)
-            stopped = stop_count is not None and count >= stop_count
-            if stopped and self._since_check != 0:
-                self.check()
-            if writer is not None and (at_frame or stopped):
-                writer.write_frame(self)
-            now = _time.perf_counter()
-            if (done < nsteps and not stopped and ((wall_limit is not None and now - t0 >= wall_limit)
-                                                   or (should_stop is not None and should_stop()))):
-                wall_limited = True
-                if self._since_check != 0:
-                    self.check()
-                if writer is not None:
-                    writer.write_checkpoint(self)
-            if progress and (now - last_print > 0.5 or done == nsteps or stopped):
-                last_print = now
-                el = now - t0
-                rate = done / el if el > 0 else 0.0
-                eta = (nsteps - done) / rate if rate > 0 else float("inf")
-                frac = done / nsteps if nsteps else 1.0
-                bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
-                stream.write(
-                    f"\r  [{bar}] {100 * frac:5.1f}%  t = {self.state.time / 3600:7.3f} h  cells {count:7d}  "
-                    f"{rate:7.0f} steps/s  ETA {eta:6.0f} s "
-                )
-                stream.flush()
-        if progress:
-            stream.write("\n")
-        wall = _time.perf_counter() - t0
-        return {"steps": done, "wall_s": wall, "cells": count, "stopped": stopped, "wall_limited": wall_limited,
-                "cell_steps_per_s": cell_steps / wall if wall > 0 else float("nan")}
+            wall_limit: float | None = None, should_stop=None) -> dict:
+        """Advance a single world by ``duration`` [s] (or up to the absolute step ``end_step``:
+        a resumed run) through the run loop (``warpfilm.driver.drive``): a frame every
+        ``frame_interval`` [s] of simulated time counted from t = 0, one at the start of a fresh
+        run and one at the end, through ``writer`` (a ``warpfilm.io.RunWriter`` of this model,
+        which also checkpoints); stop early once ``stop_count`` cells exist; ``wall_limit`` [s]
+        or ``should_stop()`` stop at the next host check with a checkpoint. Returns the counters
+        (steps, wall time, cells, cell-steps/s, ``stopped``, ``wall_limited``)."""
+        if self.model.nworlds != 1:
+            raise ValueError("Simulation.run steps one world; a batch runs through warpfilm.driver.drive "
+                             "(or warpfilm.runner.start with several scenes)")
+        end = _end_step_of(self, duration, end_step)
+        return drive(self, [writer], [{"frame_interval": frame_interval, "stop_count": stop_count}], [end],
+                     progress=progress, stream=stream, wall_limit=wall_limit, should_stop=should_stop)[0]
+
+    # -- a world's data for run files (warpfilm.io.RunWriter)
+    def _virials(self):
+        """The batch's all-slot cell virials and gel virials of the current step, computed once
+        per step for every world's frame."""
+        key = (self.state.steps, self._cur, id(self.state))
+        if self._virial_cache is None or self._virial_cache[0] != key:
+            cells = stress.cell_virials(self, all_slots=True)
+            gel = stress.gel_virials(self, all_worlds=True) if self.gel is not None else None
+            self._virial_cache = (key, cells, gel)
+        return self._virial_cache[1], self._virial_cache[2]
+
+    def frame(self, world: int = 0, gel: bool = True) -> dict:
+        """World ``world``'s frame as host arrays (``warpfilm.io.RunWriter.write_frame``):
+        ``time`` [s], ``step``, ``cells`` (its live cells: ``State.to_numpy``, ``radius``, and with
+        the ``stress`` effect ``stress``/``stress_viscous`` [Pa]) and, with ``gel`` and a gel,
+        ``gel_position`` (m, 3) float32 [µm] (its particles) and with stress ``gel_stress``."""
+        st = self.state
+        d = st.to_numpy(world)
+        d["radius"] = np.full(d["length"].shape[0], self.model.params.cell.radius)
+        has_stress = self.model.has("stress")
+        if has_stress:
+            cv, gv = self._virials()
+            d["stress"], d["stress_viscous"] = stress.cell_stress(self, world, virials=cv)
+        out = {"time": st.time, "step": st.steps, "cells": d}
+        if gel and self.gel is not None:
+            out["gel_position"] = st.gel_x.numpy()[self.gel.world_slice(world)].astype(np.float32)
+            if has_stress:
+                out["gel_stress"] = stress.gel_particle_stress(self, world, virials=gv)
+        return out
+
+    def checkpoint(self, world: int = 0) -> dict:
+        """World ``world``'s checkpoint (``warpfilm.io.RunWriter.write_checkpoint``): its slots of
+        every per-cell array at full capacity (``CHECKPOINT_CELLS``), ``ints`` (its count, next id and
+        trust-region count; the batch's step and overflow flag; the capacity), the clock, its
+        gel particles' positions and velocities and the control's anchor arrays."""
+        st = self.state
+        sl = st.world_range(world)
+        ck = {name: getattr(st, name).numpy()[sl] for name in CHECKPOINT_CELLS}
+        ints = {name: int(getattr(st, name).numpy()[world if name in PER_WORLD_INTS else 0]) for name in CHECKPOINT_INTS}
+        ints["capacity"] = st.capacity
+        ck["ints"] = ints
+        ck["clock"] = st.clock.numpy()
+        if self.gel is not None:
+            gs = self.gel.world_slice(world)
+            ck["gel_x"] = st.gel_x.numpy()[gs]
+            ck["gel_v"] = st.gel_v.numpy()[gs]
+            for name in ("anchor_disp", "anchor_strain"):
+                ck["gel_" + name] = getattr(self.control, name).numpy()
+        return ck
+
+    def restore(self, cks) -> None:
+        """Put one checkpoint per world (``Run.checkpoint()``, a list; or one dict for a single
+        world) into this freshly built simulation: every world's slots, the shared step and
+        clock (world 0's: a batch resumes from checkpoints at one step), the gel."""
+        import warp as wp
+
+        cks = [cks] if isinstance(cks, dict) else list(cks)
+        if len(cks) != self.model.nworlds:
+            raise ValueError(f"restore: {len(cks)} checkpoints for {self.model.nworlds} worlds")
+        cap = max(int(ck["ints"]["capacity"]) for ck in cks)
+        self.reallocate(cap)
+        st0 = self.state
+        host = {name: getattr(st0, name).numpy() for name in CHECKPOINT_CELLS}
+        ints = {name: getattr(st0, name).numpy() for name in PER_WORLD_INTS}
+        for w, ck in enumerate(cks):
+            b = w * cap
+            c = int(ck["ints"]["capacity"])
+            for name, a in host.items():
+                a[b:b + c] = ck[name]
+            for name, a in ints.items():
+                a[w] = ck["ints"][name]
+        for st in self.states:
+            for name in _KINEMATIC:
+                getattr(st, name).assign(host[name])
+        for name in CHECKPOINT_CELLS:
+            if name not in _KINEMATIC:
+                getattr(st0, name).assign(host[name])
+        for name, a in ints.items():
+            getattr(st0, name).assign(a)
+        ck = cks[0]
+        st0.step.assign(np.array([ck["ints"]["step"]], dtype=np.int64))
+        st0.overflow.assign(np.array([max(int(c["ints"]["overflow"]) for c in cks)], dtype=np.int32))
+        st0.clock.assign(ck["clock"])
+        st0.error.zero_()
+        if self.gel is not None:
+            for st in self.states:
+                for name in ("x", "v"):
+                    a = getattr(st, "gel_" + name).numpy()
+                    for w, c in enumerate(cks):
+                        a[self.gel.world_slice(w)] = c["gel_" + name]
+                    getattr(st, "gel_" + name).assign(a)
+            for name in ("anchor_disp", "anchor_strain"):
+                getattr(self.control, name).assign(ck["gel_" + name])
+        wp.synchronize_device(self.model.device)
+        self.check()
+
+    # -- retired worlds of a batch (warpfilm.driver)
+    def retire(self, world: int) -> int:
+        """Set ``world``'s live count to 0 and its ``live`` flag to 0 on the device, so every
+        later launch skips its cells and its gel particles; returns the count it had
+        (``unretire`` puts it back)."""
+        c = self.state.count.numpy()
+        was = int(c[world])
+        c[world] = 0
+        self.state.count.assign(c)
+        live = self.state.live.numpy()
+        live[world] = 0
+        self.state.live.assign(live)
+        self.counts[world] = 0
+        return was
+
+    def unretire(self, counts: dict) -> None:
+        """Put back the live counts and flags of retired worlds (``{world: count}``)."""
+        c = self.state.count.numpy()
+        live = self.state.live.numpy()
+        for w, n in counts.items():
+            c[w] = n
+            live[w] = 1
+            self.counts[w] = n
+        self.state.count.assign(c)
+        self.state.live.assign(live)
+        self.count = int(self.counts.sum())
 
 
-def build_scene(scene, device=None, gel_network: dict | None = None, progress=None):
-    """The model of a scene (``warpfilm.scene.Scene``) and a Simulation with its seed cells
-    placed: ``model, sim = build_scene(load_scene("colony"), device="cpu")``. With a gel the
-    builder fills ``model.gel`` first (``gel_network``: the stored network of a run file,
-    used instead of building a new one; ``progress``: a stream for the builder's progress)."""
-    model = Model(scene.params, scene.effects, scene.box, device=device)
-    if model.has("gel"):
-        if gel_network is None:
-            Gel.build(model, void_centres=scene.seeds["position"], progress=progress)
-        else:
-            net = dict(gel_network)
-            Gel(model, net.pop("x_ref"), net.pop("anchor"), net.pop("ymod"), network=net)
-    sim = Simulation(model, capacity=scene.run.get("capacity", 64))
-    sim.add_cells(scene.seeds["position"], scene.seeds["director"], scene.seeds["length"])
-    return model, sim
+def _end_step_of(sim, duration, end):
+    return end_step(duration, sim.model.dt, sim.state.steps) if end is None else int(end)

@@ -27,13 +27,15 @@ import sys
 import numpy as np
 import warp as wp
 
-from .terms import Accumulators, build_terms, launch
+from .kernels.gel_motion import gel_motion_kernels
+from .terms.base import Accumulators, launch
+from .terms.registry import build_terms
 
 
 class Solver:
     @staticmethod
     def bind(model):
-        """``kernels.dynamics.IntegratorParams`` of the model: the integrator's binding (the
+        """``kernels.integrator.IntegratorParams`` of the model: the integrator's binding (the
         trust region only for the implicit scheme: ``model.displacement_cap``)."""
         p = model.params
         b = model.kernels.IntegratorParams()
@@ -47,7 +49,7 @@ class Solver:
 
     @staticmethod
     def bind_global(model):
-        """``kernels.dynamics.GlobalSolveParams`` of the model (the coupled solve's binding)."""
+        """``kernels.implicit.GlobalSolveParams`` of the model (the coupled solve's binding)."""
         n = model.params.numerics
         b = model.kernels.GlobalSolveParams()
         b.cg_tolerance = n.cg_tolerance
@@ -177,9 +179,9 @@ class Solver:
                  state_in.clock, state_in.step, state_in.error, state_in.capped]))
             gl = m.gel
             if gl is not None:
-                prog.append(launch(m, gl.k.gel_integrate, gl.count,
+                prog.append(launch(m, gel_motion_kernels(m.real).gel_integrate, gl.count,
                                    [gl.world_mass, gl.world_drag, dt, gl.anchor, gl.x_ref, gl.centre, control.anchor_disp,
-                                    control.anchor_strain, state_in.gel_x, state_in.gel_v],
+                                    control.anchor_strain, state_in.live, state_in.gel_x, state_in.gel_v],
                                    [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error]))
             if not m.updaters_first:
                 for u in self.updaters:
@@ -190,7 +192,7 @@ class Solver:
         return prog
 
     def global_ops(self, state, dt: float) -> list:
-        """The recorded launches of the coupled solve (A q⁺ = b, kernels.dynamics ``cg_*``)."""
+        """The recorded launches of the coupled solve (A q⁺ = b, kernels.implicit ``cg_*``)."""
         m, k, a, gp, cap = self.model, self.model.kernels, self.acc, self.gp, self.launched
         nc = state.slots
         f64 = wp.empty(0, dtype=wp.float64, device=m.device)

@@ -16,18 +16,25 @@ import numpy as np
 import warp as wp
 
 
-def cell_virials(sim, all_slots: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """(W_int, W_vis) of the live cells, each (n, 3, 3) float64 [pN·µm] (``all_slots``: of
-    every slot of every world, dead ones 0). ``sim`` may be one world of a batch
-    (``warpfilm.worlds.WorldView``): the batch's virials, computed once per step, sliced."""
-    if hasattr(sim, "batch"):
-        from .worlds import batch_cell_virials
+def _world(sim, world):
+    """``world`` checked, or the only world's index for None."""
+    nw = sim.model.nworlds
+    if world is None:
+        if nw > 1:
+            raise ValueError(f"a batch of {nw} worlds: name the world (world=w) or pass all_slots=True")
+        return 0
+    if not 0 <= world < nw:
+        raise IndexError(f"world {world} is not in 0..{nw - 1}")
+    return int(world)
 
-        return batch_cell_virials(sim)
+
+def cell_virials(sim, world: int | None = None, *, all_slots: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(W_int, W_vis) of ``world``'s live cells (the only world's for None), each (n, 3, 3)
+    float64 [pN·µm]; ``all_slots``: of every slot of every world (dead ones 0), in the batch's
+    slot order. The kernels always run over the whole batch (one launch per term), so a frame
+    of several worlds computes them once (``all_slots``) and slices (``world_part``)."""
     m, st = sim.model, sim.state
-    if st.nworlds > 1 and not all_slots:
-        raise ValueError("cell_virials of a batch of worlds: pass all_slots=True (every world's slots) or one "
-                         "world's view (warpfilm.worlds.WorldView)")
+    w = None if all_slots else _world(sim, world)
     p, dev = m.params, m.device
     w_int = wp.zeros(st.slots, dtype=m.mat, device=dev)
     w_vis = wp.zeros(st.slots, dtype=m.mat, device=dev)
@@ -37,45 +44,60 @@ def cell_virials(sim, all_slots: bool = False) -> tuple[np.ndarray, np.ndarray]:
     if p.dynamics.ambient_viscosity > 0:  # the ambient drag is the integrator's, not a term's
         wp.launch(m.kernels.drag_virial, dim=st.slots, inputs=[sim.solver.p, st.count, st.n, st.length, st.omega],
                   outputs=[w_vis], device=dev)
-    n = st.slots if all_slots else st.live_count()
-    return w_int.numpy()[:n].astype(np.float64), w_vis.numpy()[:n].astype(np.float64)
+    w_int, w_vis = w_int.numpy().astype(np.float64), w_vis.numpy().astype(np.float64)
+    if all_slots:
+        return w_int, w_vis
+    return world_part(sim, w, w_int), world_part(sim, w, w_vis)
 
 
-def cell_stress(sim) -> tuple[np.ndarray, np.ndarray]:
-    """(σ, σ_vis) of the live cells, (n, 3, 3) [Pa]; σ includes σ_vis."""
-    w_int, w_vis = cell_virials(sim)
+def world_part(sim, world: int, per_slot: np.ndarray) -> np.ndarray:
+    """The rows of ``world``'s live cells in an all-slots per-cell array."""
+    st = sim.state
+    return per_slot[st.world_range(world)][: st.live_count(world)]
+
+
+def cell_stress(sim, world: int | None = None, virials=None) -> tuple[np.ndarray, np.ndarray]:
+    """(σ, σ_vis) of ``world``'s live cells, (n, 3, 3) [Pa]; σ includes σ_vis. ``virials``:
+    the batch's all-slots (W_int, W_vis) of this step, if already computed."""
+    w = _world(sim, world)
+    if virials is None:
+        w_int, w_vis = cell_virials(sim, w)
+    else:
+        w_int, w_vis = (world_part(sim, w, v) for v in virials)
     r = sim.model.params.cell.radius
-    length = sim.state.length.numpy()[: w_int.shape[0]].astype(np.float64)
+    st = sim.state
+    length = st.length.numpy()[st.world_range(w)][: w_int.shape[0]].astype(np.float64)
     vol = 4.0 / 3.0 * np.pi * r**3 + np.pi * r * r * length
     return (w_int + w_vis) / vol[:, None, None], w_vis / vol[:, None, None]
 
 
-def gel_virials(sim) -> np.ndarray:
-    """Virial per gel particle (m, 3, 3) float64 [pN·µm]: every declared term's part (the
+def gel_virials(sim, world: int | None = None, *, all_worlds: bool = False) -> np.ndarray:
+    """Virial per gel particle (m, 3, 3) float64 [pN·µm] of ``world`` (the only world's for
+    None; ``all_worlds``: every particle of the batch): every declared term's part (the
     network's springs and angles, the cell–gel contacts' particle ends; ``gel_virial`` of the
     objects in ``warpfilm.terms``). With the cells' ``cell_virials`` it sums to the global
-    virial Σ (x_j − x_i) ⊗ F_ij of all pair forces. ``sim`` may be one world of a batch."""
-    if hasattr(sim, "batch"):
-        from .worlds import batch_gel_virials
-
-        return batch_gel_virials(sim)
+    virial Σ (x_j − x_i) ⊗ F_ij of all pair forces."""
     m, st = sim.model, sim.state
-    w = wp.zeros(m.gel.count, dtype=m.mat, device=m.device)
+    w = None if all_worlds else _world(sim, world)
+    out = wp.zeros(m.gel.count, dtype=m.mat, device=m.device)
     for t in sim.solver.terms:
         if hasattr(t, "gel_virial"):
-            t.gel_virial(m, st, w)
-    return w.numpy().astype(np.float64)
+            t.gel_virial(m, st, out)
+    out = out.numpy().astype(np.float64)
+    return out if all_worlds else out[m.gel.world_slice(w)]
 
 
-def gel_stress(sim) -> np.ndarray:
-    """Stress per gel particle (m, 3, 3) float64 [Pa]: its virial (``gel_virials``) over the
-    volume per particle 1/ρ (ρ = ``gel.number_density``). The mean over a region is the stress
-    there (tension positive); next to cells it includes their contact forces, so the two sides
-    of the interface balance."""
-    return gel_virials(sim) * sim.model.params.gel.number_density
+def gel_stress(sim, world: int | None = None, virials=None) -> np.ndarray:
+    """Stress per gel particle (m, 3, 3) float64 [Pa] of ``world``: its virial (``gel_virials``;
+    ``virials``: the batch's, if already computed) over the volume per particle 1/ρ (ρ =
+    ``gel.number_density``). The mean over a region is the stress there (tension positive);
+    next to cells it includes their contact forces, so the two sides of the interface balance."""
+    w = _world(sim, world)
+    v = gel_virials(sim, w) if virials is None else virials[sim.model.gel.world_slice(w)]
+    return v * sim.model.world_params[w].gel.number_density
 
 
-def gel_particle_stress(sim) -> np.ndarray:
+def gel_particle_stress(sim, world: int | None = None, virials=None) -> np.ndarray:
     """``gel_stress`` of the current state as (m, 6) float32 [Pa]: xx, yy, zz, xy, xz, yz."""
-    s = gel_stress(sim)
+    s = gel_stress(sim, world, virials)
     return np.stack([s[:, 0, 0], s[:, 1, 1], s[:, 2, 2], s[:, 0, 1], s[:, 0, 2], s[:, 1, 2]], axis=1).astype(np.float32)

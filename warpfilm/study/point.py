@@ -164,15 +164,14 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
 
 
 def run_points(pdirs, datas, quantities, times, device=None) -> list:
-    """Run several small points as the worlds of one batch (``warpfilm.worlds.run_batch``),
+    """Run several small points as the worlds of one batch (``warpfilm.runner.start`` of a list),
     each into its own directory and run file exactly as ``run_point`` would (on the CPU the
     files are bit for bit the same). A point already done is skipped; if any point has a run
     file from an earlier attempt, or the batch fails, every point not done runs alone
     (``run_point``: a resume, or its own error in its own status). Returns one result per point."""
     from ..io import open_run
-    from ..runner import default_device
+    from ..runner import default_device, start
     from ..scene import scene_from_dict
-    from ..worlds import run_batch
 
     pdirs = [Path(d) for d in pdirs]
     results = [None] * len(pdirs)
@@ -211,8 +210,8 @@ def run_points(pdirs, datas, quantities, times, device=None) -> list:
                 for k in todo[1:]:
                     with open(pdirs[k] / "log.txt", "a") as lk:
                         lk.write(f"--- run as a world of the batch logged in {log_path}\n")
-                stats = run_batch(scenes, [pdirs[k] / "run.h5" for k in todo], device=dev, overwrite=True,
-                                  stream=log)
+                stats = start(scenes, [pdirs[k] / "run.h5" for k in todo], device=dev, overwrite=True,
+                                  progress=False, stream=log)
             wall = time.perf_counter() - t0
             for (k, status, st) in zip(todo, statuses, stats):
                 pdir = pdirs[k]
@@ -258,10 +257,10 @@ class _Heartbeats:
 
 def _break_foreign_lock(out: Path, old: dict, log):
     """The writer lock of this point's previous attempt on another host: Dask rescheduled the
-    point because that worker died, but the lock (``warpfilm.io.WriterLock``) can only check
+    point because that worker died, but the lock (``warpfilm.lock.WriterLock``) can only check
     writers on its own host. Once the previous attempt's heartbeat is older than STALE_S, its
     writer is gone: remove the lock (a lock of any other writer is left alone)."""
-    from ..io import lock_path
+    from ..lock import lock_path
 
     lock = lock_path(out)
     try:

@@ -306,7 +306,7 @@ def load_study(name_or_path, base_dir=None) -> Study:
         if k not in _OBSERVE_KEYS:
             raise ParameterError(f"{_where(src)}: observe.{k} is not allowed: expected quantities, times")
     effects = base.get("effects") or []
-    from ..terms import DEFAULT_EFFECTS
+    from ..terms.registry import DEFAULT_EFFECTS
 
     effects = effects or list(DEFAULT_EFFECTS)
     has = {"stress": "stress" in effects, "gel": "gel" in effects, "substrate": "substrate" in effects, None: True}

@@ -1,0 +1,175 @@
+"""The gel particles' motion and what acts on them from outside the network: the glass under
+them (docs/model.md §6, last paragraph), their integrator and the lateral compression control
+(docs/model.md §12).
+
+``gel_substrate`` (binding ``GelSubstrateParams``): Hertz E₁ and adhesion Σ₁ of a particle on
+the plane z = 0. ``gel_integrate``: the implicit step of every particle, anchored components
+set to their prescribed motion, with the non-finite force guard. ``compression_ramp`` (binding
+``CompressionParams``): the anchors' biaxial strain at the end of each step. A particle's world
+is ``gel_network``'s ``particle_world``.
+"""
+import functools
+import math
+
+import warp as wp
+
+from .gel_network import gel_network_kernels
+from .geometry import geometry
+from .guards import ERR_NONFINITE_GEL
+
+
+@functools.cache
+def gel_motion_kernels(real):
+    g = geometry(real)
+    vec, mat = g.vec, g.mat
+    particle_world = gel_network_kernels(real).particle_world
+
+    @wp.struct
+    class GelSubstrateParams:
+        """The binding of the gel–glass term (``warpfilm.terms.gel.GelSubstrate.bind``):
+        ``particle_radius`` R_gel [µm], ``substrate_modulus`` E₁ [Pa], ``substrate_adhesion``
+        Σ₁ [pN/µm]."""
+
+        particle_radius: real
+        substrate_modulus: real
+        substrate_adhesion: real
+
+    @wp.struct
+    class CompressionParams:
+        """The binding of the compression control (``warpfilm.terms.gel.LateralCompression.bind``):
+        ``start`` t₀ [s], ``ramp`` [s], ``strain`` [1]."""
+
+        start: wp.float64
+        ramp: wp.float64
+        strain: real
+
+    @wp.kernel
+    def gel_substrate(
+        # Model:
+        p: GelSubstrateParams,
+        stiff_dt: real,
+        # State in:
+        live: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        # Out:
+        f: wp.array(dtype=vec),
+        jac: wp.array(dtype=mat),
+        energy: wp.array(dtype=real),
+    ):
+        """Gel particle on the plane z = 0: E = E₁R_gel^½δ^{5/2} − Σ₁πR_gel δ for δ = R_gel − z > 0
+        (docs/model.md §6, last paragraph); a retired world (``live`` = 0) is skipped."""
+        i = wp.tid()
+        if live[particle_world(i, x.shape[0], live.shape[0])] == 0:
+            return
+        r_gel = p.particle_radius
+        e1 = p.substrate_modulus
+        sigma1 = p.substrate_adhesion
+        d = r_gel - x[i][2]
+        if d > real(0.0):
+            sq = wp.sqrt(r_gel)
+            sd = wp.sqrt(d)
+            fz = real(2.5) * e1 * sq * d * sd - sigma1 * real(math.pi) * r_gel
+            f[i] = f[i] + vec(real(0.0), real(0.0), fz)
+            kz = real(3.75) * e1 * sq * sd
+            ez = vec(real(0.0), real(0.0), real(1.0))
+            jac[i] = jac[i] + wp.outer(ez, ez) * (kz * stiff_dt)
+            if energy.shape[0] > 0:
+                energy[i] = energy[i] + e1 * sq * d * d * sd - sigma1 * real(math.pi) * r_gel * d
+
+    @wp.kernel
+    def gel_integrate(
+        # Model (one per world):
+        mass: wp.array(dtype=real),
+        drag: wp.array(dtype=real),
+        # Model:
+        dt: real,
+        anchor: wp.array(dtype=wp.int32),
+        x_ref: wp.array(dtype=vec),
+        centre: vec,
+        # Control:
+        anchor_disp: wp.array(dtype=vec),
+        anchor_strain: wp.array(dtype=vec),
+        # State in:
+        live: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        v: wp.array(dtype=vec),
+        # In, and cleared for the next step:
+        f: wp.array(dtype=vec),
+        jac: wp.array(dtype=mat),
+        # State out:
+        x_out: wp.array(dtype=vec),
+        v_out: wp.array(dtype=vec),
+        error: wp.array(dtype=wp.int32),
+    ):
+        """(m/Δt + η + Δt D) v⁺ = m/Δt v + F, x⁺ = x + Δt v⁺ per particle; anchored components
+        (bit 0/1/2 of ``anchor`` for x/y/z) are set instead to x_ref + anchor_disp[0] +
+        anchor_strain[0] ⊙ (x_ref − centre) (a uniform displacement [µm] plus a diagonal
+        affine strain about ``centre``, e.g. lateral compression). ``mass`` [pN·s²/µm] and
+        ``drag`` [pN·s/µm]: one per world (particle i in world i // (m/B)). Clears f, jac. A halted
+        run or a retired world (``live`` = 0) carries its particles over unchanged."""
+        i = wp.tid()
+        if error[0] > 0 or live[particle_world(i, x.shape[0], live.shape[0])] == 0:
+            x_out[i] = x[i]
+            v_out[i] = v[i]
+            f[i] = vec(real(0.0), real(0.0), real(0.0))
+            jac[i] = mat()
+            return
+        wld = particle_world(i, x.shape[0], mass.shape[0])
+        mass_w = mass[wld]
+        a = wp.identity(n=3, dtype=real) * (mass_w / dt + drag[wld]) + jac[i]
+        fi = f[i]
+        vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi)
+        xn = x[i] + vn * dt
+        fl = anchor[i]
+        if fl != 0:
+            xr = x_ref[i]
+            target = xr + anchor_disp[0] + wp.cw_mul(anchor_strain[0], xr - centre)
+            for c in range(3):
+                if ((fl >> c) & 1) != 0:
+                    xn[c] = target[c]
+                    vn[c] = real(0.0)
+        if not wp.isfinite(fi):
+            if wp.atomic_add(error, 0, 1) == 0:
+                error[1] = ERR_NONFINITE_GEL
+                error[2] = i
+            xn = x[i]
+            vn = v[i]
+        x_out[i] = xn
+        v_out[i] = vn
+        f[i] = vec(real(0.0), real(0.0), real(0.0))
+        jac[i] = mat()
+
+    @wp.kernel
+    def compression_ramp(
+        # Model:
+        p: CompressionParams,
+        dt: wp.float64,
+        # State in:
+        clock: wp.array(dtype=wp.float64),
+        # Control out:
+        anchor_strain: wp.array(dtype=vec),
+    ):
+        """Biaxial lateral compression (docs/model.md §12): anchor strain −strain·s(t) in x and y,
+        s = clamp((t − start)/ramp, 0, 1) (a step when ramp = 0), at the end t = clock + Δt of
+        the step being taken; t, start, ramp, Δt in s."""
+        start = p.start
+        ramp = p.ramp
+        strain = p.strain
+        t = clock[0] + dt
+        s = wp.float64(0.0)
+        if t >= start:
+            s = wp.float64(1.0)
+            if ramp > wp.float64(0.0):
+                s = wp.min((t - start) / ramp, wp.float64(1.0))
+        e = -strain * real(s)
+        anchor_strain[0] = vec(e, e, real(0.0))
+
+    class K:
+        pass
+
+    k = K()
+    for name in (
+        "GelSubstrateParams", "CompressionParams", "gel_substrate", "gel_integrate", "compression_ramp",
+    ):
+        setattr(k, name, locals()[name])
+    return k

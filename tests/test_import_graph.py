@@ -1,0 +1,39 @@
+"""The package is a stack: no import cycles (module-level and function-level imports alike), the
+kernels import nothing of the library, and the library has at most ``MAX_FLOORS`` floors
+(benchmarks/import_graph.py)."""
+import ast
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import import_graph as ig  # noqa: E402
+
+
+def test_no_import_cycles():
+    g = ig.graph(ROOT)
+    assert ig.cycles(g) == []
+    assert ig.cycles(ig.floors_graph(g)) == []
+
+
+def test_the_library_has_at_most_seven_floors():
+    chain = ig.longest_chain(ig.floors_graph(ig.graph(ROOT)))
+    assert len(chain) <= ig.MAX_FLOORS, " -> ".join(chain)
+
+
+def test_kernels_import_nothing_of_the_library():
+    for p in sorted((ROOT / "kernels").glob("*.py")):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                assert not node.module.startswith("warpfilm"), (p.name, node.module)
+            if isinstance(node, ast.ImportFrom) and node.level >= 2:
+                raise AssertionError(f"{p.name}: imports above kernels/ ({'.' * node.level}{node.module or ''})")
+            if isinstance(node, ast.Import):
+                assert not any(a.name.startswith("warpfilm") for a in node.names), p.name
+
+
+def test_the_checker_finds_a_cycle():
+    g = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert ig.cycles(g) == [["a", "b", "c"]]
+    assert len(ig.longest_chain({"a": {"b"}, "b": {"c"}, "c": set()})) == 3

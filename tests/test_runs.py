@@ -289,3 +289,14 @@ def json_pid(path):
     import json
 
     return json.loads(path.read_text())["pid"]
+
+
+def test_frames_record_the_trust_region_count(tmp_path):
+    """Each frame carries the cell-steps the trust region limited so far (non-decreasing, the
+    last equal to the run's counter)."""
+    scene = load_scene("colony", ["run.stop_count=40", "numerics.displacement_cap=0.002"])
+    stats = start(scene, tmp_path / "c.h5", device="cpu", progress=False)
+    with wf.open_run(tmp_path / "c.h5") as run:
+        capped = [f.capped for f in run.frames]
+    assert capped[0] == 0 and all(b >= a for a, b in zip(capped, capped[1:]))
+    assert capped[-1] == stats["capped"] > 0

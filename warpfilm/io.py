@@ -186,7 +186,8 @@ class RunWriter:
         a["stability"] = model.stability.summary()
         fr = f.create_group("frames")
         fr.create_dataset("committed", data=np.zeros(1, dtype=np.int64))
-        for name, unit in (("time", "s"), ("step", "1"), ("count", "1"), ("offset", "1"), ("gel_index", "1")):
+        for name, unit in (("time", "s"), ("step", "1"), ("count", "1"), ("offset", "1"), ("gel_index", "1"),
+                           ("capped", "1")):
             _extendible(fr, name, "f8" if name == "time" else "i8", (), chunk_rows=256, unit=unit)
         cg = f.create_group("cells")
         for name, (dt, tr, unit) in cell_fields(model).items():
@@ -274,7 +275,7 @@ class RunWriter:
                 ds[gi] = frame["gel_stress"]
         fr = f["frames"]
         for name, v in (("time", frame["time"]), ("step", frame["step"]), ("count", n), ("offset", off),
-                        ("gel_index", gi)):
+                        ("gel_index", gi), ("capped", frame.get("capped", 0))):
             fr[name].resize(k + 1, axis=0)
             fr[name][k] = v
         f.flush()
@@ -328,12 +329,15 @@ class RunWriter:
 
 class Frame:
     """One frame: ``.time`` [s], ``.step``, ``.cells`` (dict of numpy arrays, see CELL_FIELDS),
-    ``.gel`` (dict with ``position`` (m, 3) float32 [µm]) or None."""
+    ``.gel`` (dict with ``position`` (m, 3) float32 [µm]) or None, ``.capped`` (cell-steps the
+    trust region ``numerics.displacement_cap`` limited from the run's start to this frame; −1 in
+    files written before it was recorded)."""
 
-    def __init__(self, f, k: int, offset: int, count: int, time: float, step: int, gel_index: int = -1):
+    def __init__(self, f, k: int, offset: int, count: int, time: float, step: int, gel_index: int = -1,
+                 capped: int = -1):
         self._f, self.index, self._gi = f, k, gel_index
         self._rows = slice(offset, offset + count)
-        self.time, self.step, self.count = time, step, count
+        self.time, self.step, self.count, self.capped = time, step, count, capped
 
     @property
     def cells(self) -> dict:
@@ -391,7 +395,9 @@ class Run:
 
     def _load_index(self):
         fr = self.f["frames"]
-        for name in ("committed", "time", "step", "count", "offset", "gel_index"):
+        for name in ("committed", "time", "step", "count", "offset", "gel_index", "capped"):
+            if name not in fr:
+                continue
             fr[name].refresh()
         k = int(fr["committed"][0])
         self._time = fr["time"][:k]
@@ -399,6 +405,8 @@ class Run:
         self._count = fr["count"][:k]
         self._offset = fr["offset"][:k]
         self._gel_index = fr["gel_index"][:k]
+        # cell-steps the trust region limited since the run started, per frame (older files: none)
+        self._capped = fr["capped"][:k] if "capped" in fr else np.full(k, -1, dtype=np.int64)
         for name in self.f["cells"]:
             self.f["cells"][name].refresh()
         if "gel" in self.f:
@@ -413,7 +421,7 @@ class Run:
     @property
     def frames(self) -> list:
         return [Frame(self.f, k, int(self._offset[k]), int(self._count[k]), float(self._time[k]), int(self._step[k]),
-                      int(self._gel_index[k])) for k in range(len(self._time))]
+                      int(self._gel_index[k]), int(self._capped[k])) for k in range(len(self._time))]
 
     @property
     def times(self) -> np.ndarray:
@@ -530,8 +538,9 @@ def prepare_resume(path, frames: int):
     rows = int(fr["offset"][frames - 1] + fr["count"][frames - 1]) if frames > 0 else 0
     gi = fr["gel_index"][:frames]
     gel_rows = int(gi.max()) + 1 if frames > 0 and gi.max() >= 0 else 0
-    for name in ("time", "step", "count", "offset", "gel_index"):
-        fr[name].resize(frames, axis=0)
+    for name in ("time", "step", "count", "offset", "gel_index", "capped"):
+        if name in fr:
+            fr[name].resize(frames, axis=0)
     for name in f["cells"]:
         f["cells"][name].resize(rows, axis=0)
     if "gel" in f:

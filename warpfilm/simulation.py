@@ -251,7 +251,8 @@ class Simulation:
 
     def frame(self, world: int = 0, gel: bool = True) -> dict:
         """World ``world``'s frame as host arrays (``warpfilm.io.RunWriter.write_frame``):
-        ``time`` [s], ``step``, ``cells`` (its live cells: ``State.to_numpy``, ``radius``, and with
+        ``time`` [s], ``step``, ``capped`` (its trust-region count so far), ``cells`` (its live
+        cells: ``State.to_numpy``, ``radius``, and with
         the ``stress`` effect ``stress``/``stress_viscous`` [Pa]) and, with ``gel`` and a gel,
         ``gel_position`` (m, 3) float32 [µm] (its particles) and with stress ``gel_stress``."""
         st = self.state
@@ -261,7 +262,7 @@ class Simulation:
         if has_stress:
             cv, gv = self._virials()
             d["stress"], d["stress_viscous"] = stress.cell_stress(self, world, virials=cv)
-        out = {"time": st.time, "step": st.steps, "cells": d}
+        out = {"time": st.time, "step": st.steps, "cells": d, "capped": int(st.capped.numpy()[world])}
         if gel and self.gel is not None:
             out["gel_position"] = st.gel_x.numpy()[self.gel.world_slice(world)].astype(np.float32)
             if has_stress:

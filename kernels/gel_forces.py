@@ -84,24 +84,38 @@ def gel_force_kernels(real):
     def bond_row(net: GelNetwork, stiff_dt: real, x: wp.array(dtype=vec), i: int):
         """The pair springs of particle i's bond row (docs/model.md §5): force on i [pN], its own
         stiffness Δt·k êêᵀ [pN·s/µm] and half of each bond's energy [pN·µm], k = k_unit·harmonic
-        mean of the two particles' modulus factors. One loop for ``bond_forces`` and the fused
-        ``network`` kernel (same summation order)."""
+        mean of the two particles' modulus factors, in a graded network (``hscale`` not empty)
+        also × (sᵢ + sⱼ)/2, the bond's local scale (Young's modulus independent of the spacing).
+        One loop for ``bond_forces`` and the fused ``network`` kernel (same summation order)."""
         xi = x[i]
         ymod = net.ymod
         bond_j = net.bond_j
         yi = ymod[i]
         k_unit = net.k_unit[net_world(net, i)]
+        graded = net.hscale.shape[0] > 0
         fi = vec(real(0.0), real(0.0), real(0.0))
         ji = mat()
         ei = real(0.0)
         for b in range(net.bond_n[i]):
             j = bond_j[i, b]
             k = k_unit * harmonic_mean(yi, ymod[j])
+            if graded:
+                k = k * real(0.5) * (net.hscale[i] + net.hscale[j])
             r, fb, e, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
             fi += fb
             ji += wp.outer(e, e) * (k * stiff_dt)
             ei += real(0.25) * k * stretch * stretch
         return fi, ji, ei
+
+    @wp.func
+    def angle_scale(net: GelNetwork, v: int) -> real:
+        """The angle stiffness factor of vertex v: y_v, in a graded network y_v·s_v³ (k_ζ ∝ the
+        particle's volume keeps the modulus independent of the spacing)."""
+        y = net.ymod[v]
+        if net.hscale.shape[0] > 0:
+            sv = net.hscale[v]
+            y = y * sv * sv * sv
+        return y
 
     @wp.kernel
     def bond_forces(
@@ -292,11 +306,18 @@ def gel_force_kernels(real):
         """Gated: particle i's unbonded neighbours (not in its bond row) closer than
         r_ex + skin, sorted by index, and x_build[i] = x[i]. More than the row holds: the run
         halts on the guard ``ERR_GEL_PAIR_OVERFLOW`` (error[2] the particle). A retired world
-        keeps its list."""
+        keeps its list. In a graded network only fine particles (s = 1) have pairs (docs/model.md
+        §5 Decision: the far field's small strains bring no unbonded particles together)."""
         i = wp.tid()
         if pl.rebuild[0] == 0 or live[net_world(net, i)] == 0:
             return
+        graded = net.hscale.shape[0] > 0
         xi = x[i]
+        if graded:
+            if net.hscale[i] > real(1.0):
+                pl.pair_n[i] = 0
+                pl.x_build[i] = xi
+                return
         reach = p.exclusion_distance + pl.skin
         reach2 = reach * reach
         cap = pl.pair_j.shape[1]
@@ -313,6 +334,9 @@ def gel_force_kernels(real):
                 q += 1
                 if j == i:
                     continue
+                if graded:
+                    if net.hscale[j] > real(1.0):
+                        continue
                 r = x[j] - xi
                 if wp.dot(r, r) >= reach2:
                     continue
@@ -453,7 +477,7 @@ def gel_force_kernels(real):
             return
         xi = x[i]
         bond_j = net.bond_j
-        ka = net.k_angle[net_world(net, i)] * net.ymod[i]
+        ka = net.k_angle[net_world(net, i)] * angle_scale(net, i)
         ei = real(0.0)
         fi_sum = vec(real(0.0), real(0.0), real(0.0))
         for a in range(net.ang_n[i]):
@@ -504,7 +528,7 @@ def gel_force_kernels(real):
             yi = ymod[i]
             fi, ji, ei = bond_row(net, stiff_dt, x, i)
             k_angle = net.k_angle[net_world(net, i)]  # an angle's three particles share a world
-            ka = k_angle * yi
+            ka = k_angle * angle_scale(net, i)
             for a in range(net.ang_n[i]):
                 code = net.ang_ab[i, a]
                 ea, fj, fk = angle_term(x[bond_j[i, code // ANG_PACK]] - xi, x[bond_j[i, code % ANG_PACK]] - xi,
@@ -515,7 +539,7 @@ def gel_force_kernels(real):
             for s in range(a0, a0 + inc.inc_n[i]):
                 v = inc.inc_i[s]
                 xv = x[v]
-                ea, fj, fk = angle_term(xi - xv, x[inc.inc_o[s]] - xv, inc.inc_c0[s], k_angle * ymod[v])
+                ea, fj, fk = angle_term(xi - xv, x[inc.inc_o[s]] - xv, inc.inc_c0[s], k_angle * angle_scale(net, v))
                 fi += fj
             if wp.static(exclusion):
                 fx, jx, ex, wx = exclusion_list_sum(net, p, pl, i, xi, x, stiff_dt)
@@ -555,9 +579,12 @@ def gel_force_kernels(real):
         acc = mat()
         for b in range(net.bond_n[i]):
             j = bond_j[i, b]
-            r, fij, eb, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k_unit * harmonic_mean(ymod[i], ymod[j]))
+            k = k_unit * harmonic_mean(ymod[i], ymod[j])
+            if net.hscale.shape[0] > 0:
+                k = k * real(0.5) * (net.hscale[i] + net.hscale[j])
+            r, fij, eb, stretch = pair_spring(xi, x[j], net.bond_l0[i, b], k)
             acc += wp.outer(r, fij) * real(0.5)
-        ka = net.k_angle[wld] * ymod[i]
+        ka = net.k_angle[wld] * angle_scale(net, i)
         for a in range(net.ang_n[i]):
             code = net.ang_ab[i, a]
             rj = x[bond_j[i, code // ANG_PACK]] - xi

@@ -48,6 +48,7 @@ def gel_motion_kernels(real):
         # Model:
         p: GelSubstrateParams,
         stiff_dt: real,
+        hscale: wp.array(dtype=real),
         # State in:
         live: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -57,7 +58,8 @@ def gel_motion_kernels(real):
         energy: wp.array(dtype=real),
     ):
         """Gel particle on the plane z = 0: E = E₁R_gel^½δ^{5/2} − Σ₁πR_gel δ for δ = R_gel − z > 0
-        (docs/model.md §6, last paragraph); a retired world (``live`` = 0) is skipped."""
+        (docs/model.md §6, last paragraph); in a graded network (``hscale`` not empty) × s², the
+        particle's area over a fine one's; a retired world (``live`` = 0) is skipped."""
         i = wp.tid()
         if live[particle_world(i, x.shape[0], live.shape[0])] == 0:
             return
@@ -69,12 +71,17 @@ def gel_motion_kernels(real):
             sq = wp.sqrt(r_gel)
             sd = wp.sqrt(d)
             fz = real(2.5) * e1 * sq * d * sd - sigma1 * real(math.pi) * r_gel
-            f[i] = f[i] + vec(real(0.0), real(0.0), fz)
             kz = real(3.75) * e1 * sq * sd
+            area = real(1.0)
+            if hscale.shape[0] > 0:
+                area = hscale[i] * hscale[i]
+                fz = fz * area
+                kz = kz * area
+            f[i] = f[i] + vec(real(0.0), real(0.0), fz)
             ez = vec(real(0.0), real(0.0), real(1.0))
             jac[i] = jac[i] + wp.outer(ez, ez) * (kz * stiff_dt)
             if energy.shape[0] > 0:
-                energy[i] = energy[i] + e1 * sq * d * d * sd - sigma1 * real(math.pi) * r_gel * d
+                energy[i] = energy[i] + area * (e1 * sq * d * d * sd - sigma1 * real(math.pi) * r_gel * d)
 
     @wp.kernel
     def gel_integrate(
@@ -82,6 +89,7 @@ def gel_motion_kernels(real):
         mass: wp.array(dtype=real),
         drag: wp.array(dtype=real),
         # Model:
+        hscale: wp.array(dtype=real),
         dt: real,
         anchor: wp.array(dtype=wp.int32),
         x_ref: wp.array(dtype=vec),
@@ -105,7 +113,8 @@ def gel_motion_kernels(real):
         (bit 0/1/2 of ``anchor`` for x/y/z) are set instead to x_ref + anchor_disp[0] +
         anchor_strain[0] ⊙ (x_ref − centre) (a uniform displacement [µm] plus a diagonal
         affine strain about ``centre``, e.g. lateral compression). ``mass`` [pN·s²/µm] and
-        ``drag`` [pN·s/µm]: one per world (particle i in world i // (m/B)). Clears f, jac. A halted
+        ``drag`` [pN·s/µm]: one per world (particle i in world i // (m/B)), in a graded network
+        (``hscale`` not empty) × s³, the particle's volume over a fine one's. Clears f, jac. A halted
         run or a retired world (``live`` = 0) carries its particles over unchanged."""
         i = wp.tid()
         if error[0] > 0 or live[particle_world(i, x.shape[0], live.shape[0])] == 0:
@@ -116,7 +125,13 @@ def gel_motion_kernels(real):
             return
         wld = particle_world(i, x.shape[0], mass.shape[0])
         mass_w = mass[wld]
-        a = wp.identity(n=3, dtype=real) * (mass_w / dt + drag[wld]) + jac[i]
+        drag_w = drag[wld]
+        if hscale.shape[0] > 0:  # a graded network: mass and drag ∝ the particle's volume
+            si = hscale[i]
+            vol = si * si * si
+            mass_w = mass_w * vol
+            drag_w = drag_w * vol
+        a = wp.identity(n=3, dtype=real) * (mass_w / dt + drag_w) + jac[i]
         fi = f[i]
         vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi)
         xn = x[i] + vn * dt

@@ -18,7 +18,9 @@ particle's world (``net_world``), so no force crosses worlds.
 This module owns the network's structs (``GelNetwork``, ``AngleIncidence``), the particle's
 world (``particle_world``, ``net_world``) and the build: the packing relaxation
 (``pack_relax``), the bonds (``build_bonds``), the angles (``build_angles``, ``bond_angle``)
-and the angle incidence rows of the gathered layout (``incidence_*``). The other gel kernel
+and the angle incidence rows of the gathered layout (``incidence_*``); for a graded network
+(docs/model.md §5 Decision) the spacing field (``field_scale``) and the build with local
+spacings (``pack_relax_graded``; ``build_bonds`` and ``build_angles`` read the local scale). The other gel kernel
 modules take these structs from ``gel_network_kernels``: ``gel_forces`` (the network's forces),
 ``cell_gel`` (cell–gel contact), ``gel_motion`` (gel on glass, integration, compression);
 ``gel`` gathers all four into one namespace.
@@ -44,7 +46,9 @@ def gel_network_kernels(real):
         [pN·µm/rad²], one per world (B = 1 for a single system; particle i is in world
         ``net_world(net, i)``), ``bond_j``/``bond_l0`` (m, 32) neighbours and rest lengths [µm],
         ``bond_n`` (m,), ``ang_ab``/``ang_c0`` (m, 24) packed bond-slot pairs and rest cosines,
-        ``ang_n`` (m,), ``ymod`` (m,) local modulus / Y."""
+        ``ang_n`` (m,), ``ymod`` (m,) local modulus / Y, ``hscale`` (m,) the local spacing over the
+        fine spacing s = h/a₀ of a graded network (docs/model.md §5; empty for a uniform one:
+        only the ``*_graded`` kernels read it)."""
 
         k_unit: wp.array(dtype=real)
         k_angle: wp.array(dtype=real)
@@ -55,6 +59,7 @@ def gel_network_kernels(real):
         ang_c0: wp.array2d(dtype=real)
         ang_n: wp.array(dtype=wp.int32)
         ymod: wp.array(dtype=real)
+        hscale: wp.array(dtype=real)
 
     @wp.struct
     class AngleIncidence:
@@ -114,23 +119,35 @@ def gel_network_kernels(real):
     def build_bonds(
         grid: wp.uint64,
         cutoff: real,
+        hscale: wp.array(dtype=real),
         x: wp.array(dtype=vec),
         bond_j: wp.array2d(dtype=wp.int32),
         bond_l0: wp.array2d(dtype=real),
         bond_n: wp.array(dtype=wp.int32),
         overflow: wp.array(dtype=wp.int32),
     ):
-        """Every neighbour within ``cutoff`` becomes a bond with its current length as rest length."""
+        """Every neighbour within ``cutoff`` becomes a bond with its current length as rest length;
+        in a graded network (``hscale`` not empty) within ``cutoff``·(sᵢ + sⱼ)/2 (symmetric, so
+        both rows hold it)."""
         i = wp.tid()
         xi = x[i]
+        graded = hscale.shape[0] > 0
+        si = real(1.0)
+        reach = cutoff
+        if graded:
+            si = hscale[i]
+            reach = real(1.6) * cutoff * si
         kmax = bond_j.shape[1]
         nb = int(0)
-        query = wp.hash_grid_query(grid, xi, cutoff)
+        query = wp.hash_grid_query(grid, xi, reach)
         j = int(0)
         while wp.hash_grid_query_next(query, j):
             if j != i:
                 dist = wp.length(x[j] - xi)
-                if dist < cutoff:
+                cut = cutoff
+                if graded:
+                    cut = real(0.5) * cutoff * (si + hscale[j])
+                if dist < cut:
                     if nb < kmax:
                         bond_j[i, nb] = j
                         bond_l0[i, nb] = dist
@@ -149,6 +166,7 @@ def gel_network_kernels(real):
     def build_angles(
         cutoff3: real,
         max_angle: real,
+        hscale: wp.array(dtype=real),
         x: wp.array(dtype=vec),
         bond_j: wp.array2d(dtype=wp.int32),
         bond_l0: wp.array2d(dtype=real),
@@ -159,22 +177,70 @@ def gel_network_kernels(real):
     ):
         """Angles at vertex i between pairs of its bonds shorter than ``cutoff3`` whose rest
         angle is at most ``max_angle`` (keeps clear of ζ = π, docs/model.md §5); the first
-        ``ang_ab.shape[1]`` such pairs in bond order are kept."""
+        ``ang_ab.shape[1]`` such pairs in bond order are kept. In a graded network (``hscale`` not
+        empty) the cut-off is the vertex's ``cutoff3``·sᵢ."""
         i = wp.tid()
         amax = ang_ab.shape[1]
         na = int(0)
         xi = x[i]
         nb = bond_n[i]
+        c3 = cutoff3
+        if hscale.shape[0] > 0:
+            c3 = cutoff3 * hscale[i]
         for b1 in range(nb):
-            if bond_l0[i, b1] < cutoff3:
+            if bond_l0[i, b1] < c3:
                 for b2 in range(b1 + 1, nb):
-                    if bond_l0[i, b2] < cutoff3 and na < amax:
+                    if bond_l0[i, b2] < c3 and na < amax:
                         z0 = bond_angle(x[bond_j[i, b1]] - xi, x[bond_j[i, b2]] - xi)
                         if z0 <= max_angle:
                             ang_ab[i, na] = b1 * ANG_PACK + b2
                             ang_c0[i, na] = wp.cos(z0)
                             na += 1
         ang_n[i] = na
+
+    # -- the graded network's build (docs/model.md §5 Decision "A graded network")
+    @wp.func
+    def field_scale(x: vec, centre: vec, fine_radius: real, slope: real, smax: real) -> real:
+        """s = h/a₀ of the spacing field at x: 1 within ``fine_radius`` of ``centre``, then
+        1 + ``slope``·(r − R_f) (slope = (q − 1)/a₀ [1/µm]), at most ``smax``
+        (``warpfilm.grading.FineRegion.scale``)."""
+        r = wp.length(x - centre)
+        return wp.min(smax, real(1.0) + slope * wp.max(r - fine_radius, real(0.0)))
+
+    @wp.kernel
+    def pack_relax_graded(
+        grid: wp.uint64,
+        d0: real,
+        centre: vec,
+        fine_radius: real,
+        slope: real,
+        smax: real,
+        lo: vec,
+        hi: vec,
+        x: wp.array(dtype=vec),
+        x_out: wp.array(dtype=vec),
+    ):
+        """``pack_relax`` with the local diameter of the spacing field: pair diameter
+        d0·(sᵢ + sⱼ)/2, move capped at d0·sᵢ/4."""
+        i = wp.tid()
+        xi = x[i]
+        si = field_scale(xi, centre, fine_radius, slope, smax)
+        dx = vec(real(0.0), real(0.0), real(0.0))
+        query = wp.hash_grid_query(grid, xi, real(1.6) * d0 * si)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            if j != i:
+                r = xi - x[j]
+                dist = wp.length(r)
+                dij = real(0.5) * d0 * (si + field_scale(x[j], centre, fine_radius, slope, smax))
+                if dist < dij and dist > real(1.0e-9):
+                    dx += r * (real(0.5) * (dij - dist) / dist)
+        ld = wp.length(dx)
+        cap = real(0.25) * d0 * si
+        if ld > cap:
+            dx = dx * (cap / ld)
+        y = xi + dx
+        x_out[i] = vec(wp.clamp(y[0], lo[0], hi[0]), wp.clamp(y[1], lo[1], hi[1]), wp.clamp(y[2], lo[2], hi[2]))
 
     # -- the gathered layout: every particle sums the angles it is an end of (no atomics)
     @wp.kernel
@@ -234,7 +300,8 @@ def gel_network_kernels(real):
     k = K()
     for name in (
         "GelNetwork", "AngleIncidence", "particle_world", "net_world", "pack_relax", "build_bonds",
-        "bond_angle", "build_angles", "incidence_count", "incidence_fill", "incidence_sort",
+        "bond_angle", "build_angles", "incidence_count", "incidence_fill", "incidence_sort", "field_scale",
+        "pack_relax_graded",
     ):
         setattr(k, name, locals()[name])
     return k

@@ -156,13 +156,21 @@ def _check_scene(scene, device, settings):
 
     from .gel import estimate_particles
     from .model import Model
-    from .runner import RATES_SOURCE, estimate_wall, format_duration
+    from .runner import RATES_SOURCE, estimate_wall, format_duration, scene_region
 
     model = Model(scene.params, scene.effects, scene.box, device=device or "cpu")
     print(f"scene {scene.name}: valid. {model.describe()}")
     if model.has("gel"):
-        m = estimate_particles(model)
-        print(f"gel: about {m:.3g} particles, about {m * 572 / 1e9:.2f} GB of device memory (572 B/particle in float32)")
+        region = scene_region(scene)
+        m = estimate_particles(model, region)
+        bpp = 572 if region is None else 576
+        print(f"gel: about {m:.3g} particles, about {m * bpp / 1e9:.2f} GB of device memory ({bpp} B/particle in float32)")
+        if region is not None:
+            uniform = estimate_particles(model)
+            print(f"gel: graded (gel.grading = 'on'): fine region of radius {region.radius:.1f} um about "
+                  f"({', '.join(f'{c:g}' for c in region.centre)}) at spacing {region.a0:.3f} um, spacing growing by "
+                  f"{region.ratio:g} per layer up to {region.max_factor * region.a0:.2f} um; a uniform gel would hold "
+                  f"{uniform:.3g} particles ({uniform / max(m, 1):.1f}x)")
     est = estimate_wall(scene, settings)
     print(f"estimated wall time for {est['steps']} steps of {est['dt']:.3g} s ({est['steps'] * est['dt'] / 3600:.3g} h "
           f"simulated, about {est['cells_end']:.0f} cells at the end):")

@@ -25,6 +25,7 @@ import time
 import numpy as np
 import warp as wp
 
+from .grading import FineRegion
 from .kernels.gel_network import gel_network_kernels
 from .params import ParameterError
 from .terms.gel import gel_equilibrium_overlap, pair_slots
@@ -48,10 +49,14 @@ def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
     return np.argsort(code, kind="stable")
 
 
-def estimate_particles(model) -> float:
-    """Gel particles the box will hold at number density 2/a³ (before the seed void)."""
+def estimate_particles(model, region: FineRegion | None = None) -> float:
+    """Gel particles the box will hold at number density 2/a³ (before the seed void); for a
+    graded network (``region``, ``gel.grading = "on"``) at 2/a³ · s⁻³."""
     gp, b = model.params.gel, model.box
     z0 = max(b.lo[2], gp.particle_radius - gel_equilibrium_overlap(gp)) if model.has("substrate") else b.lo[2]
+    if region is not None:
+        lo = (b.lo[0], b.lo[1], z0)
+        return gp.number_density * gp.spacing**3 * region.expected_count(lo, b.hi)
     return gp.number_density * (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - z0)
 
 
@@ -78,9 +83,11 @@ class Gel:
     (``k_angle`` the largest: it decides whether the angle kernel runs).
     """
 
-    def __init__(self, model, x: np.ndarray, anchor: np.ndarray, ymod: np.ndarray, network: dict | None = None):
+    def __init__(self, model, x: np.ndarray, anchor: np.ndarray, ymod: np.ndarray, network: dict | None = None,
+                 region: FineRegion | None = None):
         """``x`` the built (reference, stress-free) positions; ``network`` the stored bond and
-        angle arrays of a previous build (a resumed run) instead of building them from ``x``.
+        angle arrays of a previous build (a resumed run) instead of building them from ``x``;
+        ``region``: the spacing field of a graded network (``warpfilm.grading``; None: uniform).
         Fills ``model.gel``."""
         gp = model.params.gel
         dev, vec, real = model.device, model.vec, model.real
@@ -103,6 +110,11 @@ class Gel:
         self.ang_ab = wp.zeros((m, ANGLE_SLOTS), dtype=wp.int32, device=dev)
         self.ang_c0 = wp.zeros((m, ANGLE_SLOTS), dtype=real, device=dev)
         self.ang_n = wp.zeros(m, dtype=wp.int32, device=dev)
+        #: the graded network's spacing field and per-particle scale s = h/a₀ (empty when uniform)
+        self.region = region
+        self.graded = region is not None
+        hs = region.scale(x) if region is not None else np.zeros(0)
+        self.hscale = wp.array(hs.astype(npr), dtype=real, device=dev)
         if network is None:
             self._build_network(x)
         else:
@@ -121,7 +133,7 @@ class Gel:
         net = self.k.GelNetwork()
         net.k_unit = wp.array([g.k_unit for g in gels], dtype=real, device=dev)
         net.k_angle = wp.array([g.k_angle for g in gels], dtype=real, device=dev)
-        for name in NETWORK_ARRAYS + ("ymod",):
+        for name in NETWORK_ARRAYS + ("ymod", "hscale"):
             setattr(net, name, getattr(self, name))
         self.net = net
         self.world_mass = wp.array([g.mass for g in gels], dtype=real, device=dev)
@@ -166,7 +178,7 @@ class Gel:
         b = model.box
         self.centre = vec(*[npr(0.5 * (b.lo[a] + b.hi[a])) for a in range(3)])
         for name in ("spacing", "cutoff", "cutoff3", "k_unit", "mass", "drag", "mean_bonds", "mean_angles",
-                     "mean_length"):
+                     "mean_length", "region", "graded"):
             setattr(self, name, getattr(g0, name))
         self.k_angle = max(g.k_angle for g in gels)
         reach = max(self.cutoff, (gp.exclusion_range + gp.exclusion_skin) * gp.spacing,
@@ -179,6 +191,7 @@ class Gel:
         x = np.zeros((m, 3))
         anchor = np.full(m, 7, dtype=np.int32)
         ymod = np.ones(m)
+        hs = np.ones(m) if g0.graded else np.zeros(0)
         rows = {name: np.zeros((m,) + tuple(getattr(g0, name).shape[1:]), dtype=getattr(g0, name).numpy().dtype)
                 for name in NETWORK_ARRAYS}
         for w, g in enumerate(gels):
@@ -187,6 +200,8 @@ class Gel:
             x[s0:s0 + n] = g.x_ref.numpy()
             anchor[s0:s0 + n] = g.anchor.numpy()
             ymod[s0:s0 + n] = g.ymod.numpy()
+            if g0.graded:
+                hs[s0:s0 + n] = g.hscale.numpy()
             for name in NETWORK_ARRAYS:
                 rows[name][s0:s0 + n] = getattr(g, name).numpy()
             bj = rows["bond_j"][s0:s0 + n]
@@ -195,6 +210,7 @@ class Gel:
         self.x_ref = wp.array(x.astype(npr), dtype=vec, device=dev)
         self.anchor = wp.array(anchor, dtype=wp.int32, device=dev)
         self.ymod = wp.array(ymod.astype(npr), dtype=real, device=dev)
+        self.hscale = wp.array(hs.astype(npr), dtype=real, device=dev)
         for name in NETWORK_ARRAYS:
             setattr(self, name, wp.array(rows[name], dtype=getattr(g0, name).dtype, device=dev))
         self._install(gels)
@@ -211,7 +227,7 @@ class Gel:
         kernels' view is dropped: the device holds each network once. The record is for
         reading (run files, analysis), not for stepping."""
         bond_j = wp.array(self.bond_j.numpy(), dtype=wp.int32, device="cpu")
-        for name in ("x_ref", "anchor", "ymod") + NETWORK_ARRAYS:
+        for name in ("x_ref", "anchor", "ymod") + NETWORK_ARRAYS + (("hscale",) if self.graded else ()):
             if name != "bond_j":
                 setattr(self, name, getattr(batch, name)[sl])
         self.bond_j = bond_j
@@ -219,9 +235,12 @@ class Gel:
 
     # -- construction
     @classmethod
-    def build(cls, model, void_centres=(), progress=None):
+    def build(cls, model, void_centres=(), progress=None, fine_radius: float | None = None):
         """Amorphous packing filling the model's box, minus the seed void (on the device).
-        ``progress``: a text stream for a progress line (large gels take minutes on a CPU)."""
+        ``progress``: a text stream for a progress line (large gels take minutes on a CPU).
+        With ``gel.grading = "on"`` a graded network (docs/model.md §5 Decision): the spacing
+        field of ``warpfilm.grading`` about the first seed centre with fine region radius
+        ``fine_radius`` [µm] (``grading.fine_radius`` of the scene; required then)."""
         gp = model.params.gel
         box = model.box
         dev, vec, real = model.device, model.vec, model.real
@@ -238,7 +257,18 @@ class Gel:
         if m < 8:
             raise ParameterError(f"box: holds only {m} gel particles at gel.lattice_constant = {gp.lattice_constant} um")
         rng = np.random.default_rng(model.params.dynamics.seed + 7919)
-        pts = lo + (hi - lo) * rng.random((m, 3))
+        region = None
+        if gp.grading == "on":
+            if fine_radius is None:
+                raise ParameterError("gel.grading = 'on': the builder needs the fine region's radius "
+                                     "(warpfilm.grading.fine_radius of the scene)")
+            c = np.atleast_2d(np.asarray(void_centres, dtype=np.float64)).reshape(-1, 3)
+            region = FineRegion.of(model.params, c[0] if c.shape[0] else 0.5 * (lo + hi), fine_radius)
+            # the number density ρ₀ = 2/a³ is that of spacing ρ₀^(-1/3) = gp.spacing: sample at it
+            pts = region.sample(lo, hi, rng)
+            m = pts.shape[0]
+        else:
+            pts = lo + (hi - lo) * rng.random((m, 3))
         npr = model.np_real
         xa = wp.array(pts.astype(npr), dtype=vec, device=dev)
         xb = wp.empty_like(xa)
@@ -253,7 +283,13 @@ class Gel:
                                f"({time.perf_counter() - t0:.0f} s)")
                 progress.flush()
             grid.build(xa, d0)
-            wp.launch(k.pack_relax, dim=m, inputs=[grid.id, d0, lo_v, hi_v, xa], outputs=[xb], device=dev)
+            if region is None:
+                wp.launch(k.pack_relax, dim=m, inputs=[grid.id, d0, lo_v, hi_v, xa], outputs=[xb], device=dev)
+            else:
+                wp.launch(k.pack_relax_graded, dim=m,
+                          inputs=[grid.id, d0, vec(*np.asarray(region.centre, dtype=npr)), region.radius,
+                                  (region.ratio - 1.0) / region.a0, region.max_factor, lo_v, hi_v, xa],
+                          outputs=[xb], device=dev)
             xa, xb = xb, xa
         x = xa.numpy().astype(np.float64)
         if substrate:
@@ -266,7 +302,7 @@ class Gel:
         x = x[keep]
         x = x[morton_order(x, spacing)]  # memory order follows space: coalesced gathers
         anchor = np.zeros(x.shape[0], dtype=np.int32)
-        w = gp.anchor_width
+        w = gp.anchor_width if region is None else gp.anchor_width * region.scale(x)  # ∝ the local spacing
         near = ((x[:, 0] < box.lo[0] + w) | (x[:, 0] > box.hi[0] - w) | (x[:, 1] < box.lo[1] + w)
                 | (x[:, 1] > box.hi[1] - w))
         anchor[near] = 7
@@ -279,7 +315,7 @@ class Gel:
         if progress is not None:
             progress.write(f"\r  building gel: packed in {time.perf_counter() - t0:.0f} s; bonds and angles ...\n")
             progress.flush()
-        return cls(model, x, anchor, ymod)
+        return cls(model, x, anchor, ymod, region=region)
 
     def _build_network(self, x: np.ndarray):
         m, dev, k = self.count, self.model.device, self.k
@@ -291,13 +327,13 @@ class Gel:
         grid.reserve(m)
         grid.build(self.x_ref, self.cutoff)
         overflow = wp.zeros(1, dtype=wp.int32, device=dev)
-        wp.launch(k.build_bonds, dim=m, inputs=[grid.id, self.cutoff, self.x_ref],
+        wp.launch(k.build_bonds, dim=m, inputs=[grid.id, self.cutoff, self.hscale, self.x_ref],
                   outputs=[self.bond_j, self.bond_l0, self.bond_n, overflow], device=dev)
         if int(overflow.numpy()[0]):
             raise ParameterError(f"gel.bond_cutoff = {gp.bond_cutoff}: a particle has {int(overflow.numpy()[0])} "
                                  f"neighbours, more than the {BOND_SLOTS} bond slots; lower gel.bond_cutoff")
         if self.cutoff3 > 0 and gp.angle_stiffness > 0:
-            wp.launch(k.build_angles, dim=m, inputs=[self.cutoff3, math.radians(gp.max_rest_angle), self.x_ref,
+            wp.launch(k.build_angles, dim=m, inputs=[self.cutoff3, math.radians(gp.max_rest_angle), self.hscale, self.x_ref,
                                                     self.bond_j, self.bond_l0, self.bond_n],
                       outputs=[self.ang_ab, self.ang_c0, self.ang_n], device=dev)
 
@@ -307,6 +343,12 @@ class Gel:
         n = self.bond_n.numpy()
         l0 = self.bond_l0.numpy().astype(np.float64)
         mask = np.arange(BOND_SLOTS)[None, :] < n[:, None]
+        if self.graded:  # calibrated on the fine region alone, as a uniform network of its spacing
+            fine = self.hscale.numpy() == 1.0
+            if not fine.any():
+                raise ParameterError(f"gel.fine_radius: the fine region holds only {int(fine.sum())} particles; "
+                                     "widen it (or set gel.grading = 'off')")
+            n, l0, mask = n[fine], l0[fine], mask[fine]
         # interior: full neighbourhoods (no box face, void or cut within a cut-off)
         typical = np.median(n)
         interior = n >= typical
@@ -321,7 +363,8 @@ class Gel:
         lbar2 = float(np.mean(l0[mask] ** 2)) if mask.any() else self.spacing**2
         self.k_angle = gp.angle_stiffness * self.k_unit * lbar2
         self.mean_bonds = float(np.mean(n[interior])) if n.max() > 0 else 0.0
-        self.mean_angles = float(np.mean(self.ang_n.numpy()))
+        ang_n = self.ang_n.numpy()
+        self.mean_angles = float(np.mean(ang_n[fine] if self.graded else ang_n))
         self.mean_length = float(np.sqrt(lbar2))
         # numerical mass and drag (docs/numerics.md §Gel): heavy-ball relaxation
         dt = self.model.dt
@@ -362,7 +405,7 @@ class Gel:
         force and stiffness accumulators, with the excluded volume its Verlet list, and with
         the gathered layout its angle incidence rows."""
         tot = sum(a.capacity for a in (self.x_ref, self.anchor, self.ymod, self.bond_j, self.bond_l0, self.bond_n,
-                                       self.ang_ab, self.ang_c0, self.ang_n))
+                                       self.ang_ab, self.ang_c0, self.ang_n, self.hscale))
         vec, mat = self.x_ref.capacity / self.count, 3 * self.x_ref.capacity / self.count
         pairs = 0.0
         if self.model.params.gel.exclusion_stiffness > 0:  # the excluded volume's Verlet list
@@ -376,6 +419,13 @@ class Gel:
         if self.nworlds > 1:
             return (f"gel: {self.nworlds} worlds of {self.world_size} slots ({min(self.world_counts)}-"
                     f"{max(self.world_counts)} particles); world 0: " + self.world_gels[0].describe()[5:])
-        return (f"gel: {self.count} particles, spacing {self.spacing:.3f} um, {self.mean_bonds:.1f} bonds and "
+        text = (f"gel: {self.count} particles, spacing {self.spacing:.3f} um, {self.mean_bonds:.1f} bonds and "
                 f"{self.mean_angles:.1f} angles per particle, k_r = {self.k_unit:.4g} pN/um for Y = "
                 f"{self.model.params.gel.modulus:g} Pa, {self.memory_bytes_per_particle():.0f} B/particle")
+        if self.graded:
+            r = self.region
+            hs = self.hscale.numpy()
+            text += (f"; graded: fine within {r.radius:.1f} um of ({', '.join(f'{c:g}' for c in r.centre)}) "
+                     f"({int(np.sum(hs == 1.0))} particles), spacing up to {float(hs.max()) * r.a0:.2f} um "
+                     f"(ratio {r.ratio:g} per layer)")
+        return text

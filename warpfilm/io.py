@@ -15,6 +15,7 @@ into a fresh file that replaces it.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -209,6 +210,8 @@ class RunWriter:
             net.create_dataset("x_ref", data=gel.x_ref.numpy())
             net.create_dataset("anchor", data=gel.anchor.numpy())
             net.create_dataset("ymod", data=gel.ymod.numpy())
+            if gel.graded:  # the spacing field (the per-particle scale follows from it and x_ref)
+                net.attrs["fine_region"] = json.dumps(dataclasses.asdict(gel.region))
             # ELL rows stored packed (only the used slots, row by row): about half the padded size
             for count, names in (("bond_n", ("bond_j", "bond_l0")), ("ang_n", ("ang_ab", "ang_c0"))):
                 n = getattr(gel, count).numpy()
@@ -487,6 +490,8 @@ class Run:
             return None
         net = self.f["gel/network"]
         out = {k: net[k][()] for k in ("x_ref", "anchor", "ymod", "bond_n", "ang_n")}
+        if "fine_region" in net.attrs:  # a graded network (warpfilm.grading.FineRegion's fields)
+            out["region"] = json.loads(net.attrs["fine_region"])
         for count, names in (("bond_n", ("bond_j", "bond_l0")), ("ang_n", ("ang_ab", "ang_c0"))):
             n = out[count]
             for name in names:

@@ -173,6 +173,17 @@ class GelParams(_Validated):
     exclusion_skin: float = _p(0.3, "", 0.0, 1.0, lo_open=True,
                                doc="Verlet skin of that repulsion's pair list, as a multiple of the mean spacing "
                                    "(rebuilt when a particle has moved half of it; a speed knob, not physics)")
+    grading: str = _p("off", "", choices=("off", "on"),
+                      doc="on: a graded network (docs/model.md §5 Decision): the spacing of gel.lattice_constant inside "
+                          "the fine region around the seed, growing outward by gel.grading_ratio per particle layer up "
+                          "to gel.max_spacing times it; off: that spacing everywhere")
+    fine_radius: float = _p(0.0, LENGTH, 0.0, 1e4,
+                            doc="grading: radius of the fine region about the seed (a hemisphere on glass, a ball "
+                                "without); 0 = sized from the scene (its duration, growth law and stop count)")
+    grading_ratio: float = _p(1.2, "", 1.0, 2.0, lo_open=True,
+                              doc="grading: spacing ratio of neighbouring particle layers outside the fine region "
+                                  "(dh/dr = ratio - 1)")
+    max_spacing: float = _p(8.0, "", 1.0, 32.0, doc="grading: largest spacing, as a multiple of the fine spacing")
 
     def _check(self):
         if self.exclusion_range > self.bond_cutoff:

@@ -27,6 +27,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .driver import drive, end_step
+from .grading import FineRegion, fine_radius
 from .io import RunWriter, open_run, prepare_resume
 from .lock import WriterLock
 from .model import Model
@@ -110,7 +111,7 @@ def estimate_wall(scene, settings: dict | None = None) -> dict:
         t_end = min(t_end, td * math.log2(stop / n0))
     steps = int(math.ceil(t_end / dt - 1e-9))
     shim = SimpleNamespace(params=params, box=scene.box, has=lambda e: e in scene.effects)
-    m = estimate_particles(shim) if "gel" in scene.effects else 0.0
+    m = estimate_particles(shim, scene_region(scene)) if "gel" in scene.effects else 0.0
     # cells along the run, sampled in time
     t = np.linspace(0.0, t_end, 257)
     n = n0 * np.exp2(t / td) if "growth" in scene.effects else np.full_like(t, n0)
@@ -259,11 +260,30 @@ def build(scenes, device=None, gel_networks=None, progress=None):
     model = Model(s0.params, s0.effects, s0.box, device=device, worlds=worlds)
     if model.has("gel"):
         build_gels(model, [s.seeds["position"] for s in scenes] if len(scenes) > 1 else s0.seeds["position"],
-                   progress=progress, networks=gel_networks)
+                   progress=progress, networks=gel_networks, fine_radius=scene_fine_radius(scenes))
     sim = Simulation(model, capacity=s0.run.get("capacity", 64))
     for w, s in enumerate(scenes):
         sim.add_cells(s.seeds["position"], s.seeds["director"], s.seeds["length"], world=w)
     return model, sim
+
+
+def scene_region(scene):
+    """The graded gel's spacing field of ``scene`` (``warpfilm.grading.FineRegion`` about its
+    first seed cell), or None for a uniform gel."""
+    r = scene_fine_radius([scene])
+    if r is None:
+        return None
+    return FineRegion.of(scene.params, np.asarray(scene.seeds["position"]).reshape(-1, 3)[0], r)
+
+
+def scene_fine_radius(scenes) -> float | None:
+    """The graded gel's fine region radius [µm] for a batch of scenes (``warpfilm.grading``:
+    ``gel.fine_radius`` or sized from each scene's duration and growth; the largest), None for
+    a uniform gel."""
+    if scenes[0].params.gel.grading != "on":
+        return None
+    return max(fine_radius(s.params, s.effects, np.asarray(s.seeds["position"]).reshape(-1, 3).shape[0],
+                           s.settings()) for s in scenes)
 
 
 def build_scene(scene, device=None, gel_network: dict | None = None, progress=None):

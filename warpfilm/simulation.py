@@ -37,6 +37,10 @@ class SimulationError(RuntimeError):
     """The run stopped on a guard; the message names step, cell and cause."""
 
 
+class FineRegionExceeded(SimulationError):
+    """A cell came within reach of a graded gel's coarse particles (docs/model.md §5)."""
+
+
 class Simulation:
     """A model, a double-buffered state, its control inputs, the solver and the host-side
     cadence. A model with a gel needs its network built first (``warpfilm.gel.Gel.build``).
@@ -111,6 +115,8 @@ class Simulation:
         if err[0] > 0:
             raise SimulationError(self._diagnose(err))
         counts = st.counts()
+        if self.gel is not None and self.gel.graded:
+            self._check_fine_region(st, counts)
         count = int(counts.sum())
         most = int(counts.max())
         overflow = int(st.overflow.numpy()[0])
@@ -125,6 +131,29 @@ class Simulation:
         self.counts = counts
         self.since_check = 0
         return count
+
+    def _check_fine_region(self, st, counts):
+        """Cells only ever meet fine gel (docs/model.md §5 Decision "A graded network"): stop the
+        run (``FineRegionExceeded``, exit 3) when a cell tip comes within the cell–gel reach
+        (R + R_gel) and two fine spacings of the fine region's edge."""
+        region = self.gel.region
+        p = self.model.params
+        reach = p.cell.radius + p.gel.particle_radius + 2.0 * region.a0
+        x, n, length = st.x.numpy(), st.n.numpy(), st.length.numpy()
+        for w in range(self.model.nworlds):
+            sl = st.world_range(w)
+            k = int(counts[w])
+            d, i = region.check(x[sl][:k], n[sl][:k], length[sl][:k], reach)
+            if d > region.radius:
+                who = f"world {w}: " if self.model.nworlds > 1 else ""
+                need = region.radius + (d - region.radius) * 1.5 + 5.0
+                raise FineRegionExceeded(
+                    f"run stopped at step {st.steps} (t ~ {st.time:.6g} s): {who}cell id "
+                    f"{int(st.cell_id.numpy()[sl][i])} reaches {d:.2f} um from the centre of the graded gel's fine "
+                    f"region (radius {region.radius:.2f} um, reach of the cell–gel contact and two spacings "
+                    f"included): it would meet coarse gel. Run the scene again with a wider region, e.g. "
+                    f"--set gel.fine_radius={need:.0f} (the network is built for its region, so this run cannot be "
+                    f"resumed with another); its frames up to here are kept")
 
     def _diagnose(self, err) -> str:
         """Name the step, the agent and the term of a fired guard (the device halted the state)."""

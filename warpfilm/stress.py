@@ -90,11 +90,16 @@ def gel_virials(sim, world: int | None = None, *, all_worlds: bool = False) -> n
 def gel_stress(sim, world: int | None = None, virials=None) -> np.ndarray:
     """Stress per gel particle (m, 3, 3) float64 [Pa] of ``world``: its virial (``gel_virials``;
     ``virials``: the batch's, if already computed) over the volume per particle 1/ρ (ρ =
-    ``gel.number_density``). The mean over a region is the stress there (tension positive);
+    ``gel.number_density``; in a graded network s³/ρ). The mean over a region is the stress there (tension positive);
     next to cells it includes their contact forces, so the two sides of the interface balance."""
     w = _world(sim, world)
-    v = gel_virials(sim, w) if virials is None else virials[sim.model.gel.world_slice(w)]
-    return v * sim.model.world_params[w].gel.number_density
+    gel = sim.model.gel
+    v = gel_virials(sim, w) if virials is None else virials[gel.world_slice(w)]
+    rho = sim.model.world_params[w].gel.number_density
+    if gel.graded:  # a particle's volume is s³/ρ₀ (docs/model.md §5, a graded network)
+        s = gel.hscale.numpy()[gel.world_slice(w)].astype(np.float64)
+        return v * (rho / s**3)[:, None, None]
+    return v * rho
 
 
 def gel_particle_stress(sim, world: int | None = None, virials=None) -> np.ndarray:

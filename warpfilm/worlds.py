@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .gel import Gel
+from .grading import FineRegion
 from .model import WORLD_FIELDS, Model
 from .params import ParameterError
 
@@ -62,14 +63,15 @@ def check_batch(scenes) -> None:
             raise ParameterError(f"worlds[{k}]: run.capacity differs from world 0's")
 
 
-def build_gels(model, void_centres=(), progress=None, networks=None) -> Gel:
+def build_gels(model, void_centres=(), progress=None, networks=None, fine_radius: float | None = None) -> Gel:
     """The gel of ``model``'s worlds: world w's network built exactly as its separate run
     builds it (``Gel.build`` on a model of ``model.world_params[w]``: its seed, its modulus; or,
     where ``networks[w]`` is given, the stored network of a run file: a dict of ``x_ref``,
     ``anchor``, ``ymod`` and ``NETWORK_ARRAYS``), then their concatenation installed as
     ``model.gel`` (``Gel.concatenate``); also ``model.world_gels``. For one world: the plain
     build. ``void_centres``: the seed cells' centres (k, 3) of every world, or one such array
-    per world (a list of 2-D arrays)."""
+    per world (a list of 2-D arrays). ``fine_radius`` [µm]: a graded network's fine region
+    (``warpfilm.grading.fine_radius`` of the scene; ``gel.grading = "on"`` only)."""
     if networks is not None and len(networks) != model.nworlds:
         raise ValueError(f"build_gels: {len(networks)} stored networks for {model.nworlds} worlds")
     per_world = (isinstance(void_centres, (list, tuple)) and len(void_centres) > 0
@@ -82,11 +84,13 @@ def build_gels(model, void_centres=(), progress=None, networks=None) -> Gel:
         net = None if networks is None else networks[w]
         if net is None:
             gels.append(Gel.build(mw, void_centres=void_centres[w] if per_world else void_centres,
-                                  progress=progress))
+                                  progress=progress, fine_radius=fine_radius))
         else:
             net = dict(net)
+            region = net.pop("region", None)
             gels.append(Gel(mw, np.asarray(net.pop("x_ref")), np.asarray(net.pop("anchor")),
-                            np.asarray(net.pop("ymod")), network=net))
+                            np.asarray(net.pop("ymod")), network=net,
+                            region=None if region is None else FineRegion(**region)))
     if model.nworlds == 1:
         return gels[0]
     return Gel.concatenate(gels, model)

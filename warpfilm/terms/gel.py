@@ -243,7 +243,7 @@ class GelSubstrate:
 
     def ops(self, model, state, acc, dt: float = 0.0):
         return [launch(model, self.k.gel_substrate, model.gel.count,
-                       [self.p, model.stiff_factor * dt, state.live, state.gel_x],
+                       [self.p, model.stiff_factor * dt, model.gel.hscale, state.live, state.gel_x],
                        [acc.gel_f, acc.gel_jac, acc.gel_energy])]
 
 

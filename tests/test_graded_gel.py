@@ -1,0 +1,182 @@
+"""The graded gel (docs/model.md §5 Decision "A graded network", warpfilm.grading): fine where the
+cells are, coarse far away. Stress-free at rest, forces = −∇ energy across the transition (springs,
+angles, excluded volume, gel on glass), the per-particle constants scale as the Decision says,
+a cell at the fine region's edge trips the guard with its message, a graded run resumes bit for
+bit, and the network holds far fewer particles than the uniform one."""
+import numpy as np
+import pytest
+
+import warpfilm as wf
+from warpfilm.gel import Gel
+from warpfilm.grading import FineRegion, fine_radius
+from warpfilm.runner import build, resume, start
+from warpfilm.scene import load_scene
+from warpfilm.simulation import FineRegionExceeded
+from warpfilm.terms.base import Accumulators
+from warpfilm.terms.gel import GelNetwork, GelSubstrate
+
+GRADED = ['gel.grading="on"', "gel.fine_radius=5", "gel.grading_ratio=1.5", "gel.max_spacing=4"]
+
+
+def _small(extra=(), effects=None):
+    sets = ["box.lo=[-10.0,-10.0,0.0]", "box.hi=[10.0,10.0,10.0]", *GRADED, *extra]
+    if effects is not None:
+        sets.append("effects=" + str(list(effects)).replace("'", '"'))
+    return load_scene("g2-small", sets)
+
+
+def test_spacing_field_grows_by_the_ratio_and_is_capped():
+    p = wf.Parameters(gel=wf.GelParams(grading="on", grading_ratio=1.2, max_spacing=4.0))
+    r = FineRegion.of(p, (0.0, 0.0, 0.0), 10.0)
+    a0 = p.gel.spacing
+    x = np.array([[0, 0, 0], [10, 0, 0], [10 + a0, 0, 0], [10 + 10 * a0, 0, 0], [1e3, 0, 0]], float)
+    np.testing.assert_allclose(r.scale(x), [1.0, 1.0, 1.2, 3.0, 4.0])
+    # the sampled density is ρ₀ s⁻³: the count in a box matches the integral
+    rng = np.random.default_rng(3)
+    pts = r.sample((-30, -30, -30), (30, 30, 30), rng)
+    expect = r.expected_count((-30, -30, -30), (30, 30, 30), cell=0.5)
+    assert abs(pts.shape[0] - expect) < 4 * np.sqrt(expect)
+
+
+def test_fine_radius_is_sized_from_the_scene():
+    sc = load_scene("g2")
+    r12 = fine_radius(sc.params, sc.effects, 1, sc.settings())
+    r6 = fine_radius(sc.params, sc.effects, 1, sc.settings(6 * 3600.0))
+    assert r12 > r6 > sc.params.gel.void_radius
+    assert fine_radius(sc.params.replace(gel=sc.params.gel.replace(fine_radius=17.0)), sc.effects, 1,
+                       sc.settings()) == 17.0
+
+
+@pytest.fixture(scope="module")
+def graded():
+    model, sim = build([_small()], device="cpu")
+    return model, sim
+
+
+def test_graded_network_is_stress_free_at_rest_and_coarse_far_away(graded):
+    model, sim = graded
+    gel = sim.gel
+    hs = gel.hscale.numpy()
+    assert gel.graded and hs.min() == 1.0 and hs.max() > 2.5
+    x = gel.x_ref.numpy()
+    r = np.linalg.norm(x - np.asarray(gel.region.centre), axis=1)
+    assert np.all(hs[r <= gel.region.radius] == 1.0)
+    # the mean distance of bonded neighbours grows with the local spacing
+    bn, bj, bl = gel.bond_n.numpy(), gel.bond_j.numpy(), gel.bond_l0.numpy()
+    far = hs > 2.5
+    near = hs == 1.0
+    mean_len = lambda sel: np.mean([bl[i, :bn[i]].mean() for i in np.flatnonzero(sel) if bn[i]])
+    assert mean_len(far) > 2.0 * mean_len(near)
+    # at rest: no force on any particle, no motion
+    x0 = sim.state.gel_x.numpy().copy()
+    sim.step(50)
+    assert np.abs(sim.state.gel_x.numpy() - x0).max() < 1e-5
+    uniform = wf.Model(model.params.replace(gel=model.params.gel.replace(grading="off")), model.effects, model.box)
+    from warpfilm.gel import estimate_particles
+
+    assert gel.count < 0.5 * estimate_particles(uniform)
+
+
+def _energy_forces(model, state, terms):
+    acc = Accumulators(model, 2, energy=True)
+    for t in terms:
+        for op in t.ops(model, state, acc, 0.0):
+            op()
+    return acc.gel_energy.numpy().sum(), acc.gel_f.numpy().copy()
+
+
+def test_forces_are_the_energy_gradient_across_the_transition():
+    """A float64 graded block: springs, angles (k_ζ ∝ s³), excluded volume and the gel on glass
+    (∝ s²) — the forces on particles straddling the fine region's edge are −∇E."""
+    sc = _small(["numerics.precision=\"float64\"", "box.hi=[6.0,6.0,6.0]", "box.lo=[-6.0,-6.0,0.0]",
+                 "gel.fine_radius=3.5", "gel.void_radius=1.5"])
+    model, sim = build([sc], device="cpu")
+    gel = sim.gel
+    terms = [GelNetwork(model, 2), GelSubstrate(model, 2)]
+    hs = gel.hscale.numpy()
+    x = gel.x_ref.numpy()
+    rng = np.random.default_rng(5)
+    xd = x + rng.normal(scale=0.03, size=x.shape)
+    st = sim.state
+    st.gel_x.assign(xd)
+    e0, f = _energy_forces(model, st, terms)
+    r = np.linalg.norm(x - np.asarray(gel.region.centre), axis=1)
+    edge = np.flatnonzero(np.abs(r - gel.region.radius) < 1.5)
+    picks = [i for i in edge if gel.bond_n.numpy()[i] > 4][:6] + list(np.flatnonzero(hs > 1.5)[:4])
+    assert any(hs[i] == 1.0 for i in picks) and any(hs[i] > 1.0 for i in picks)
+    h = 1e-6
+    for i in picks:
+        for a in range(3):
+            es = []
+            for sgn in (1, -1):
+                xx = xd.copy()
+                xx[i, a] += sgn * h
+                st.gel_x.assign(xx)
+                es.append(_energy_forces(model, st, terms)[0])
+            np.testing.assert_allclose(f[i, a], -(es[0] - es[1]) / (2 * h), atol=2e-6 * max(1.0, np.abs(f).max()))
+
+
+def test_per_particle_constants_scale_with_the_local_spacing():
+    """Spring k ∝ (sᵢ+sⱼ)/2: a bond between two particles of scale s stretched by ε pulls s
+    times as hard as a fine one; mass and drag ∝ s³ (the integrator's response to one force)."""
+    p = wf.Parameters(gel=wf.GelParams(grading="on", grading_ratio=2.0, max_spacing=4.0),
+                      numerics=wf.NumericsParams(precision="float64"))
+    model = wf.Model(p, effects=("gel",), box=wf.Box((-20, -20, -20), (20, 20, 20)), device="cpu")
+    a0 = p.gel.spacing
+    region = FineRegion.of(p, (0.0, 0.0, 0.0), 2.0)
+    # two pairs: one inside (s = 1), one far out (s = 4), each at its local rest distance
+    x = np.array([[0.0, 0.0, 0.0], [a0, 0.0, 0.0], [15.0, 0.0, 0.0], [15.0 + 4 * a0, 0.0, 0.0]])
+    gel = Gel(model, x, np.zeros(4, np.int32), np.ones(4), region=region)
+    np.testing.assert_allclose(gel.hscale.numpy(), [1, 1, 4, 4])
+    assert gel.bond_n.numpy().tolist() == [1, 1, 1, 1]
+    st = wf.State(model, 2)
+    eps = 0.01
+    xd = x.copy()
+    xd[1, 0] += eps
+    xd[3, 0] += eps
+    st.gel_x.assign(xd)
+    _, f = _energy_forces(model, st, [GelNetwork(model, 2)])
+    assert f[0, 0] > 0 and f[2, 0] > 0
+    np.testing.assert_allclose(f[2, 0] / f[0, 0], 4.0, rtol=1e-9)
+
+
+def test_a_cell_at_the_fine_regions_edge_trips_the_guard():
+    sc = _small()
+    model, sim = build([sc], device="cpu")
+    st = sim.state
+    x = st.x.numpy()
+    x[0] = (sim.gel.region.radius - 1.0, 0.0, 0.8)
+    for s in sim.states:
+        s.x.assign(x)
+    with pytest.raises(FineRegionExceeded, match="gel.fine_radius=") as e:
+        sim.check()
+    assert "coarse gel" in str(e.value) and "cannot be resumed" in str(e.value)
+
+
+def test_the_guard_stops_a_run_with_exit_3(tmp_path):
+    from test_cli import run_cli
+
+    out = tmp_path / "g.h5"
+    r = run_cli("run", "g2-small", "--out", str(out), "--device", "cpu", "--quiet", "--duration", "600",
+                "--set", "box.lo=[-10.0,-10.0,0.0]", "--set", "box.hi=[10.0,10.0,10.0]",
+                "--set", 'gel.grading="on"', "--set", "gel.fine_radius=4.0")
+    assert r.returncode == 3, r.stderr
+    assert "fine region" in r.stderr and "gel.fine_radius=" in r.stderr
+
+
+def test_resume_of_a_graded_run_is_bit_identical(tmp_path):
+    import h5py
+
+    sc = _small(["run.duration=540", "run.frame_interval=180", "run.gel_every=1"])
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    start(sc, a, device="cpu", progress=False)
+    start(sc, b, device="cpu", progress=False, wall_limit=0.0)
+    resume(b, device="cpu", progress=False)
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        assert "fine_region" in fa["gel/network"].attrs
+        for g in ("cells", "gel", "frames"):
+            for name, ds in fa[g].items():
+                if isinstance(ds, h5py.Dataset):
+                    assert np.array_equal(ds[()], fb[g][name][()], equal_nan=True), (g, name)
+    with wf.open_run(b) as run:
+        assert run.gel_network()["region"]["radius"] == 5.0

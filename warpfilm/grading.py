@@ -1,0 +1,140 @@
+"""The graded gel's spacing field (docs/model.md §5 Decision "A graded network"): fine where
+the biofilm is, coarse far away.
+
+The paper-size scenes are ~95% far-field gel, where a cavity's displacement falls as 1/r² and
+the network barely deforms. A graded network keeps the source's boxes and boundary conditions
+at a fraction of the particles: its spacing is the model's, a₀ = ``gel.spacing``, inside the
+*fine region* (a ball of radius R_f about the seed; on glass the half ball above it) and grows
+outward linearly with the distance from it,
+
+    h(r) = a₀ · min(h_max/a₀, 1 + (q − 1)(r − R_f)/a₀),   r = |x − c| ≥ R_f,
+
+so each particle layer (thickness h) is ``q`` = ``gel.grading_ratio`` times as wide as the one
+inside it, up to ``gel.max_spacing`` × a₀. The local scale s = h/a₀ (1 in the fine region)
+sets every per-particle constant of the network (``warpfilm.gel.Gel``): bond, angle and
+excluded-volume cut-offs ∝ s, spring stiffness ∝ s and angle stiffness ∝ s³ (so Young's
+modulus and Poisson's ratio do not depend on the spacing), mass and drag ∝ s³ (uniform density
+and damping, hence relaxation times), gel–glass contact ∝ s² (the particle's area), stress per
+particle volume s³/ρ₀.
+
+R_f is ``gel.fine_radius`` or, for 0, sized from the scene (``fine_radius``): the biofilm the
+growth law gives at the end of the run (its duration, doubling time and stop count), spread as a
+lens on glass, plus a margin for the displaced gel. Cells only ever meet fine gel: the run stops
+(a guard, exit 3) if a cell comes within reach of the region's edge (``FineRegion.check``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FineRegion", "expected_cells", "fine_radius"]
+
+#: packing fraction of a grown biofilm (cells per volume), for sizing the fine region
+PACKING_FRACTION = 0.65
+#: a biofilm on glass spreads as a lens: its base radius over a hemisphere's of the same volume
+#: (a spherical cap of contact angle ~50°), and embedded it grows as an ellipsoid
+SPREAD_ON_GLASS = 1.6
+SPREAD_EMBEDDED = 1.3
+
+
+def expected_cells(params, effects, n_seed: int, settings: dict) -> float:
+    """Cells at the end of a run: n₀·2^(T/t_double) (``growth``), capped by ``stop_count``."""
+    if "growth" not in effects:
+        return float(n_seed)
+    n = n_seed * 2.0 ** (float(settings["duration"]) / params.cell.doubling_time)
+    stop = settings.get("stop_count") or 0
+    return float(min(n, stop)) if stop else float(n)
+
+
+def fine_radius(params, effects, n_seed: int, settings: dict) -> float:
+    """R_f [µm]: ``gel.fine_radius``, or for 0 the expected biofilm's radius (``expected_cells``
+    cells of mean length (L₀ + L_max)/2 at ``PACKING_FRACTION``; on glass a lens
+    ``SPREAD_ON_GLASS`` × the hemisphere of that volume, embedded ``SPREAD_EMBEDDED`` × the ball)
+    plus a margin: the void, one dividing cell, the cell–gel reach and three fine spacings."""
+    gp, c = params.gel, params.cell
+    if gp.fine_radius > 0:
+        return float(gp.fine_radius)
+    n = expected_cells(params, effects, n_seed, settings)
+    length = 0.5 * (c.newborn_length + c.division_length)
+    v_cell = math.pi * c.radius**2 * length + 4.0 / 3.0 * math.pi * c.radius**3
+    vol = n * v_cell / PACKING_FRACTION
+    if "substrate" in effects:
+        r = SPREAD_ON_GLASS * (3.0 * vol / (2.0 * math.pi)) ** (1.0 / 3.0)
+    else:
+        r = SPREAD_EMBEDDED * (3.0 * vol / (4.0 * math.pi)) ** (1.0 / 3.0)
+    margin = c.division_length + 2.0 * (c.radius + gp.particle_radius) + 3.0 * gp.spacing
+    return float(max(r, gp.void_radius) + margin)
+
+
+@dataclass(frozen=True)
+class FineRegion:
+    """The spacing field of a graded network: fine (spacing ``a0``) within ``radius`` of
+    ``centre``, growing by ``ratio`` per layer outside, capped at ``max_factor`` × a0."""
+
+    centre: tuple
+    radius: float
+    a0: float
+    ratio: float
+    max_factor: float
+
+    @classmethod
+    def of(cls, params, centre, radius: float) -> "FineRegion":
+        gp = params.gel
+        return cls(tuple(float(v) for v in np.asarray(centre, dtype=np.float64).reshape(3)), float(radius),
+                   float(gp.spacing), float(gp.grading_ratio), float(gp.max_spacing))
+
+    def scale(self, x: np.ndarray) -> np.ndarray:
+        """s = h/a₀ at the points ``x`` (n, 3) [µm] (1 inside the fine region)."""
+        r = np.linalg.norm(np.asarray(x, dtype=np.float64) - np.asarray(self.centre), axis=-1)
+        s = 1.0 + (self.ratio - 1.0) * np.maximum(r - self.radius, 0.0) / self.a0
+        return np.minimum(s, self.max_factor)
+
+    def spacing(self, x: np.ndarray) -> np.ndarray:
+        """h [µm] at the points ``x``."""
+        return self.a0 * self.scale(x)
+
+    def coarse_from(self) -> float:
+        """The distance from the centre beyond which the spacing exceeds a₀ [µm]."""
+        return self.radius
+
+    def sample(self, lo, hi, rng, chunk: int = 1 << 21) -> np.ndarray:
+        """Random points in the box [lo, hi] with density ρ₀ s⁻³ (ρ₀ = a₀⁻³): uniform draws at
+        ρ₀, each kept with probability s⁻³ (in chunks: a paper-size box is ~10⁷ draws)."""
+        lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+        total = int(round(float(np.prod(hi - lo)) / self.a0**3))
+        out = []
+        left = total
+        while left > 0:
+            k = min(chunk, left)
+            p = lo + (hi - lo) * rng.random((k, 3))
+            keep = rng.random(k) < self.scale(p) ** -3.0
+            out.append(p[keep])
+            left -= k
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+    def expected_count(self, lo, hi, cell: float = 1.0) -> float:
+        """∫ ρ₀ s⁻³ dV over the box (midpoint rule on cubes of ``cell`` µm, or a₀ if smaller)."""
+        lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+        n = np.maximum(1, np.ceil((hi - lo) / cell).astype(int))
+        d = (hi - lo) / n
+        xs = [lo[a] + d[a] * (np.arange(n[a]) + 0.5) for a in range(3)]
+        total = 0.0
+        gx, gy = np.meshgrid(xs[0], xs[1], indexing="ij")
+        for z in xs[2]:
+            pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, z)], axis=1)
+            total += float(np.sum(self.scale(pts) ** -3.0))
+        return total * float(np.prod(d)) / self.a0**3
+
+    def check(self, x: np.ndarray, n: np.ndarray, length: np.ndarray, reach: float):
+        """The farthest cell tip's distance from the centre plus ``reach`` (the cell–gel contact
+        reach and a margin for the gel's displacement) [µm], and its index; a value above
+        ``radius`` means a cell can meet coarse gel."""
+        if x.shape[0] == 0:
+            return -math.inf, -1
+        c = np.asarray(self.centre)
+        half = 0.5 * np.asarray(length, dtype=np.float64)[:, None] * np.asarray(n, dtype=np.float64)
+        d = np.maximum(np.linalg.norm(x + half - c, axis=1), np.linalg.norm(x - half - c, axis=1)) + reach
+        i = int(np.argmax(d))
+        return float(d[i]), i

@@ -523,9 +523,7 @@ def gel_force_kernels(real):
             if live[net_world(net, i)] == 0:  # a retired world
                 return
             xi = x[i]
-            ymod = net.ymod
             bond_j = net.bond_j
-            yi = ymod[i]
             fi, ji, ei = bond_row(net, stiff_dt, x, i)
             k_angle = net.k_angle[net_world(net, i)]  # an angle's three particles share a world
             ka = k_angle * angle_scale(net, i)

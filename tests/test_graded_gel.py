@@ -62,7 +62,7 @@ def test_graded_network_is_stress_free_at_rest_and_coarse_far_away(graded):
     r = np.linalg.norm(x - np.asarray(gel.region.centre), axis=1)
     assert np.all(hs[r <= gel.region.radius] == 1.0)
     # the mean distance of bonded neighbours grows with the local spacing
-    bn, bj, bl = gel.bond_n.numpy(), gel.bond_j.numpy(), gel.bond_l0.numpy()
+    bn, bl = gel.bond_n.numpy(), gel.bond_l0.numpy()
     far = hs > 2.5
     near = hs == 1.0
     mean_len = lambda sel: np.mean([bl[i, :bn[i]].mean() for i in np.flatnonzero(sel) if bn[i]])

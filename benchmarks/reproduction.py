@@ -1,0 +1,744 @@
+"""Figures of docs/reproduction.md (issue 30) from the study workspaces: one command for all.
+
+Each claim of the source paper that docs/reproduction.md tracks is measured by built-in studies
+(``warpfilm studies``). This script reads their workspaces — the table through the
+``warpfilm.study`` API (``open_workspace`` + ``table_rows``, i.e. every point's own
+observables, so a study still running or interrupted shows what is done; ``read_table`` of
+``results.parquet`` where the study file no longer loads), and, for profiles and stress
+directions, the last frame of each point's run file (``warpfilm.profiles``) — and writes one
+figure per claim that has data to ``docs/img/repro_claim<N>_<what>.png``, printing the numbers
+(replica mean ± 95% t interval, n seeds) under each. For a claim whose studies have no
+workspace it prints what to run::
+
+    claim 4 (boundary shear stress, adhesion on/off): no workspace studies/adhesion-onoff: run `warpfilm study adhesion-onoff --out studies/adhesion-onoff`
+
+and it exits 0 when nothing is there (1 only if a figure failed).
+
+    python benchmarks/reproduction.py [--root studies] [--ws NAME=DIR ...] [--out docs/img] [--claims 2 4]
+
+``--root``: the folder holding one workspace per study, named by the study (default ``studies``,
+relative to the current directory: run it from the repository root); ``--ws NAME=DIR`` gives one
+study's workspace elsewhere. Claims and their studies:
+
+ 1 G-II growth phases           adhesion-onoff (variant "Gamma 50": the default g2, graded gel)
+ 2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus if present
+ 3 stress profiles G-I, G-II    adhesion (Gamma 50 = g1), adhesion-onoff ("Gamma 50")
+ 4 boundary shear stress        adhesion-onoff
+ 5 bipolar boundary layer       adhesion, shell-modulus
+ 6 alignment, stress direction  adhesion-onoff ("Gamma 50")
+ 7 lateral compression          lateral-compression
+ 8 patterned gel                patterned-gel
+ 9 division                     none (not measured; docs/reproduction.md)
+10 contact law                  contact-law
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+PHASES = (6, 100, 200, 2000)  # experimental phase boundaries on glass (Drescher et al. 2016; docs/model.md §9a)
+GLASS_JSON = ROOT / "benchmarks" / "results" / "verticalization_cpu2000.json"
+REF_VARIANT = "Gamma 50"  # adhesion-onoff's default-g2 variant: the G-II reference runs
+T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the scene does not say
+
+#: claim → (title, studies it reads, figure function name)
+CLAIMS = {
+    1: ("G-II growth phases", ["adhesion-onoff"], "claim1"),
+    2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus"], "claim2"),
+    3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff"], "claim3"),
+    4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff"], "claim4"),
+    5: ("bipolar boundary layer", ["adhesion", "shell-modulus"], "claim5"),
+    6: ("alignment and principal stress direction", ["adhesion-onoff"], "claim6"),
+    7: ("lateral compression", ["lateral-compression"], "claim7"),
+    8: ("patterned gel", ["patterned-gel"], "claim8"),
+    9: ("division configurations", [], None),
+    10: ("contact law", ["contact-law"], "claim10"),
+}
+
+
+# ---------------------------------------------------------------- workspaces and tables
+class Workspace:
+    """One study's workspace: its done rows as columns (numpy object arrays), its points."""
+
+    def __init__(self, name, path, rows, points, total):
+        self.name, self.path, self.points, self.total = name, Path(path), points, total
+        done = [r for r in rows if r.get("status") == "done"]
+        cols = list(dict.fromkeys(k for r in done for k in r))
+        self.tab = {c: np.array([r.get(c) for r in done], dtype=object) for c in cols}
+        self.n_done = len({r["run_id"] for r in done})
+
+    def __len__(self):
+        return len(self.tab.get("run_id", ()))
+
+    def f(self, col, idx=None):
+        """Column ``col`` as floats (NaN where missing)."""
+        v = self.tab.get(col)
+        if v is None:
+            return np.full(len(self) if idx is None else len(idx), np.nan)
+        v = v if idx is None else v[idx]
+        return np.array([np.nan if x is None else float(x) for x in v], dtype=float)
+
+    def select(self, **eq):
+        """Row indices whose columns equal the given values (floats compared with isclose)."""
+        ok = np.ones(len(self), bool)
+        for k, want in eq.items():
+            col = self.tab.get(k)
+            if col is None:
+                return np.zeros(0, int)
+            if isinstance(want, (int, float)) and not isinstance(want, bool):
+                ok &= np.array([x is not None and np.isclose(float(x), want) for x in col])
+            else:
+                ok &= np.array([x == want for x in col])
+        return np.flatnonzero(ok)
+
+    def last(self, idx=None):
+        """Of the rows ``idx`` (default all), each run's row at its last time."""
+        idx = np.arange(len(self)) if idx is None else np.asarray(idx)
+        best = {}
+        t = self.f("time_h")
+        for i in idx:
+            rid = self.tab["run_id"][i]
+            if rid not in best or t[i] > t[best[rid]]:
+                best[rid] = i
+        return np.array(sorted(best.values()), dtype=int)
+
+    def runs(self, idx=None):
+        """{run_id: row indices sorted by time} of the rows ``idx``."""
+        idx = np.arange(len(self)) if idx is None else np.asarray(idx)
+        t = self.f("time_h")
+        out = {}
+        for i in idx:
+            out.setdefault(self.tab["run_id"][i], []).append(i)
+        return {k: np.array(sorted(v, key=lambda i: t[i])) for k, v in out.items()}
+
+    def values(self, col):
+        v = self.tab.get(col)
+        if v is None:
+            return []
+        u = list(dict.fromkeys(v))
+        try:
+            return sorted(u)
+        except TypeError:
+            return u
+
+    def point_data(self, run_id) -> dict:
+        p = self.points.get(run_id)
+        return p.data if p is not None else {}
+
+    def run_file(self, run_id) -> Path:
+        return self.path / "points" / run_id / "run.h5"
+
+
+def load_workspace(name, path):
+    """The workspace at ``path`` (a ``Workspace``), or None when there is none."""
+    from warpfilm.study import open_workspace, read_table, table_rows
+
+    path = Path(path)
+    if (path / "study.toml").is_file():
+        try:
+            ws, st = open_workspace(path)
+            return Workspace(name, ws, table_rows(ws, st), {p.id: p for p in st.points}, len(st.points))
+        except Exception as e:  # a study file that no longer validates: fall back to its last table
+            if not (path / "results.parquet").is_file():
+                raise
+            print(f"  {path}: study file does not load ({' '.join(str(e).split())}); using results.parquet")
+    if (path / "results.parquet").is_file():
+        tab, _ = read_table(path)
+        keys = list(tab)
+        rows = [dict(zip(keys, vals)) for vals in zip(*[tab[k] for k in keys])]
+        return Workspace(name, path, rows, {}, len({r["run_id"] for r in rows}))
+    return None
+
+
+def last_frame(ws: Workspace, run_id):
+    """The last frame of a point's run file with its cells read into memory (a small object
+    with ``.time`` and ``.cells``), or None when the file is missing or unreadable."""
+    import warpfilm as wf
+
+    f = ws.run_file(run_id)
+    if not f.is_file():
+        return None
+    try:
+        with wf.open_run(f) as run:
+            frames = run.frames
+            if not frames:
+                return None
+            fr = frames[-1]
+            return _Frame(fr.time, {k: np.asarray(v) for k, v in fr.cells.items()})
+    except Exception as e:
+        print(f"  {f}: cannot read ({' '.join(str(e).split())})")
+        return None
+
+
+def frames_of(ws: Workspace, run_id):
+    """Every frame of a point's run file, cells in memory (list of ``_Frame``; [] if missing)."""
+    import warpfilm as wf
+
+    f = ws.run_file(run_id)
+    if not f.is_file():
+        return []
+    try:
+        with wf.open_run(f) as run:
+            return [_Frame(fr.time, {k: np.asarray(v) for k, v in fr.cells.items()}) for fr in run.frames]
+    except Exception as e:
+        print(f"  {f}: cannot read ({' '.join(str(e).split())})")
+        return []
+
+
+class _Frame:
+    def __init__(self, time, cells):
+        self.time, self.cells = float(time), cells
+
+
+# ---------------------------------------------------------------- statistics and printing
+def ci(values):
+    from warpfilm.study import mean_ci
+
+    return mean_ci([v for v in values if v is not None and np.isfinite(v)])
+
+
+def fmt(values, digits=3):
+    m, h, n = ci(values)
+    if n == 0:
+        return "n/a (n = 0)"
+    if not np.isfinite(h):
+        return f"{m:.{digits}g} (n = {n})"
+    return f"{m:.{digits}g} ± {h:.{digits - 1}g} (n = {n})"
+
+
+def welch(a, b, digits=3):
+    from warpfilm.study import diff_ci
+
+    d, h = diff_ci(a, b)
+    return f"{d:+.{digits}g} ± {h:.{digits - 1}g}" if np.isfinite(h) else f"{d:+.{digits}g} (no interval)"
+
+
+def errorbar(ax, xs, groups, label, **kw):
+    """Plot mean ± 95% CI of each list in ``groups`` (aligned with ``xs``)."""
+    st = [ci(g) for g in groups]
+    m = np.array([s[0] for s in st])
+    h = np.array([s[1] for s in st])
+    ax.errorbar(xs, m, yerr=np.where(np.isfinite(h), h, 0.0), marker="o", ms=4, capsize=3, label=label, **kw)
+    return m, h
+
+
+def band(ax, ws: Workspace, idx, x_of, ycol, label):
+    """Mean ± 95% CI across runs of column ``ycol`` (or an array over all rows) against ``x_of``
+    (a function of the row, or an array over all rows) over the rows ``idx`` (runs matched by
+    their x, e.g. the frame time)."""
+    byx = {}
+    y = ws.f(ycol) if isinstance(ycol, str) else np.asarray(ycol, dtype=float)
+    xa = None if callable(x_of) else np.asarray(x_of, dtype=float)
+    for i in idx:
+        x = round(float(x_of(i) if xa is None else xa[i]), 6)
+        if np.isfinite(x) and np.isfinite(y[i]):
+            byx.setdefault(x, []).append(y[i])
+    if not byx:
+        return
+    xs = sorted(byx)
+    st = [ci(byx[x]) for x in xs]
+    m = np.array([s[0] for s in st])
+    h = np.array([s[1] if np.isfinite(s[1]) else 0.0 for s in st])
+    (line,) = ax.plot(xs, m, label=label)
+    ax.fill_between(xs, m - h, m + h, color=line.get_color(), alpha=0.25, lw=0)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig, out: Path, name: str, files: list):
+    out.mkdir(parents=True, exist_ok=True)
+    f = out / name
+    fig.tight_layout()
+    fig.savefig(f, dpi=110)
+    _plt().close(fig)
+    files.append(f)
+    print(f"  wrote {f}")
+
+
+def time_label(ws: Workspace, idx):
+    t = ws.f("time_h", idx)
+    t = t[np.isfinite(t)]
+    return f"{t.min():g}–{t.max():g} h" if len(t) and t.min() != t.max() else (f"{t[0]:g} h" if len(t) else "?")
+
+
+# ---------------------------------------------------------------- one function per claim
+def glass_reference():
+    """Claim 1's measured part: the colony on glass (no gel), benchmarks/verticalization.py's
+    JSON (4 seeds, docs/model.md §9a), as replica mean ± 95% t interval."""
+    if not GLASS_JSON.is_file():
+        print(f"  glass reference: {GLASS_JSON} missing (python benchmarks/verticalization.py --cells 2000)")
+        return
+    d = json.loads(GLASS_JSON.read_text())
+    runs = d["runs"]
+    ratio = [np.mean([e["p_par_local_Pa"] / e["p_par_layer_Pa"] for e in r["events"]]) for r in runs if r["events"]]
+    local = [np.mean([e["p_par_local_Pa"] for e in r["events"]]) for r in runs if r["events"]]
+    print(f"  glass, no gel ({GLASS_JSON.relative_to(ROOT)}, {d.get('date', '?')}): N at the first vertical cell "
+          f"{fmt([r['first_vertical_N'] for r in runs])}, at 10% vertical {fmt([r['N_10pct_vertical'] for r in runs])}; "
+          f"fewest on the glass at N <= 100 {fmt([r['min_on_glass_N_le_100'] for r in runs])}; bottom-layer p_par "
+          f"next to the first five events {fmt(local)} Pa, {fmt(ratio)} x the layer's mean")
+
+
+def claim1(W, out, files):
+    """G-II growth: vertical and on-glass fraction against N (per seed), glass reference."""
+    ws = W["adhesion-onoff"]
+    idx = ws.select(variant=REF_VARIANT)
+    if not len(idx):
+        print(f"  adhesion-onoff: no finished point of variant {REF_VARIANT!r}")
+        return
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    glass = json.loads(GLASS_JSON.read_text()) if GLASS_JSON.is_file() else None
+    if glass:
+        for k, r in enumerate(glass["runs"]):
+            N = [row["N"] for row in r["rows"]]
+            axs[0].plot(N, [row["vertical"] for row in r["rows"]], color="0.6", lw=0.8, ls="--",
+                        label="glass, no gel (CPU, 4 seeds)" if k == 0 else None)
+            axs[1].plot(N, [row["on_glass"] for row in r["rows"]], color="0.6", lw=0.8, ls="--",
+                        label="glass, no gel (CPU, 4 seeds)" if k == 0 else None)
+    first, low = [], []
+    for k, (rid, rows) in enumerate(ws.runs(idx).items()):
+        N, vf, og = ws.f("count", rows), ws.f("vertical_fraction", rows), ws.f("on_glass_fraction", rows)
+        axs[0].plot(N, vf, marker=".", label="G-II in gel (graded, paper size)" if k == 0 else None, color="C0")
+        axs[1].plot(N, og, marker=".", label="G-II in gel (graded, paper size)" if k == 0 else None, color="C0")
+        hit = np.flatnonzero(vf > 0)
+        first.append(N[hit[0]] if len(hit) else np.nan)
+        m = N <= 100
+        low.append(np.nanmin(og[m]) if m.any() else np.nan)
+    for ax, lab in zip(axs, ("vertical fraction (|n_z| > 0.8)", "fraction touching the glass")):
+        for b in PHASES:
+            ax.axvline(b, color="k", lw=0.6, ls=":")
+        ax.set(xscale="log", xlabel="cells N", ylabel=lab)
+        ax.legend(fontsize=7)
+    fig.suptitle("claim 1: G-II growth phases, one line per seed (dotted: experimental phase boundaries)", fontsize=9)
+    save(fig, out, "repro_claim1_g2_phases.png", files)
+    print(f"  N at the first frame with a vertical cell: {fmt(first)}; fewest on the glass at N <= 100: {fmt(low)}")
+    # in-plane pressure of the bottom layer at the last frame before the first vertical cell
+    p_par = []
+    for rid in ws.runs(idx):
+        frs = frames_of(ws, rid)
+        prev = None
+        for fr in frs:
+            c = fr.cells
+            if len(c["position"]) and np.any(np.abs(c["director"][:, 2]) > 0.8):
+                break
+            prev = fr
+        if prev is not None and "stress" in prev.cells and len(prev.cells["position"]):
+            c = prev.cells
+            low_pt = c["position"][:, 2] - 0.5 * c["length"] * np.abs(c["director"][:, 2]) - c["radius"]
+            on = low_pt <= 0.1
+            s = np.asarray(c["stress"], dtype=float)
+            if on.any():
+                p_par.append(float(np.mean(-(s[on, 0, 0] + s[on, 1, 1]) / 2)))
+    if p_par:
+        print(f"  bottom-layer in-plane pressure p_par at the frame before the first vertical cell [Pa]: {fmt(p_par)}")
+
+
+def claim2(W, out, files):
+    """Contact angle against gel modulus (per Σ₀), and x–z cross-sections at ~10² and ~10⁴ Pa."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.6, 4))
+    sections = None
+    ws = W.get("substrate-adhesion-dome-lens")
+    if ws is not None and len(ws):
+        last = ws.last()
+        sig, mod, ang = ws.f("substrate.adhesion"), ws.f("gel.modulus"), ws.f("contact_angle_deg")
+        for s0 in ws.values("substrate.adhesion"):
+            ii = [i for i in last if np.isclose(sig[i], float(s0))]
+            mods = sorted({mod[i] for i in ii})
+            groups = [[ang[i] for i in ii if np.isclose(mod[i], m)] for m in mods]
+            errorbar(ax, mods, groups, f"Σ₀ = {float(s0):g} pN/µm (graded)")
+            print(f"  Σ₀ = {float(s0):g} pN/µm, contact angle [deg] at {time_label(ws, ii)}: "
+                  + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
+        sections = (ws, [i for i in last if np.isclose(sig[i], 150.0)])
+    ws2 = W.get("gel-modulus")
+    if ws2 is not None and len(ws2):
+        last = ws2.last()
+        mod, ang = ws2.f("gel.modulus"), ws2.f("contact_angle_deg")
+        mods = sorted({mod[i] for i in last})
+        groups = [[ang[i] for i in last if np.isclose(mod[i], m)] for m in mods]
+        errorbar(ax, mods, groups, "gel-modulus (uniform gel, Σ₀ = 150)", ls="--")
+        print("  gel-modulus, contact angle [deg] at the last frame: "
+              + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
+        if sections is None or not sections[1]:
+            sections = (ws2, list(last))
+    ax.set(xscale="log", xlabel="gel modulus [Pa]", ylabel="contact angle [deg]",
+           title="claim 2: dome-to-lens, mean ± 95% CI over seeds")
+    ax.legend(fontsize=7)
+    save(fig, out, "repro_claim2_contact_angle.png", files)
+    if sections is None or not sections[1]:
+        return
+    wsx, ii = sections
+    mods = np.array([float(wsx.tab["gel.modulus"][i]) for i in ii])
+    picks = []
+    for want in (100.0, 1.0e4):
+        j = int(np.argmin(np.abs(np.log10(mods) - np.log10(want))))
+        fr = last_frame(wsx, wsx.tab["run_id"][ii[j]])
+        if fr is not None:
+            picks.append((mods[j], wsx.tab["seed"][ii[j]], fr))
+    if not picks:
+        return
+    fig, axs = plt.subplots(1, len(picks), figsize=(6 * len(picks), 3.2), squeeze=False)
+    for ax, (m, seed, fr) in zip(axs[0], picks):
+        c = fr.cells
+        pos, d, L = c["position"], c["director"], c["length"]
+        cy = np.mean(pos[:, 1]) if len(pos) else 0.0
+        sl = np.abs(pos[:, 1] - cy) < 2.0
+        for p, n, ln in zip(pos[sl], d[sl], L[sl]):
+            a, b = p - 0.5 * ln * n, p + 0.5 * ln * n
+            ax.plot([a[0], b[0]], [a[2], b[2]], lw=2.5, solid_capstyle="round", color="C0")
+        ax.axhline(0.0, color="k", lw=1)
+        ax.set(aspect="equal", xlabel="x [µm]", ylabel="z [µm]",
+               title=f"{m:g} Pa, seed {seed}, t = {fr.time / 3600:g} h, |y − ȳ| < 2 µm ({int(sl.sum())} cells)")
+        ax.title.set_fontsize(8)
+    fig.suptitle("claim 2: cross-sections through the biofilm (cell axes)", fontsize=9)
+    save(fig, out, "repro_claim2_sections.png", files)
+
+
+def _profiles(ws, idx, on_substrate, quantities):
+    """Per-shell values across seeds: {q: (centres, [[values of shell k] ...])} at each run's last frame."""
+    from warpfilm.analysis import Interface
+    from warpfilm.profiles import ShellProfile
+
+    acc = {q: {} for q in quantities}
+    dl = {}
+    radii = []
+    for rid in ws.runs(idx):
+        fr = last_frame(ws, rid)
+        if fr is None or len(fr.cells["position"]) < 20 or ("stress" not in fr.cells
+                                                           and set(quantities) & {"pressure", "tau_eq"}):
+            continue
+        pr = ShellProfile(Interface(on_substrate=on_substrate), quantities=tuple(quantities)).compute(fr)
+        radii.append(pr.radius)
+        for q in quantities:
+            dl[q] = float(pr.edges[q][1] - pr.edges[q][0]) if len(pr.edges[q]) > 1 else 1.0
+            for k, v in enumerate(pr.mean[q]):
+                if np.isfinite(v):
+                    acc[q].setdefault(k, []).append(float(v))
+    out = {}
+    for q in quantities:
+        ks = sorted(acc[q])
+        out[q] = (np.array([(k + 0.5) * dl.get(q, 1.0) for k in ks]), [acc[q][k] for k in ks])
+    return out, radii
+
+
+def claim3(W, out, files):
+    """p and τ_eq against the distance from the interface, G-I and G-II."""
+    plt = _plt()
+    cases = []
+    if "adhesion" in W:
+        cases.append(("G-I (adhesion study, Γ = 50)", W["adhesion"], W["adhesion"].select(**{"gel.cell_adhesion": 50.0}),
+                      False))
+    if "adhesion-onoff" in W:
+        cases.append((f"G-II (adhesion-onoff, {REF_VARIANT})", W["adhesion-onoff"],
+                      W["adhesion-onoff"].select(variant=REF_VARIANT), True))
+    cases = [c for c in cases if len(c[2])]
+    if not cases:
+        print("  no finished reference points")
+        return
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    drew = False
+    for lab, ws, idx, sub in cases:
+        prof, radii = _profiles(ws, idx, sub, ("pressure", "tau_eq"))
+        for ax, q in zip(axs, ("pressure", "tau_eq")):
+            x, groups = prof[q]
+            if len(x):
+                errorbar(ax, x, groups, f"{lab}, R ≈ {np.mean(radii):.0f} µm")
+                drew = True
+        for q in ("pressure", "tau_eq"):
+            x, groups = prof[q]
+            if len(x):
+                print(f"  {lab} {q} [Pa] by distance from the interface: "
+                      + "; ".join(f"{xx:g} µm: {fmt(g)}" for xx, g in list(zip(x, groups))[:8]) + (" …" if len(x) > 8 else ""))
+    if not drew:
+        print("  no run files with stress (points' run.h5) to profile")
+        _plt().close(fig)
+        return
+    for ax, q in zip(axs, ("pressure p [Pa]", "τ_eq [Pa]")):
+        ax.set(xlabel="distance from the biofilm–gel interface d [µm] (self-similar ellipsoids)", ylabel=q)
+        ax.legend(fontsize=7)
+    fig.suptitle("claim 3: stress profiles at the last frame, 1 µm shells, mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, "repro_claim3_stress_profiles.png", files)
+
+
+def claim4(W, out, files):
+    """Boundary τ_eq (outermost 1 µm shell) and mean τ_eq over time, with and without adhesion."""
+    from warpfilm.analysis import Interface
+    from warpfilm.profiles import ShellProfile
+
+    ws = W["adhesion-onoff"]
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    variants = ws.values("variant")
+    bound = {}
+    for v in variants:
+        idx = ws.select(variant=v)
+        band(axs[1], ws, idx, ws.f("time_h"), "mean_tau_eq_Pa", v)
+        vals = []
+        for rid in ws.runs(idx):
+            fr = last_frame(ws, rid)
+            if fr is None or "stress" not in fr.cells or len(fr.cells["position"]) < 20:
+                continue
+            pr = ShellProfile(Interface(on_substrate=True), quantities=("tau_eq",)).compute(fr)
+            if len(pr.mean["tau_eq"]):
+                vals.append(float(pr.mean["tau_eq"][0]))
+        bound[v] = vals
+    if any(bound.values()):
+        errorbar(axs[0], np.arange(len(variants)), [bound[v] for v in variants], "outermost shell, last frame")
+        axs[0].set_xticks(np.arange(len(variants)), variants)
+    axs[0].set(ylabel="boundary τ_eq [Pa] (d < 1 µm)", xlabel="cell–gel adhesion")
+    axs[1].set(xlabel="t [h]", ylabel="mean τ_eq over cells [Pa]")
+    axs[1].legend(fontsize=7)
+    fig.suptitle("claim 4: shear stress with and without cell–gel adhesion (G-II, mean ± 95% CI over seeds)",
+                 fontsize=9)
+    save(fig, out, "repro_claim4_boundary_tau.png", files)
+    last = ws.last()
+    for v in variants:
+        ii = [i for i in last if ws.tab["variant"][i] == v]
+        print(f"  {v}: boundary τ_eq [Pa] {fmt(bound[v])}; mean τ_eq at {time_label(ws, ii)} "
+              f"{fmt(ws.f('mean_tau_eq_Pa', ii))}")
+    if "off" in bound and REF_VARIANT in bound:
+        print(f"  boundary τ_eq off − {REF_VARIANT}: {welch(bound['off'], bound[REF_VARIANT])} Pa (Welch 95%)")
+
+
+def claim5(W, out, files):
+    """S_b and the boundary layer d against Γ and E₀, d/R over time (G-I)."""
+    plt = _plt()
+    fig, axs = plt.subplots(1, 4, figsize=(17, 3.8))
+    ws = W.get("adhesion")
+    if ws is not None and len(ws):
+        last = ws.last()
+        gs = [float(g) for g in ws.values("gel.cell_adhesion")]
+        gam = ws.f("gel.cell_adhesion")
+        for ax, col, lab in ((axs[0], "S_b", "S_b"), (axs[1], "boundary_layer_um", "d [µm]")):
+            y = ws.f(col)
+            groups = [[y[i] for i in last if np.isclose(gam[i], g)] for g in gs]
+            errorbar(ax, gs, groups, f"adhesion study, {time_label(ws, last)}")
+            ax.set(xlabel="cell–gel adhesion Γ [pN/µm]", ylabel=lab)
+            print(f"  {lab} against Γ: " + "; ".join(f"{g:g}: {fmt(x)}" for g, x in zip(gs, groups)))
+        r = ws.f("radius_um")
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d_over_r = np.where(r > 0, ws.f("boundary_layer_um") / r, np.nan)
+        t = ws.f("time_h")
+        for g in gs:
+            band(axs[3], ws, ws.select(**{"gel.cell_adhesion": g}), t, d_over_r, f"Γ = {g:g}")
+        axs[3].set(xlabel="t [h]", ylabel="d / R (R = radius_um)")
+        axs[3].legend(fontsize=7)
+    ws = W.get("shell-modulus")
+    if ws is not None and len(ws):
+        last = ws.last()
+        es = [float(e) for e in ws.values("cell.shell_modulus")]
+        e0, y = ws.f("cell.shell_modulus"), ws.f("boundary_layer_um")
+        groups = [[y[i] for i in last if np.isclose(e0[i], e)] for e in es]
+        m, _ = errorbar(axs[2], es, groups, f"shell-modulus study, {time_label(ws, last)}")
+        axs[2].set(xscale="log", xlabel="shell stiffness E₀ [Pa]", ylabel="d [µm]")
+        print("  d against E₀: " + "; ".join(f"{e:g} Pa: {fmt(x)}" for e, x in zip(es, groups)))
+        if len(m) >= 2 and np.isfinite(m[0]) and m[0] > 0:
+            print(f"  d(E₀ = {es[-1]:g}) / d(E₀ = {es[0]:g}) = {m[-1] / m[0]:.2f} (ratio of means)")
+    for ax in axs[:3]:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.suptitle("claim 5: bipolar boundary layer (G-I; d: running S_b ≥ 0.4 from the interface, 0.2 µm steps), "
+                 "mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, "repro_claim5_boundary_layer.png", files)
+
+
+def claim6(W, out, files):
+    """Alignment |n̂₁·n̂_c| over time, anisotropy and the bottom layer's stress direction (G-II)."""
+    from warpfilm.profiles import StressAnisotropy
+
+    ws = W["adhesion-onoff"]
+    idx = ws.select(variant=REF_VARIANT)
+    if not len(idx):
+        print(f"  adhesion-onoff: no finished point of variant {REF_VARIANT!r}")
+        return
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    band(axs[0], ws, idx, ws.f("time_h"), "mean_alignment", "⟨|n̂₁·n̂_c|⟩ (table)")
+    axs[0].set(xlabel="t [h]", ylabel="alignment")
+    axs[0].legend(fontsize=7)
+    al1, alm, an, bz = [], [], [], []
+    for rid in ws.runs(idx):
+        fr = last_frame(ws, rid)
+        if fr is None or "stress" not in fr.cells or not len(fr.cells["position"]):
+            continue
+        a1 = StressAnisotropy(which="first").compute(fr)
+        am = StressAnisotropy(which="magnitude").compute(fr)
+        al1.append(a1.mean_alignment)
+        alm.append(am.mean_alignment)
+        an.append(float(np.mean(am.anisotropy)))
+        bz.append(am.bottom_vertical_fraction)
+    labels = ["|n̂₁·n̂_c|", "|n̂_σ·n̂_c|", "α_σ", "bottom: n̂_σ ∥ z"]
+    if al1:
+        errorbar(axs[1], np.arange(4), [al1, alm, an, bz], "last frame", ls="none")
+        axs[1].set_xticks(np.arange(4), labels)
+        axs[1].set(ylim=(0, 1), ylabel="mean over cells")
+    fig.suptitle(f"claim 6: stress direction and alignment, G-II ({REF_VARIANT}), mean ± 95% CI over seeds",
+                 fontsize=9)
+    save(fig, out, "repro_claim6_alignment.png", files)
+    for lab, v in zip(labels, (al1, alm, an, bz)):
+        print(f"  {lab} at the last frame: {fmt(v)}")
+
+
+def claim7(W, out, files):
+    """τ_eq and alignment against (t − t₀)/T_double per strain."""
+    ws = W["lateral-compression"]
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    t = ws.f("time_h") * 3600.0
+    for s in ws.values("compression.strain"):
+        idx = ws.select(**{"compression.strain": float(s)})
+        data = ws.point_data(ws.tab["run_id"][idx[0]]) if len(idx) else {}
+        t0 = float(data.get("compression", {}).get("start", 36000.0))
+        td = float(data.get("cell", {}).get("doubling_time", T_DOUBLE))
+        x = lambda i, t0=t0, td=td: (t[i] - t0) / td
+        near = idx[(t[idx] >= t0 - 0.2 * td)]
+        for ax, col in zip(axs, ("mean_tau_eq_Pa", "mean_alignment")):
+            band(ax, ws, near, x, col, f"strain {float(s):g}")
+        for col in ("mean_tau_eq_Pa", "mean_alignment"):
+            y = ws.f(col)
+            parts = []
+            for rel in (0.0, 0.2, 0.5, 1.0, 2.0, 3.0):
+                sel = [i for i in idx if abs(x(i) - rel) < 0.05]
+                parts.append(f"{rel:+g} T: {fmt(y[sel])}")
+            print(f"  strain {float(s):g}, {col} at (t − t₀)/T_double " + "; ".join(parts))
+    for ax, lab in zip(axs, ("mean τ_eq [Pa]", "⟨|n̂₁·n̂_c|⟩")):
+        ax.axvspan(0.0, 0.5, color="0.9", zorder=0)
+        ax.set(xlabel="(t − t₀) / T_double", ylabel=lab)
+        ax.legend(fontsize=7)
+    fig.suptitle("claim 7: lateral compression (ramp shaded), mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, "repro_claim7_compression.png", files)
+
+
+def claim8(W, out, files):
+    """Bleb height over the soft cylinder and vertical fraction per gel."""
+    from warpfilm.profiles import bleb_height
+
+    ws = W["patterned-gel"]
+    plt = _plt()
+    variants = ws.values("variant")
+    last = ws.last()
+    bleb, vf, h = {}, {}, {}
+    for v in variants:
+        ii = [i for i in last if ws.tab["variant"][i] == v]
+        vf[v] = list(ws.f("vertical_fraction", ii))
+        h[v] = list(ws.f("height_um", ii))
+        bleb[v] = []
+        for i in ii:
+            rid = ws.tab["run_id"][i]
+            radius = float(ws.point_data(rid).get("gel", {}).get("soft_cylinder_radius", 20.0))
+            fr = last_frame(ws, rid)
+            if fr is not None and len(fr.cells["position"]):
+                bleb[v].append(bleb_height(fr, axis_xy=(0.0, 0.0), radius=radius))
+    fig, axs = plt.subplots(1, 3, figsize=(13, 3.8))
+    x = np.arange(len(variants))
+    for ax, d, lab in ((axs[0], bleb, "bleb height [µm] (95% top, r < 20 µm vs 20–40 µm)"),
+                       (axs[1], vf, "vertical fraction"), (axs[2], h, "height [µm]")):
+        errorbar(ax, x, [d[v] for v in variants], "last frame", ls="none")
+        ax.set_xticks(x, variants)
+        ax.set(ylabel=lab)
+    fig.suptitle("claim 8: patterned gel (G-II, 20 kPa with a 2 kPa cylinder), mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, "repro_claim8_patterned.png", files)
+    for v in variants:
+        print(f"  {v}: bleb {fmt(bleb[v])} µm, vertical fraction {fmt(vf[v])}, height {fmt(h[v])} µm")
+
+
+def claim10(W, out, files):
+    """Vertical fraction against N and alignment over time, point vs line contact law."""
+    ws = W["contact-law"]
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    last = ws.last()
+    res = {}
+    for v in ws.values("variant"):
+        idx = ws.select(variant=v)
+        band(axs[0], ws, idx, ws.f("time_h"), "vertical_fraction", v)
+        band(axs[1], ws, idx, ws.f("time_h"), "mean_alignment", v)
+        first = []
+        for rid, rows in ws.runs(idx).items():
+            vfr, N = ws.f("vertical_fraction", rows), ws.f("count", rows)
+            hit = np.flatnonzero(vfr > 0)
+            first.append(N[hit[0]] if len(hit) else np.nan)
+        ii = [i for i in last if ws.tab["variant"][i] == v]
+        res[v] = (ws.f("vertical_fraction", ii), ws.f("mean_alignment", ii), first)
+        print(f"  {v}: vertical fraction {fmt(res[v][0])}, alignment {fmt(res[v][1])} at {time_label(ws, ii)}; "
+              f"N at the first vertical cell {fmt(first)}")
+    if "point" in res and "line" in res:
+        print(f"  line − point: vertical fraction {welch(res['line'][0], res['point'][0])}, alignment "
+              f"{welch(res['line'][1], res['point'][1])}, first-vertical N {welch(res['line'][2], res['point'][2])}")
+    for ax, lab in zip(axs, ("vertical fraction", "⟨|n̂₁·n̂_c|⟩")):
+        ax.set(xlabel="t [h]", ylabel=lab)
+        ax.legend(fontsize=7)
+    fig.suptitle("claim 10: point vs line contact law (G-II), mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, "repro_claim10_contact_law.png", files)
+
+
+# ---------------------------------------------------------------- driver
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--root", default="studies", help="folder of the workspaces, one per study named by it "
+                    "(default: studies, relative to the current directory)")
+    ap.add_argument("--ws", action="append", default=[], metavar="NAME=DIR",
+                    help="the workspace of study NAME (repeatable; overrides --root for it)")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "img"), help="figure folder (default: docs/img)")
+    ap.add_argument("--claims", type=int, nargs="+", default=sorted(CLAIMS), help="claims to do (default: all)")
+    args = ap.parse_args(argv)
+    given = {}
+    for s in args.ws:
+        if "=" not in s:
+            ap.error(f"--ws {s!r}: expected NAME=DIR")
+        k, v = s.split("=", 1)
+        given[k.strip()] = v.strip()
+    bad = [c for c in args.claims if c not in CLAIMS]
+    if bad:
+        ap.error(f"--claims: no claim {bad}; claims are {sorted(CLAIMS)}")
+    out = Path(args.out)
+    where = {n: Path(given.get(n, Path(args.root) / n)) for c in CLAIMS.values() for n in c[1]}
+    loaded = {}
+    files, failed = [], []
+    for c in args.claims:
+        title, names, fn = CLAIMS[c]
+        print(f"claim {c} ({title}):")
+        if fn is None:
+            print("  not measured: no study measures it (docs/reproduction.md, claim 9, says what it would take)")
+            continue
+        if c == 1:
+            glass_reference()
+        W = {}
+        for n in names:
+            if n not in loaded:
+                loaded[n] = load_workspace(n, where[n])
+            ws = loaded[n]
+            if ws is None:
+                print(f"  no workspace {where[n]}: run `warpfilm study {n} --out {where[n]}`")
+            elif ws.n_done == 0:
+                print(f"  {where[n]}: no finished point yet (0 of {ws.total}): `warpfilm study {where[n]}` resumes it")
+            else:
+                print(f"  {where[n]}: {ws.n_done} of {ws.total} points done")
+                W[n] = ws
+        if not W:
+            continue
+        try:
+            globals()[fn](W, out, files)
+        except Exception as e:  # one claim's figure failing does not stop the others
+            failed.append(c)
+            print(f"  figure failed: {type(e).__name__}: {' '.join(str(e).split())}")
+    print(f"{len(files)} figure(s) written" + (f" to {out}" if files else "") +
+          (f"; claims {failed} failed" if failed else ""))
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

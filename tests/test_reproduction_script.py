@@ -1,0 +1,57 @@
+"""benchmarks/reproduction.py (docs/reproduction.md's figures): without any workspace it says
+what to run for every claim and exits 0; with a (synthetic) workspace it draws that claim's
+figure from the study table. No simulation runs here."""
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("reproduction", ROOT / "benchmarks" / "reproduction.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_without_workspaces_it_names_what_to_run_and_exits_0(tmp_path, monkeypatch, capsys):
+    repro = _script()
+    monkeypatch.chdir(tmp_path)  # the default root, studies/, is relative to the current directory
+    assert repro.main([]) == 0
+    out = capsys.readouterr().out
+    for claim, (_, names, _) in repro.CLAIMS.items():
+        assert f"claim {claim} (" in out
+        for n in names:
+            assert f"no workspace studies/{n}: run `warpfilm study {n} --out studies/{n}`" in out
+    assert "not measured" in out  # claim 9 has no study
+    assert "0 figure(s) written" in out
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_a_finished_workspace_gives_its_figure(tmp_path, capsys):
+    """A workspace laid out as the study runner leaves it (study.toml, study.json, per point
+    status.json and observables.json; no run files) gives claim 4's figure and numbers."""
+    from warpfilm.study import builtin_studies, load_study
+
+    repro = _script()
+    name = "adhesion-onoff"
+    st = load_study(name)
+    ws = tmp_path / "studies" / name
+    (ws / "points").mkdir(parents=True)
+    (ws / "study.toml").write_text(builtin_studies()[name].read_text())
+    (ws / "study.json").write_text(json.dumps({"source": name, "base_dir": None, "name": name}))
+    rng = np.random.default_rng(0)
+    for p in st.points:
+        d = ws / "points" / p.id
+        d.mkdir()
+        (d / "status.json").write_text(json.dumps({"state": "done", "wall_s": 1.0}))
+        rows = [{"time_h": t, "frame_time_h": t, **{c: float(rng.random()) for c in st.columns}} for t in (0.0, 6.0, 12.0)]
+        (d / "observables.json").write_text(json.dumps(rows))
+    img = tmp_path / "img"
+    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "4", "9"]) == 0
+    out = capsys.readouterr().out
+    assert "9 of 9 points done" in out and "mean τ_eq at 12 h" in out
+    assert [f.name for f in img.iterdir()] == ["repro_claim4_boundary_tau.png"]

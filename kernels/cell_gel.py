@@ -24,6 +24,9 @@ def cell_gel_kernels(real):
     g = geometry(real)
     vec, mat = g.vec, g.mat
     particle_world = gel_network_kernels(real).particle_world
+    # π/2 in Python's double: ``real(0.5 * math.pi)`` in the kernel multiplied float32 literals
+    # (float32 π/2 in float64 runs, issue 27; kernels/contact.py ``quarter_pi``)
+    half_pi = 0.5 * math.pi
 
     @wp.struct
     class CellGelParams:
@@ -64,7 +67,7 @@ def cell_gel_kernels(real):
             else:
                 e = g.canonical_perp(nc)
             u, fm, k = g.hertz(delta, wp.sqrt(r_eq), e0, ec, delta_c)
-            u = u - real(0.5 * math.pi) * gamma_cg * r_eq * delta * delta
+            u = u - real(half_pi) * gamma_cg * r_eq * delta * delta
             fm = fm - real(math.pi) * gamma_cg * r_eq * delta
             k = wp.max(k - real(math.pi) * gamma_cg * r_eq, real(0.0))
         return u, e * fm, s, delta, k, e

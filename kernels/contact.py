@@ -17,13 +17,18 @@ from .geometry import ARM_RATE, geometry
 def contact_kernels(real):
     g = geometry(real)
     vec, mat = g.vec, g.mat
+    # π/4 computed here, in Python's double: inside a kernel ``0.25 * math.pi`` is a product of
+    # two float literals, which Warp types as float32, so ``real(0.25 * math.pi)`` was π/4
+    # rounded to float32 even when real = float64 (issue 27); ``real(<a Python float>)`` of a
+    # closure constant is emitted in ``real`` exactly
+    quarter_pi = 0.25 * math.pi
 
     @wp.func
     def line_law(delta: real, m: real, e0: real, ec: real, delta_c: real):
         """Line-contact variant of (1) for near-parallel cells (docs/model.md §3, accuracy study):
         F = π/4 E₀ m δ with contact length m, continued past δ_c with E_c like (1). Returns
         (U, |F|, dF/dδ); U = π/8 E₀ m δ² (+ the matching continuation)."""
-        q = real(0.25 * math.pi) * m
+        q = real(quarter_pi) * m
         u = real(0.5) * q * e0 * delta * delta
         fm = q * e0 * delta
         k = q * e0
@@ -105,7 +110,10 @@ def contact_kernels(real):
         relative configuration, so linear and angular momentum are conserved exactly
         (M_i + M_j + (x_i − x_j) × F_i = 0). Outside the band (w = 1) this is the point contact
         of eqs. (1)–(2). ``p.line_contact`` = 1 uses the line law for U_mid where the two
-        segments overlap along the mean axis (m > 0); m is not differentiated."""
+        segments overlap along the mean axis (m > 0); its forces and moments are the exact
+        gradient too: the line law is linear in m, and ∂U/∂m = U/m enters through m's dependence
+        on the centres (along the mean axis) and on the orientations (the axis and the projected
+        half-lengths h|n̂·â|)."""
         par_tol = p.parallel_tolerance
         radius = p.radius
         tie = real(1.0)
@@ -152,16 +160,43 @@ def contact_kernels(real):
                 u_m = real(0.0)
                 if delta_m > real(0.0):
                     m_len = real(0.0)
+                    gmx = zero  # ∂m/∂x_i (∂m/∂x_j = −∂m/∂x_i)
+                    gmni = zero  # ∂m/∂n̂_i
+                    gmnj = zero  # ∂m/∂n̂_j
                     if p.line_contact > real(0.0):
+                        # m = overlap of the segments along the mean axis a = v/|v|, v = n̂_i ± n̂_j:
+                        # centres at a·x, half-extents h |n̂·a| = h |v|/2 (unit directors)
                         sg = real(1.0)
                         if b < real(0.0):
                             sg = real(-1.0)
-                        ax = wp.normalize(ni + nj * sg)
-                        ci = wp.dot(xi, ax)
-                        cj = wp.dot(xj, ax)
-                        hj_ax = hj * wp.abs(wp.dot(nj, ax))
-                        hi_ax = hi * wp.abs(wp.dot(ni, ax))
-                        m_len = wp.min(ci + hi_ax, cj + hj_ax) - wp.max(ci - hi_ax, cj - hj_ax)
+                        v = ni + nj * sg
+                        vl = wp.length(v)
+                        ax = v / vl
+                        dc = wp.dot(r, ax)  # a·x_i − a·x_j
+                        hi_ax = real(0.5) * hi * vl
+                        hj_ax = real(0.5) * hj * vl
+                        # m = top − bot; each end's slopes in (a·r, |v|)
+                        top = dc + hi_ax
+                        top_c = real(1.0)
+                        top_v = real(0.5) * hi
+                        if hj_ax < top:
+                            top = hj_ax
+                            top_c = real(0.0)
+                            top_v = real(0.5) * hj
+                        bot = dc - hi_ax
+                        bot_c = real(1.0)
+                        bot_v = real(-0.5) * hi
+                        if -hj_ax > bot:
+                            bot = -hj_ax
+                            bot_c = real(0.0)
+                            bot_v = real(-0.5) * hj
+                        m_len = top - bot
+                        gdc = top_c - bot_c  # ∂m/∂(a·r)
+                        gvl = (top_v - bot_v) * sg / vl  # ∂m/∂|v| · ∂|v|/∂b, |v|² = 2 + 2 sg b
+                        rp = (r - ax * dc) / vl  # ∂(a·r)/∂n̂_i (sg × that for n̂_j)
+                        gmx = ax * gdc
+                        gmni = rp * gdc + nj * gvl
+                        gmnj = rp * (gdc * sg) + ni * gvl
                     u_m, fm_m, k_m = magnitude_law(delta_m, m_len, sqrt_r, p)
                     # ∂d_mid = u·(∂P_j − ∂P_i), P_i = x_i + s n̂_i, P_j = x_j + t n̂_j, (s, t)(c, f, b)
                     gq = ds * (-wp.dot(um, ni)) + dt * wp.dot(um, nj)  # ∂d/∂(c, f, b) through (s, t)
@@ -172,9 +207,16 @@ def contact_kernels(real):
                     fmid = gx * fm_m  # −∂U/∂x_i = |F| ∂d/∂x_i
                     u += om * u_m
                     k += om * k_m
-                    fi += fmid * om
                     mi += wp.cross(ni, gni) * (fm_m * om)
                     mj += wp.cross(nj, gnj) * (fm_m * om)
+                    if p.line_contact > real(0.0) and m_len > real(0.0):
+                        # the line law is linear in m: ∂U/∂m = U/m, through m's dependence on the
+                        # two cells' positions and orientations
+                        dudm = u_m / m_len
+                        fmid -= gmx * dudm
+                        mi -= wp.cross(ni, gmni) * (dudm * om)
+                        mj -= wp.cross(nj, gmnj) * (dudm * om)
+                    fi += fmid * om
                     a = um * (radius - real(0.5) * delta_m)
                     wi += wp.outer(ni * s_mid + a, fmid) * om
                     wj += wp.outer(nj * t_mid - a, -fmid) * om

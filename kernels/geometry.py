@@ -120,9 +120,12 @@ def geometry(real):
         ``d1, d2`` unit directors, ``h = L/2`` [µm]. Returns ``(dist, e, s, t)``: the minimum
         distance [µm], the unit vector from cell 1 to cell 2 along it and the arc-length
         coordinates of the closest points. Ericson's clamped solve in centred coordinates (no
-        large absolute coordinates enter the difference); for (numerically) parallel rods the
-        overlap midpoint, an exact minimiser. Zero distance (crossing, collinear-overlapping
-        or identical segments): the normal is ``d1×d2`` for crossing rods and a canonical
+        large absolute coordinates enter the difference) for every pair that is not exactly
+        parallel; for nearly parallel rods (0 < |d1×d2|² ≤ 10⁻¹²) its numerator b f − c =
+        −(d1 − b d2)·r is taken as −(d2 × (d1×d2))·r, which does not cancel, so the distance is
+        the exact minimum there too (issue 27: the overlap midpoint used before is not). Exactly
+        parallel rods (d1×d2 = 0): the one-sided overlap midpoint, an exact minimiser. Zero
+        distance (crossing, collinear-overlapping or identical segments): the normal is ``d1×d2`` for crossing rods and a canonical
         perpendicular of ``d1`` otherwise, oriented by ``tie`` (+1 or −1, from the two cells'
         persistent ids), so it is deterministic and independent of array order."""
         r = p1 - p2
@@ -134,8 +137,11 @@ def geometry(real):
         tiny = real(1.0e-12)
         s = real(0.0)
         t = real(0.0)
-        if sin2 > tiny:
-            s = wp.clamp((b * f - c) / sin2, -h1, h1)
+        if sin2 > real(0.0):
+            num = b * f - c
+            if sin2 <= tiny:  # nearly parallel: d1 − b d2 = d2 × (d1 × d2), without the cancellation
+                num = -wp.dot(wp.cross(d2, cr), r)
+            s = wp.clamp(num / sin2, -h1, h1)
             t = b * s + f
             if t < -h2:
                 t = -h2

@@ -155,8 +155,10 @@ def _line_params():
 
 
 def test_line_contact_law_for_parallel_cells():
-    """numerics.contact_law = "line": parallel overlapping cells feel π/4 E₀ m δ (docs/model.md §3
-    variant), m the overlap length; past δ_c the core continues it; the point law is unchanged."""
+    """numerics.contact_law = "line": parallel overlapping cells feel π/4 E₀ m δ along the normal
+    (docs/model.md §3 variant), m the overlap length; past δ_c the core continues it; the point law
+    is unchanged. The energy is ∝ m, so where shifting a cell along the axis changes m (offset
+    cells) its gradient has an axial part U/m that slides them apart (none for the centred pair)."""
     c = wf.CellParams()
     for offset, m in ((0.0, 2.0), (1.0, 1.0)):
         for delta in (0.1, 0.25, 0.4):
@@ -165,8 +167,9 @@ def test_line_contact_law_for_parallel_cells():
             ev = wf.evaluate_cell_contact(x, n, [2.0, 2.0], _line_params())
             dc = c.radius - c.core_radius
             f = np.pi / 4 * m * (c.shell_modulus * min(delta, dc) + c.core_modulus * max(delta - dc, 0.0))
-            # rtol 1e-7: Warp types the literal π/4 as float32 even in float64 kernels (3e-8)
-            np.testing.assert_allclose(ev.force[1], [0, f, 0], rtol=1e-7, atol=1e-9)
+            # exact in float64 (π/4 was float32-rounded, 2.8e-8, before issue 27)
+            axial = ev.energy.sum() / m if offset else 0.0
+            np.testing.assert_allclose(ev.force[1], [axial, f, 0], rtol=1e-12, atol=1e-9)
             np.testing.assert_allclose(ev.force[0], -ev.force[1], atol=1e-12)
     pt = wf.evaluate_cell_contact([[0, 0, 0], [0, 1.5, 0]], [[1, 0, 0]] * 2, [2.0, 2.0])
     hertz = 2.5 * c.shell_modulus * np.sqrt(c.radius) * 0.1**1.5
@@ -329,10 +332,115 @@ def test_torque_stiffness_bound_of_the_implicit_blocks(rng):
 
 
 def test_line_variant_balances_torque_in_the_band(rng):
-    """numerics.contact_law = "line": only the contact length m is not differentiated (docs/model.md
-    §3), so forces stay equal and opposite and the torques still balance to round-off."""
+    """numerics.contact_law = "line": the energy, contact length m included, depends only on the
+    relative configuration (docs/model.md §3), so forces are equal and opposite and the torques
+    balance to round-off."""
     for x, n, ln in band_configs(rng, 15, hi=TOL):
         ev = wf.evaluate_cell_contact(x, n, ln, _line_params())
         scale = np.abs(ev.force).max() * (1 + ln.max())
         np.testing.assert_allclose(ev.force[0], -ev.force[1], atol=1e-12 * scale)
         np.testing.assert_allclose(_net_torque(x, ev), 0, atol=1e-12 * scale)
+
+
+# -- issue 27: exactness
+@pytest.mark.parametrize("tol", [1e-6, 1.5e-6])
+def test_energy_continuous_where_the_closest_point_solve_switches(tol):
+    """The closest-point routine switched to the one-sided overlap midpoint at |n̂₁×n̂₂|² = 10⁻¹²,
+    whose distance is not the minimum: with numerics.parallel_tolerance = 10⁻⁶ the issue's pair
+    (L = 4 µm, cell 2 at (1.5, 1.45, 0) tilted about z) jumped by 2.1·10⁻⁵ of its energy there.
+    Energy and force are continuous through that tilt (float64)."""
+    p = wf.Parameters(numerics=wf.NumericsParams(parallel_tolerance=tol))
+    ev = []
+    for sg in (-1, 1):
+        th = np.arcsin(1e-6 * (1 + sg * 1e-9))
+        ev.append(wf.evaluate_cell_contact([[0, 0, 0], [1.5, 1.45, 0]], [[1, 0, 0], [np.cos(th), np.sin(th), 0]],
+                                           [4.0, 4.0], p))
+    u = [e.energy.sum() for e in ev]
+    assert abs(u[1] - u[0]) < 1e-12 * u[0], (u, (u[1] - u[0]) / u[0])
+    np.testing.assert_allclose(ev[0].force, ev[1].force, rtol=1e-9, atol=1e-12)
+
+
+def _fd(energy, h):
+    """−dE/ds at 0 by the fourth-order central stencil."""
+    return -(8 * (energy(h) - energy(-h)) - (energy(2 * h) - energy(-2 * h))) / (12 * h)
+
+
+def test_float64_line_law_is_exact():
+    """Issue 27: ``real(0.25 * math.pi)`` multiplied two float32 literals in the kernel (Warp types
+    Python float literals as float32) and only then converted, so float64 runs used π/4 rounded to
+    float32 (2.8·10⁻⁸ relative). Parallel cells on the line law: force = π/4 E₀ m δ to round-off,
+    and = −dU/dδ."""
+    c = wf.CellParams()
+    x0 = np.array([[0.0, 0, 0], [0.3, 1.45, 0]])
+    n = [[1, 0, 0], [1, 0, 0]]
+    ln = [2.0, 2.5]
+    delta, m = 1.6 - 1.45, 2.0 - 0.3 + 0.25  # overlap along x: [−1, 1] ∩ [−0.95, 1.55]
+    ev = wf.evaluate_cell_contact(x0, n, ln, _line_params())
+    f = ev.force[1][1]
+    exact = np.pi / 4 * m * c.shell_modulus * delta
+    assert abs(f - exact) < 1e-13 * exact, (f, exact, (f - exact) / exact)
+    assert abs(ev.energy.sum() - np.pi / 8 * m * c.shell_modulus * delta**2) < 1e-13 * ev.energy.sum()
+    fd = _fd(lambda s: wf.evaluate_cell_contact(x0 + [[0, 0, 0], [0, s, 0]], n, ln, _line_params()).energy.sum(), 1e-4)
+    assert abs(f - fd) < 1e-10 * abs(f), (f, fd, (f - fd) / f)
+
+
+def test_float64_cell_gel_adhesion_energy_and_force_agree():
+    """Issue 27: the adhesion energy used ``real(0.5 * math.pi)`` (float32 π/2, see the line law
+    above) and its force ``real(math.pi)`` (exact), so in float64 the adhesion's force was not the
+    gradient of its energy (2.8·10⁻⁸ relative). Adhesion part (with minus without) of a cell
+    against a particle pressed in by δ: energy −π γ R_eq δ²/2 and force −dU/dz agree to round-off."""
+    p = wf.Parameters()
+    r, rg, gam = p.cell.radius, p.gel.particle_radius, p.gel.cell_adhesion
+    r_eq = 2 * rg * r / (r + rg)
+
+    def adh(z):
+        a, b = (wf.evaluate_cell_gel([[0, 0, 0]], [[1, 0, 0]], [2.0], [[0.2, 0, z]], adhesion=ad) for ad in (True, False))
+        return a.energy[0] - b.energy[0], a.gel_force[0][2] - b.gel_force[0][2]
+
+    z0 = 1.65
+    delta = r + rg - z0
+    u, f = adh(z0)
+    assert abs(u + 0.5 * np.pi * gam * r_eq * delta**2) < 1e-13 * abs(u), (u, -0.5 * np.pi * gam * r_eq * delta**2)
+    fd = _fd(lambda s: adh(z0 + s)[0], 1e-4)
+    assert abs(f - fd) < 1e-10 * abs(f), (f, fd, (f - fd) / f)
+
+
+def _line_overlap(x, n, ln):
+    """m of the line law: the overlap of the two segments along their mean axis [µm]."""
+    sg = 1.0 if n[0] @ n[1] >= 0 else -1.0
+    ax = (n[0] + sg * n[1]) / np.linalg.norm(n[0] + sg * n[1])
+    dc = (x[0] - x[1]) @ ax
+    hi, hj = 0.5 * ln[0] * abs(n[0] @ ax), 0.5 * ln[1] * abs(n[1] @ ax)
+    return min(dc + hi, hj) - max(dc - hi, -hj)
+
+
+def test_line_variant_force_and_moment_are_the_energy_gradient(rng):
+    """numerics.contact_law = "line" (docs/model.md §3): inside the band, across it and just
+    outside, force and moment are −∇U by central differences — the blend weight's orientation
+    dependence (the couple) and the contact length m's dependence on the two cells' positions and
+    orientations included (issue 27: m was held fixed, so the moment missed ∂U/∂m ∂m/∂θ)."""
+    p = _line_params()
+    done = 0
+    for x, n, ln in band_configs(rng, 60):
+        if _line_overlap(x, n, ln) < 0.1:
+            continue  # tip contacts stay point contacts (m = 0)
+        done += 1
+        ev = wf.evaluate_cell_contact(x, n, ln, p)
+        scale = max(1.0, np.abs(ev.force).max())
+        for i in range(2):
+            def e_of(xi, ni, i=i):
+                xx, nn = x.copy(), n.copy()
+                xx[i], nn[i] = xi, ni
+                return pair_energy(xx, nn, ln, p)
+
+            f, m = fd_force_moment(e_of, x[i], n[i], h=1e-7, ha=1e-7)
+            np.testing.assert_allclose(ev.force[i], f, atol=2e-6 * scale)
+            np.testing.assert_allclose(ev.moment[i], m, atol=6e-6 * scale)
+    assert done >= 20, done
+
+
+def test_parallel_tolerance_help_says_the_energy_blends():
+    """Issue 27: the help of numerics.parallel_tolerance (``warpfilm params``) said the contact
+    point blends; since the near-parallel contact energy it is the energy (docs/model.md §3)."""
+    doc = {name: d for name, _, _, _, d in wf.NumericsParams.describe()}["numerics.parallel_tolerance"]
+    assert "energy" in doc and "contact point blends" not in doc, doc

@@ -115,3 +115,69 @@ def test_far_from_origin_float64_matches_near_origin():
     a = seg([0, 0, 0], [1, 0.2, 0], 1.0, [0.1, 1.1, 0.2], [0.3, 1, 0], 0.8)[0]
     b = seg(off, [1, 0.2, 0], 1.0, off + [0.1, 1.1, 0.2], [0.3, 1, 0], 0.8)[0]
     np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def _exact_distance(p1, d1, h1, p2, d2, h2):
+    """The exact minimum of |p1 + s d1 − p2 − t d2| over |s| ≤ h1, |t| ≤ h2 for these float
+    inputs, in rational arithmetic (``fractions``), rounded once at the end: the convex
+    quadratic's minimum is its interior critical point, if inside, or one on an edge of the box
+    (the other parameter then minimises a 1-D quadratic, clamped)."""
+    from fractions import Fraction as Fr
+
+    p1, d1, p2, d2 = ([Fr(float(c)) for c in v] for v in (p1, d1, p2, d2))
+    h1, h2 = Fr(float(h1)), Fr(float(h2))
+    dot = lambda a, b: sum(x * y for x, y in zip(a, b))  # noqa: E731
+    r = [a - b for a, b in zip(p1, p2)]
+    aa, bb, cc, dd, ee = dot(d1, d1), dot(d1, d2), dot(d2, d2), dot(d1, r), dot(d2, r)
+
+    def d2_of(s, t):
+        v = [ri + s * a - t * b for ri, a, b in zip(r, d1, d2)]
+        return dot(v, v)
+
+    clamp = lambda x, h: max(-h, min(h, x))  # noqa: E731
+    cands = []
+    for s in (-h1, h1):  # t minimises |r + s d1 − t d2|²
+        cands.append(d2_of(s, clamp((ee + s * bb) / cc, h2)))
+    for t in (-h2, h2):
+        cands.append(d2_of(clamp((t * bb - dd) / aa, h1), t))
+    det = aa * cc - bb * bb
+    if det > 0:  # interior critical point: aa s − bb t = −dd, −bb s + cc t = ee
+        s = (bb * ee - cc * dd) / det
+        t = (aa * ee - bb * dd) / det
+        if abs(s) <= h1 and abs(t) <= h2:
+            cands.append(d2_of(s, t))
+    return float(min(cands)) ** 0.5
+
+
+def test_exact_reference_distance_on_known_cases():
+    assert _exact_distance([0, 0, 0], [1, 0, 0], 2, [1.5, 1.45, 0], [1, 0, 0], 2) == 1.45
+    assert _exact_distance([0, 0, 0], [1, 0, 0], 1, [0, 0, 0.5], [0, 1, 0], 1) == 0.5
+    assert abs(_exact_distance([0, 0, 0], [1, 0, 0], 1, [3, 4, 0], [1, 0, 0], 1) - np.hypot(1, 4)) < 1e-15
+
+
+@pytest.mark.parametrize("sin_tilt", [9.9e-7, 5e-7, 1e-7, 1e-9, 1e-12, 1.2e-6])
+def test_near_parallel_distance_is_the_exact_minimum(sin_tilt, rng):
+    """Issue 27: for 0 < |n̂₁×n̂₂|² ≤ 10⁻¹² the distance was the one-sided overlap midpoint's
+    (1.4499992575 instead of 1.4499980200 µm for the issue's pair at asin(9.9·10⁻⁷)), not the
+    exact minimum docs/model.md §3 promises. Against the exact rational minimum, in float64: the
+    issue's pair (L = 4 µm each, cell 2 at (1.5, 1.45, 0) tilted about z), the same tilted out of
+    the plane, and random overlapping near-parallel pairs."""
+    th = np.arcsin(sin_tilt)
+    cases = [([1.5, 1.45, 0.0], [np.cos(th), np.sin(th), 0.0], 2.0, 2.0),
+             ([1.5, 1.45, 0.0], [np.cos(th), -np.sin(th), 0.0], 2.0, 2.0),
+             ([0.7, 0.3, 1.2], [np.cos(th), 0.6 * np.sin(th), 0.8 * np.sin(th)], 2.0, 1.3)]
+    for _ in range(8):
+        ax = rng.normal(size=3)
+        ax[0] = 0.0
+        ax /= np.linalg.norm(ax)
+        cases.append((list(rng.uniform([-2, 0.5, -1], [2, 1.6, 1])), list(np.cos(th) * np.array([1, 0, 0])
+                      + np.sin(th) * ax), rng.uniform(0.2, 2.0), rng.uniform(0.2, 2.0)))
+    for p2, d2, h1, h2 in cases:
+        d1n = np.array([[1.0, 0, 0]]) / np.linalg.norm([[1.0, 0, 0]], axis=1, keepdims=True)
+        d2n = np.array([d2]) / np.linalg.norm([d2], axis=1, keepdims=True)
+        got = seg([0, 0, 0], [1, 0, 0], h1, p2, d2, h2, tol=1e-14)[0]  # arms unblended: the closest points
+        ref = _exact_distance([0, 0, 0], d1n[0], h1, p2, d2n[0], h2)
+        assert abs(got[0] - ref) < 1e-13 * (1 + ref), (sin_tilt, p2, got[0], ref)
+        # the returned closest points realise the returned distance
+        q = np.asarray(p2) + got[5] * d2n[0] - got[4] * d1n[0]
+        assert abs(np.linalg.norm(q) - got[0]) < 1e-12

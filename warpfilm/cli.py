@@ -156,10 +156,13 @@ def _check_scene(scene, device, settings):
 
     from .gel import estimate_particles
     from .model import Model
+    from .params import NUMERICS_PRESETS
     from .runner import RATES_SOURCE, estimate_wall, format_duration, scene_region
 
     model = Model(scene.params, scene.effects, scene.box, device=device or "cpu")
     print(f"scene {scene.name}: valid. {model.describe()}")
+    print(f"preset in force: {scene.params.numerics.preset!r}; presets (--set numerics.preset=...; docs/numerics.md "
+          "§Presets): " + "; ".join(f"{k} = {v['what']}" for k, v in NUMERICS_PRESETS.items()))
     if model.has("gel"):
         region = scene_region(scene)
         m = estimate_particles(model, region)

@@ -165,7 +165,9 @@ class Model:
         self.world_params = check_worlds(params, worlds)
         self.nworlds = len(self.world_params)
         if self.nworlds > 1 and params.numerics.scheme == "global":
-            raise ParameterError("numerics.scheme = 'global' is not allowed with more than one world: the coupled "
+            by = ("" if "scheme" in params.numerics.explicit_fields()
+                  else f" (set by numerics.preset = {params.numerics.preset!r})")
+            raise ParameterError(f"numerics.scheme = 'global'{by} is not allowed with more than one world: the coupled "
                                  "solve's reductions are over the whole batch; use 'block' or run the points apart")
         if params.dynamics.ambient_viscosity == 0.0 and params.numerics.density == 0.0:
             raise ParameterError("dynamics.ambient_viscosity = 0.0 is not allowed with numerics.density = 0.0: "
@@ -230,8 +232,11 @@ class Model:
         return Control(self)
 
     def describe(self) -> str:
+        """One line: device, precision, effects, the step and its stability statement, and the
+        numerics preset in force with its measured price (``NumericsParams.preset_summary``)."""
         w = f"{self.nworlds} worlds, " if self.nworlds > 1 else ""
-        return f"device {self.device}, {self.precision}, {w}effects {sorted(self.effects)}; " + self.stability.summary()
+        return (f"device {self.device}, {self.precision}, {w}effects {sorted(self.effects)}; "
+                + self.stability.summary() + "; " + self.params.numerics.preset_summary())
 
     def bind_worlds(self, bind, *args, **kw):
         """``wp.array`` of ``bind(params_w, *args, **kw)`` over the worlds (a term's per-world

@@ -227,11 +227,56 @@ class DynamicsParams(_Validated):
     seed: int = _p(1, "", 0, 2**31 - 1, doc="seed of growth-rate draws and noise")
 
 
+#: the fields a ``numerics.preset`` sets, unless given explicitly (``numerics.time_step`` > 0,
+#: an explicit step, always wins over the automatic one the preset chooses)
+PRESET_FIELDS = ("scheme", "steps_per_doubling")
+
+#: ``numerics.preset`` (docs/numerics.md §Presets): the scheme and the automatic step together,
+#: with the price measured for them, quoted from docs/numerics.md (§Accuracy and cost and
+#: §Globally implicit step); "default" is today's defaults, field for field
+NUMERICS_PRESETS = {
+    "default": {
+        "scheme": "block", "steps_per_doubling": 1e4,
+        "what": "block scheme, dt = t_double/1e4 (0.36 s at t_double = 1 h)",
+        "price": "the model's default, with which docs/model.md §9a was measured; agrees with the fine step "
+                 "(block 0.09 s) in every growth-phase bin of the colony to 2000 cells (|d vertical fraction| "
+                 "<= 0.011, 8 seeds) and in every observable of the 7 h colony (8 seeds); the 7 h colony takes "
+                 "~10 s of stepping on a 2-core CPU",
+    },
+    "accurate": {
+        "scheme": "block", "steps_per_doubling": 4e4,
+        "what": "block scheme, dt = t_double/4e4 (0.09 s at t_double = 1 h)",
+        "price": "the fine reference of the accuracy-cost study; 4x the default's steps (7 h colony 61 vs 22 s "
+                 "wall in the study; 320-359 vs 93-239 s stepping per seed to 2000 cells); the default agrees "
+                 "with it within the 8-seed intervals, so it buys no detected accuracy on the colony",
+    },
+    "fast": {
+        "scheme": "global", "steps_per_doubling": 300.0,
+        "what": "globally implicit scheme, dt = t_double/300 (12 s at t_double = 1 h)",
+        "price": "7 h colony on glass (~89 cells, 8 seeds): no observable biased against block 0.09 s "
+                 "(pressure +7.8 +- 13.9%), 2.1x less stepping there and 13.5x to 5000 cells (accuracy at "
+                 "5000 cells not measured); growth phases to 2000 cells differ from block 0.09 s by -0.024 to "
+                 "-0.032 in vertical fraction at 80-299 cells (4 seeds); on gel scenes (g2-small included) its "
+                 "price has NOT been measured (that needs an 8-seed study, not run yet)",
+    },
+}
+
+
 @dataclass(frozen=True)
 class NumericsParams(_Validated):
-    """Numerical knobs (docs/numerics.md): none of them is physics."""
+    """Numerical knobs (docs/numerics.md): none of them is physics.
+
+    ``preset`` sets ``PRESET_FIELDS`` (the scheme and the automatic step) from
+    ``NUMERICS_PRESETS``, except those given explicitly (as keywords, in a scene file or by
+    ``--set``): an explicit ``scheme``, ``steps_per_doubling`` or ``time_step`` wins. The fields
+    hold the resolved values; ``preset_summary`` says which preset is in force."""
 
     _section = "numerics"
+    preset: str = _p("default", "", choices=tuple(NUMERICS_PRESETS),
+                     doc="scheme and step together (docs/numerics.md §Presets): default = block at t_double/1e4 "
+                         "(0.36 s); accurate = block at t_double/4e4 (0.09 s, the fine reference); fast = global at "
+                         "t_double/300 (12 s; measured on the colony only); explicit numerics.scheme, "
+                         "steps_per_doubling or time_step win over it")
     precision: str = _p("float32", "", choices=("float32", "float64"), doc="floating-point type of all kernels")
     integrator: str = _p("implicit", "", choices=("implicit", "explicit"),
                          doc="implicit: drag and each cell's own contact stiffness implicit; explicit: drag only")
@@ -252,7 +297,10 @@ class NumericsParams(_Validated):
     design_overlap: float = _p(0.3, LENGTH, 0.0, 10.0, lo_open=True, doc="cell–cell overlap δ at which the stiffness for Δt_crit is taken")
     contact_law: str = _p("point", "", choices=("point", "line"),
                           doc="cell–cell law of near-parallel pairs: point (Hertz, docs/model.md §3) or line (π/4 E₀ m δ)")
-    parallel_tolerance: float = _p(0.02, "", 0.0, 0.5, lo_open=True, doc="|n_i×n_j| below which the contact point blends to the overlap midpoint")
+    parallel_tolerance: float = _p(0.02, "", 0.0, 0.5, lo_open=True,
+                                   doc="|n_i×n_j| below which the pair's contact energy blends from the closest points' "
+                                       "to the overlap midpoints' (smoothstep from tol/2 to tol; forces and moments "
+                                       "are its exact gradient, docs/model.md §3)")
     displacement_cap: float = _p(0.05, LENGTH, 0.0, 100.0,
                                  doc="implicit: trust region, no centre-line point moves further per step (0 = off)")
     max_displacement: float = _p(0.2, LENGTH, 0.0, 100.0, lo_open=True, doc="guard: a step moving a cell further stops the run")
@@ -261,10 +309,63 @@ class NumericsParams(_Validated):
                     doc="replay the steps between checks as one captured graph (auto: on, falling back to launches if capture fails)")
 
     def _check(self):
+        explicit = self.explicit_fields()
+        preset = NUMERICS_PRESETS[self.preset]
+        for name in PRESET_FIELDS:
+            if name not in explicit:
+                object.__setattr__(self, name, preset[name])
         if self.scheme == "global" and self.integrator != "implicit":
-            raise ParameterError(f"numerics.scheme = 'global' is not allowed with numerics.integrator = "
+            by = "" if "scheme" in explicit else f" (set by numerics.preset = {self.preset!r})"
+            raise ParameterError(f"numerics.scheme = 'global'{by} is not allowed with numerics.integrator = "
                                  f"{self.integrator!r}: the coupled step is linearly implicit; use integrator = "
                                  "'implicit' or scheme = 'block'")
+
+    def explicit_fields(self) -> frozenset:
+        """The fields given explicitly at construction (all of them for an object made otherwise)."""
+        given = self.__dict__.get("_explicit")
+        return frozenset(f.name for f in dataclasses.fields(self)) if given is None else given
+
+    def replace(self, **changes):
+        """A copy with ``changes``; the fields the preset set (not given explicitly) follow the
+        copy's preset."""
+        kw = {name: getattr(self, name) for name in self.explicit_fields()}
+        kw.update(changes)
+        return type(self)(**kw)
+
+    def preset_overrides(self) -> list[str]:
+        """The explicit settings that replace the preset's scheme or step (empty: it is in force)."""
+        preset = NUMERICS_PRESETS[self.preset]
+        out = [f"numerics.{k} = {getattr(self, k)!r}" for k in PRESET_FIELDS if getattr(self, k) != preset[k]]
+        if self.time_step > 0:
+            out.append(f"numerics.time_step = {self.time_step:g} s")
+        if self.integrator != "implicit":
+            out.append(f"numerics.integrator = {self.integrator!r}")
+        return out
+
+    def preset_summary(self) -> str:
+        """One line: the preset, what it sets, its measured price (docs/numerics.md) and any
+        explicit setting that overrides it."""
+        preset = NUMERICS_PRESETS[self.preset]
+        text = f"numerics.preset = {self.preset!r}: {preset['what']}; measured: {preset['price']}"
+        over = self.preset_overrides()
+        if over:
+            text += f" -- overridden by {', '.join(over)}, so that price does not apply"
+        return text
+
+
+def _recording_init(init):
+    """Wrap a dataclass ``__init__`` to record which fields were given (``_explicit``)."""
+    names = [f.name for f in dataclasses.fields(NumericsParams)]
+
+    def __init__(self, *args, **kw):
+        object.__setattr__(self, "_explicit", frozenset(names[:len(args)]) | frozenset(kw))
+        init(self, *args, **kw)
+
+    __init__.__doc__, __init__.__wrapped__ = init.__doc__, init
+    return __init__
+
+
+NumericsParams.__init__ = _recording_init(NumericsParams.__init__)
 
 
 @dataclass(frozen=True)

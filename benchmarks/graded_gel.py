@@ -3,17 +3,19 @@
     python benchmarks/graded_gel.py modulus [--size 24]        # Y, ν, G: fine, coarse, straddling block
     python benchmarks/graded_gel.py cavity [--box 40]          # pressurised cavity u(r) vs u₀a²/r², transient
     python benchmarks/graded_gel.py cost                       # particles and memory of the paper-size scenes
+    python benchmarks/graded_gel.py steptime                   # CPU time per step, paper-size G-II graded vs uniform
 
 Each prints a table and writes benchmarks/results/graded_<what>.json (device, date, command).
 
 *modulus*: ``gel_modulus.measure_modulus``'s loading (uniaxial along z, simple shear xz) on a
 block whose graded network has its fine region (a) around the block (all fine: the uniform
-network's), (b) far outside it (the block coarse, s ≈ 2–3 throughout), (c) centred on one face
-(the transition straddles the block); stress volume-weighted (Σ W_i / Σ V_i, V_i = s_i³/ρ₀).
+network's), (b) a half ball on the block's bottom face of radius size/4 (the measured central
+60 % is coarse, s from ~1.5 up), (c) a ball of radius size/5 at the block's centre (the
+transition runs through the measured part); its k_r calibrated on the fine region's interior; stress volume-weighted (Σ W_i / Σ V_i, V_i = s_i³/ρ₀).
 
 *cavity*: a spherical cavity of radius a in a ball of gel of radius b (particles outside b held
-fixed), its wall (a shell of 1 µm) displaced radially by u₀: u(r) = u₀ a² (1/r² − r/b³)/(1/a² − a/b³)
-(linear elasticity, u(a) = u₀, u(b) = 0, any ν). Radial displacement binned in 1 µm shells from
+fixed), its wall (a shell of 1 µm) displaced radially by the exact field
+u(r) = u₀ a² (1/r² − r/b³)/(1/a² − a/b³) (linear elasticity, u(a) = u₀, u(b) = 0, any ν). Radial displacement binned in 1 µm shells from
 1.5 a to 0.85 b after relaxation, for the uniform network and a graded one whose fine region
 ends at 2a; the transient u(r, t) of both at the same times (a reflection at the transition
 would show as a graded–uniform difference growing there).
@@ -110,11 +112,13 @@ def cmd_modulus(a):
     cases = {
         "uniform": dict(p=_params()),
         "graded, all fine": dict(p=_params(grading="on"), centre=(c, c, c), fine_radius=a.size),
-        "graded, coarse (fine region far outside)": dict(p=_params(grading="on", grading_ratio=a.ratio),
-                                                         centre=(c, c, -a.size), fine_radius=0.5 * a.size),
-        "graded, straddling (fine region on a face)": dict(p=_params(grading="on", grading_ratio=a.ratio),
-                                                           centre=(c, c, 0.0), fine_radius=0.3 * a.size),
+        "graded, coarse (fine region below the measured part)": dict(
+            p=_params(grading="on", grading_ratio=a.ratio), centre=(c, c, 0.0), fine_radius=0.25 * a.size),
+        "graded, straddling (fine region in the middle)": dict(
+            p=_params(grading="on", grading_ratio=a.ratio), centre=(c, c, c), fine_radius=0.2 * a.size),
     }
+    if a.graded_only:  # the uniform network's values from an earlier run (its block size differs)
+        cases = {k: v for k, v in cases.items() if k.startswith("graded, coarse") or k.startswith("graded, straddling")}
     rows = []
     print(f"block {a.size:g}^3 um, requested Y = 1000 Pa, float64, {a.steps} steps; grading ratio {a.ratio:g}")
     print(f"{'case':44s} {'N':>7s} {'s inner':>11s} {'Y [Pa]':>8s} {'nu':>6s} {'G [Pa]':>8s} {'Y/2(1+nu)':>9s}")
@@ -126,17 +130,18 @@ def cmd_modulus(a):
         rows.append(row)
         print(f"{name:44s} {u['particles']:7d} {u['s_inner'][0]:5.2f}-{u['s_inner'][1]:<5.2f} {u['young']:8.1f} "
               f"{u['poisson']:6.3f} {g['shear']:8.1f} {row['isotropic_shear']:9.1f}")
-    ref = rows[0]
-    for r in rows[1:]:
+    ref = rows[0] if not a.graded_only else json.loads((HERE / "results" / "graded_modulus.json").read_text())["rows"][0]
+    for r in rows[0 if a.graded_only else 1:]:
         r["young_vs_uniform"] = r["young"] / ref["young"] - 1
         r["shear_vs_uniform"] = r["shear"] / ref["shear"] - 1
         r["poisson_vs_uniform"] = r["poisson"] - ref["poisson"]
         print(f"  {r['case']}: Y {100 * r['young_vs_uniform']:+.1f} %, G {100 * r['shear_vs_uniform']:+.1f} %, "
               f"nu {r['poisson_vs_uniform']:+.3f} against the uniform network")
-    _record("modulus", rows, {"size": a.size, "steps": a.steps, "ratio": a.ratio})
+    _record("modulus" + (f"_{a.tag}" if a.tag else ""), rows, {"size": a.size, "steps": a.steps, "ratio": a.ratio,
+                                                          "reference": ref["case"] + " (graded_modulus.json)"})
 
 
-def cavity_run(p, box, a, b, u0, steps, snaps, fine_radius=None):
+def cavity_run(p, box, a, b, u0, steps, snaps, exact, fine_radius=None):
     half = 0.5 * box
     c = np.array([half, half, half])
     model = wf.Model(p.replace(gel=p.gel.replace(void_radius=a)), effects=["gel"],
@@ -151,7 +156,8 @@ def cavity_run(p, box, a, b, u0, steps, snaps, fine_radius=None):
     anchor = np.zeros(gel.count, dtype=np.int32)
     anchor[wall | outside] = 7
     xr = x0.copy()
-    xr[wall] += u0 * d[wall] / r[wall, None]
+    # the wall shell follows the exact field, so the solution below holds from its outer edge on
+    xr[wall] += (exact(r[wall]) / r[wall])[:, None] * d[wall]
     gel.anchor.assign(anchor)
     gel.x_ref.assign(xr.astype(model.np_real))
     sim = wf.Simulation(model, capacity=2)
@@ -179,11 +185,17 @@ def cmd_cavity(a):
     snaps = [a.steps // 16, a.steps // 8, a.steps // 4, a.steps // 2]
     exact = lambda r: u0 * (1 / r**2 - r / b**3) / (1 / rad**2 - rad / b**3)
     t0 = time.perf_counter()
-    mid, uni, nu_ = cavity_run(p, box, rad, b, u0, a.steps, snaps)
+    if a.graded_only:  # the analytic field stands in for the uniform network (measured to ±3 % at box 40)
+        mid, _, _ = cavity_run(p.replace(gel=p.gel.replace(grading="on", grading_ratio=a.ratio)), box, rad, b, u0,
+                               1, [], exact, fine_radius=2.0 * rad)
+        uni = {t: exact(mid) for t in [*snaps, a.steps]}
+        nu_ = 0
+    else:
+        mid, uni, nu_ = cavity_run(p, box, rad, b, u0, a.steps, snaps, exact)
     t_uni = time.perf_counter() - t0
     t0 = time.perf_counter()
     pg = p.replace(gel=p.gel.replace(grading="on", grading_ratio=a.ratio))
-    _, gra, ng = cavity_run(pg, box, rad, b, u0, a.steps, snaps, fine_radius=2.0 * rad)
+    _, gra, ng = cavity_run(pg, box, rad, b, u0, a.steps, snaps, exact, fine_radius=2.0 * rad)
     t_gra = time.perf_counter() - t0
     ue = exact(mid)
     print(f"cavity a = {rad:g} um in a ball of b = {b:g} um (box {box:g} um), wall displaced by {u0:g} um; "
@@ -204,7 +216,7 @@ def cmd_cavity(a):
                       "at_r": float(mid[int(np.nanargmax(np.abs(diff)))])})
         print(f"  transient, step {t:6d}: max |u_graded − u_uniform| / u0 = {trans[-1]['max_graded_minus_uniform_over_u0']:.4f} "
               f"at r = {trans[-1]['at_r']:.1f} um")
-    _record("cavity", rows, {"box": box, "a": rad, "b": b, "u0": u0, "steps": a.steps, "ratio": a.ratio,
+    _record("cavity" + (f"_{a.tag}" if a.tag else ""), rows, {"box": box, "a": rad, "b": b, "u0": u0, "steps": a.steps, "ratio": a.ratio,
                              "particles": {"uniform": nu_, "graded": ng}, "wall_s": {"uniform": t_uni, "graded": t_gra},
                              "transient": trans})
 
@@ -227,6 +239,45 @@ def cmd_cost(a):
     _record("cost", rows)
 
 
+def _step_time(scene_sets, steps, label):
+    from warpfilm.runner import build
+    from warpfilm.scene import load_scene
+
+    sc = load_scene("g2", scene_sets)
+    t0 = time.perf_counter()
+    model, sim = build([sc], device="cpu")
+    t_build = time.perf_counter() - t0
+    sim.step(2)  # compile, first launches
+    t0 = time.perf_counter()
+    sim.step(steps)
+    sim.check()
+    dt = (time.perf_counter() - t0) / steps
+    return {"case": label, "particles": sim.gel.count, "build_s": t_build, "step_s": dt,
+            "particle_steps_per_s": sim.gel.count / dt}
+
+
+def cmd_steptime(a):
+    """CPU time per step of the paper-size G-II, graded (the whole box) against uniform (its
+    1/8 box, 100 × 100 × 60 µm, whose per-particle cost is the full box's: the uniform full box
+    is 6.3·10⁶ particles, a ~20 min build here), alternated ``--repeat`` times."""
+    box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]"]
+    rows = []
+    for k in range(a.repeat):
+        rows.append(_step_time(['gel.grading="on"'], a.steps, "graded, paper size"))
+        rows.append(_step_time(box8, a.steps, "uniform, 1/8 of the paper-size box"))
+        for r in rows[-2:]:
+            print(f"  {r['case']:38s} {r['particles']:9d} particles  build {r['build_s']:6.1f} s  "
+                  f"{1e3 * r['step_s']:8.1f} ms/step  {r['particle_steps_per_s']:.3g} particle-steps/s")
+    g = [r for r in rows if r["case"].startswith("graded")]
+    u = [r for r in rows if r["case"].startswith("uniform")]
+    full_uniform = 6.26e6 / np.mean([r["particle_steps_per_s"] for r in u])
+    graded = np.mean([r["step_s"] for r in g])
+    print(f"paper-size G-II per step on this CPU: graded {graded:.2f} s measured; uniform {full_uniform:.2f} s "
+          f"(its 1/8 box's rate × 6.26·10⁶ particles); ratio {full_uniform / graded:.1f}")
+    _record("steptime", rows, {"uniform_full_step_s_from_rate": full_uniform, "graded_step_s": graded,
+                               "ratio": full_uniform / graded})
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -234,15 +285,22 @@ def main(argv=None):
     m.add_argument("--size", type=float, default=24.0)
     m.add_argument("--steps", type=int, default=6000)
     m.add_argument("--ratio", type=float, default=1.2)
+    m.add_argument("--graded-only", action="store_true", help="only the coarse and straddling blocks")
+    m.add_argument("--tag", default="", help="suffix of the results file")
     c = sub.add_parser("cavity")
     c.add_argument("--box", type=float, default=40.0)
     c.add_argument("--radius", type=float, default=3.0)
     c.add_argument("--u0", type=float, default=0.05)
     c.add_argument("--steps", type=int, default=4000)
     c.add_argument("--ratio", type=float, default=1.2)
+    c.add_argument("--graded-only", action="store_true", help="no uniform run: compare the graded one with the exact field")
+    c.add_argument("--tag", default="", help="suffix of the results file")
     sub.add_parser("cost")
+    t = sub.add_parser("steptime")
+    t.add_argument("--steps", type=int, default=20)
+    t.add_argument("--repeat", type=int, default=2)
     a = ap.parse_args(argv)
-    {"modulus": cmd_modulus, "cavity": cmd_cavity, "cost": cmd_cost}[a.cmd](a)
+    {"modulus": cmd_modulus, "cavity": cmd_cavity, "cost": cmd_cost, "steptime": cmd_steptime}[a.cmd](a)
     return 0
 
 

@@ -348,6 +348,14 @@ class Gel:
             if not fine.any():
                 raise ParameterError(f"gel.fine_radius: the fine region holds only {int(fine.sum())} particles; "
                                      "widen it (or set gel.grading = 'off')")
+            # its deep interior: whole neighbourhoods of fine particles, clear of the box's faces
+            x = self.x_ref.numpy().astype(np.float64)
+            r = np.linalg.norm(x - np.asarray(self.region.centre), axis=1)
+            b = self.model.box
+            clear = np.all((x > np.asarray(b.lo) + 2 * self.cutoff) & (x < np.asarray(b.hi) - 2 * self.cutoff), axis=1)
+            deep = fine & clear & (r < self.region.radius - 2 * self.cutoff)
+            if deep.sum() >= 50:
+                fine = deep
             n, l0, mask = n[fine], l0[fine], mask[fine]
         # interior: full neighbourhoods (no box face, void or cut within a cut-off)
         typical = np.median(n)

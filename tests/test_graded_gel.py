@@ -118,7 +118,7 @@ def test_forces_are_the_energy_gradient_across_the_transition():
 
 def test_per_particle_constants_scale_with_the_local_spacing():
     """Spring k ∝ (sᵢ+sⱼ)/2: a bond between two particles of scale s stretched by ε pulls s
-    times as hard as a fine one; mass and drag ∝ s³ (the integrator's response to one force)."""
+    times as hard as a fine one."""
     p = wf.Parameters(gel=wf.GelParams(grading="on", grading_ratio=2.0, max_spacing=4.0),
                       numerics=wf.NumericsParams(precision="float64"))
     model = wf.Model(p, effects=("gel",), box=wf.Box((-20, -20, -20), (20, 20, 20)), device="cpu")

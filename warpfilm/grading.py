@@ -95,10 +95,6 @@ class FineRegion:
         """h [µm] at the points ``x``."""
         return self.a0 * self.scale(x)
 
-    def coarse_from(self) -> float:
-        """The distance from the centre beyond which the spacing exceeds a₀ [µm]."""
-        return self.radius
-
     def sample(self, lo, hi, rng, chunk: int = 1 << 21) -> np.ndarray:
         """Random points in the box [lo, hi] with density ρ₀ s⁻³ (ρ₀ = a₀⁻³): uniform draws at
         ρ₀, each kept with probability s⁻³ (in chunks: a paper-size box is ~10⁷ draws)."""

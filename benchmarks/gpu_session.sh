@@ -25,6 +25,9 @@
 #                                             # stepping time summed over the calls, ms/step, cells
 #   bash benchmarks/gpu_session.sh g2rate S   # ms/step of the paper-size G-II for S s of stepping (SPEED_G2_SETS:
 #                                             # overrides, e.g. 'gel.grading="on"'; the baseline of a chain)
+#   bash benchmarks/gpu_session.sh repro STUDY S [FIELD=V1,V2 ...]  # a study's points (those selected) in
+#                                             # this process for at most S s; the workspace, run files cut to
+#                                             # cells and frames, comes back as $OUT/ws_STUDY.tgz (benchmarks/pack_workspace.py)
 #   bash benchmarks/gpu_session.sh unpack     # unpack the carried .dev/part_* (also those copied to /tmp/parts)
 #   bash benchmarks/gpu_session.sh lammps     # LAMMPS on all CPU cores (OpenMP) vs warpfilm on the GPU,
 #                                             # same network, 1e5 and 1e6 particles (LAMMPS_SIZES, _STEPS)
@@ -210,6 +213,17 @@ g2rate() {  # $1 = seconds of stepping: ms per step of the paper-size G-II with 
   grep -v "^  \[" "$OUT/g2rate.log" | tail -5
   $py benchmarks/g2_chain.py "$OUT/g2rate.log" | tee "$OUT/g2rate_chain.txt"
 }
+repro() {  # $1 = study, $2 = seconds at most, rest = --only selectors: its points in this process (no Dask)
+  pkg new . >/dev/null || return 1
+  local study=$1 secs=$2; shift 2
+  local only=(); for x in "$@"; do only+=(--only "$x"); done
+  log "study $study in this process on $SPEED_DEVICE for at most $secs s (${*:-every point})"
+  # SIGTERM at the limit: the running point stops at a checkpoint (resumed by the next call on a warm machine)
+  (cd /tmp && with new timeout -k 30 "$secs" $py -m warpfilm study "$study" --out "/tmp/ws/$study" --in-process \
+    --device "$SPEED_DEVICE" "${only[@]}") 2>&1 | tee "$OUT/repro_$study.log" | grep -v "^  \[" | tail -20
+  grep "^  \[" "$OUT/repro_$study.log" | tail -12
+  $py benchmarks/pack_workspace.py "/tmp/ws/$study" "$OUT/ws_$study.tgz"
+}
 unpack() {  # the carried parts of shared/tools/pack-for-device.sh (copied to /tmp/parts by earlier calls)
   mkdir -p /tmp/parts; cp -f .dev/part_* /tmp/parts/ 2>/dev/null
   ls -la /tmp/parts
@@ -240,6 +254,7 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     speedg2) speedg2 run "${2:-480}" ;;
     speedg2resume) speedg2 resume "${2:-480}" ;;
     lammps) lammpsrun ;;
+    repro) shift; repro "$@" ;;
     worlds) worlds "${2:-.dev/preworlds}" ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;

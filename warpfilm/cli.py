@@ -279,8 +279,9 @@ def _cmd_study(args):
         print(format_status(*open_workspace(args.out or args.study)))
         return 0
     res = run_study(args.study, args.out, workers=args.workers, scheduler=args.scheduler, device=args.device,
-                    runs_per_gpu=args.runs_per_gpu, retry_failed=args.retry_failed, worlds=args.worlds)
-    return 0 if res.left == 0 and res.failed == 0 else 1
+                    runs_per_gpu=args.runs_per_gpu, retry_failed=args.retry_failed, worlds=args.worlds,
+                    in_process=args.in_process, only=args.only)
+    return 0 if res.failed == 0 and (res.left == 0 or args.only) else 1
 
 
 def _cmd_studies(args):
@@ -367,6 +368,10 @@ def main(argv=None) -> int:
     st.add_argument("--worlds", default="auto", type=_worlds_arg, metavar="N|auto",
                     help="small points (<= 50 000 cells + gel particles) run as the worlds of one batch: up to N per "
                          "batch (1 = never); auto: up to 64 on a GPU, none on the CPU (docs/worlds.md)")
+    st.add_argument("--in-process", action="store_true",
+                    help="run the points here, one after another, without Dask (one GPU; no Dask installed)")
+    st.add_argument("--only", action="append", default=None, metavar="FIELD=V1,V2",
+                    help="run only the points with these axis values now (repeatable; the rest stay left)")
     st.set_defaults(func=_cmd_study)
     sl = sub.add_parser("studies", help="list built-in studies")
     sl.set_defaults(func=_cmd_studies)

@@ -145,6 +145,8 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
                 stats = resume(out, device=dev, progress=False, stream=log)
             else:
                 stats = start(scene, out, device=dev, overwrite=True, progress=False, stream=log)
+        if _stopped(stats):  # a signal: the run stopped at a checkpoint, unfinished; resumed by the next call
+            return _interrupted(pdir, status, stats, t0)
         with open_run(out) as r:
             rows = observe_run(r, quantities, times)
         _write_json(pdir / "observables.json", rows)
@@ -169,7 +171,6 @@ def run_points(pdirs, datas, quantities, times, device=None) -> list:
     files are bit for bit the same). A point already done is skipped; if any point has a run
     file from an earlier attempt, or the batch fails, every point not done runs alone
     (``run_point``: a resume, or its own error in its own status). Returns one result per point."""
-    from ..io import open_run
     from ..runner import default_device, start
     from ..scene import scene_from_dict
 
@@ -214,15 +215,8 @@ def run_points(pdirs, datas, quantities, times, device=None) -> list:
                                   progress=False, stream=log)
             wall = time.perf_counter() - t0
             for (k, status, st) in zip(todo, statuses, stats):
-                pdir = pdirs[k]
-                with open_run(pdir / "run.h5") as r:
-                    rows = observe_run(r, quantities, times)
-                _write_json(pdir / "observables.json", rows)
-                status.update(state="done", finished=time.time(), wall_s=wall, stepping_s=st["batch_wall_s"],
-                              steps=st["steps"], cells=st["cells"])
-                status.pop("heartbeat", None)
-                _write_json(pdir / "status.json", status)
-                results[k] = {"id": pdir.name, "state": "done", "wall_s": wall / len(todo), "rows": rows}
+                results[k] = (_interrupted(pdirs[k], status, st, t0) if _stopped(st) else
+                              _done_world(pdirs[k], status, st, wall, len(todo), quantities, times))
             return results
         except Exception:  # noqa: BLE001 (the points run alone below, each recording its own outcome)
             with open(pdirs[todo[0]] / "log.txt", "a") as log:
@@ -237,6 +231,37 @@ def run_points(pdirs, datas, quantities, times, device=None) -> list:
         if results[k] is None:
             results[k] = run_point(pdirs[k], datas[k], quantities, times, device)
     return results
+
+
+def _stopped(stats) -> bool:
+    """The run came back unfinished: stopped by a signal (or a wall limit) at a checkpoint
+    (``warpfilm.driver.drive``: ``wall_limited``; a world that had ended before keeps False)."""
+    return bool(stats.get("wall_limited"))
+
+
+def _interrupted(pdir: Path, status: dict, stats: dict, t0: float) -> dict:
+    """Record a point stopped before its end (its run file holds a checkpoint): ``interrupted``,
+    resumed by the next ``warpfilm study`` of the workspace; no observables are written."""
+    why = f"signal {stats['signal']}" if stats.get("signal") else "wall limit"
+    status.update(state="interrupted", stopped=why, finished=time.time(), wall_s=time.perf_counter() - t0,
+                  stepping_s=stats.get("wall_s"), steps=stats.get("steps"))
+    status.pop("heartbeat", None)
+    _write_json(pdir / "status.json", status)
+    return {"id": pdir.name, "state": "interrupted", "error": f"stopped by {why} at a checkpoint",
+            "wall_s": status["wall_s"], "rows": []}
+
+
+def _done_world(pdir: Path, status: dict, st: dict, wall: float, n: int, quantities, times) -> dict:
+    from ..io import open_run
+
+    with open_run(pdir / "run.h5") as r:
+        rows = observe_run(r, quantities, times)
+    _write_json(pdir / "observables.json", rows)
+    status.update(state="done", finished=time.time(), wall_s=wall, stepping_s=st["batch_wall_s"],
+                  steps=st["steps"], cells=st["cells"])
+    status.pop("heartbeat", None)
+    _write_json(pdir / "status.json", status)
+    return {"id": pdir.name, "state": "done", "wall_s": wall / n, "rows": rows}
 
 
 class _Heartbeats:

@@ -123,14 +123,49 @@ def pack_points(points, worlds, on_gpu: bool) -> list:
     return tasks
 
 
+def select_points(points, only) -> list:
+    """The points whose axis values match every ``only`` selector: ``"FIELD=V1,V2,..."`` (a
+    study axis; numbers compare to a relative 1e-9, other values as their text)."""
+    if not only:
+        return list(points)
+    sel = []
+    for spec in only:
+        name, eq, vals = str(spec).partition("=")
+        name = name.strip()
+        fields = sorted({f for p in points for f in p.values})
+        if not eq or not vals.strip():
+            raise ParameterError(f"--only {spec!r}: expected FIELD=VALUE[,VALUE...], FIELD one of {fields}")
+        if name not in fields:
+            raise ParameterError(f"--only {spec!r}: {name!r} is not an axis of this study (axes: {fields})")
+        sel.append((name, [v.strip().strip('"') for v in vals.split(",")]))
+
+    def match(v, texts):
+        for t in texts:
+            try:
+                if abs(float(v) - float(t)) <= 1e-9 * max(abs(float(v)), abs(float(t)), 1e-300):
+                    return True
+            except (TypeError, ValueError):
+                if str(v) == t:
+                    return True
+        return False
+
+    out = [p for p in points if all(match(p.values[n], texts) for n, texts in sel)]
+    if not out:
+        raise ParameterError(f"--only {' '.join(only)}: no point of the study matches")
+    return out
+
+
 def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None, device=None, runs_per_gpu=1,
               retry_failed=False, stream=sys.stderr, progress_interval=30.0, dashboard_address=":8787",
-              worlds="auto") -> StudyResult:
+              worlds="auto", in_process=False, only=None) -> StudyResult:
     """Run every point of a study that is not done (see the module docstring) and write the
     table. ``study_src``: a study file / built-in name (with ``out``) or a workspace.
     ``client``: an existing ``distributed.Client``; ``scheduler``: an address; else a
     ``LocalCluster``. ``device``: cpu, cuda (each worker's own GPU) or None (auto). ``worlds``:
-    how small points are packed into batches of worlds (``pack_points``)."""
+    how small points are packed into batches of worlds (``pack_points``). ``in_process``: run
+    the points one task after another in this process, without Dask (one GPU, or where Dask is
+    not installed). ``only``: selectors ``"FIELD=V1,V2"`` (``select_points``): run just those
+    points now; the others stay left for a later call."""
     if out is None:
         if not Path(study_src).is_dir():
             raise ParameterError(f"warpfilm study {study_src}: give --out DIR, the workspace for its points")
@@ -140,6 +175,9 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
     states = status_table(ws, st)
     todo = [r["point"] for r in states if r["state"] in ("left", "interrupted", "running")
             or (retry_failed and r["state"] == "failed")]
+    if only:
+        chosen = {p.id for p in select_points(st.points, only)}
+        todo = [p for p in todo if p.id in chosen]
     running_elsewhere = [r["point"].id for r in states if r["state"] == "running"]
     ndone = sum(r["state"] == "done" for r in states)
     stream.write(f"warpfilm study {st.name}: {len(st.points)} points, {ndone} done, "
@@ -147,10 +185,17 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
     if running_elsewhere:
         stream.write(f"  note: {len(running_elsewhere)} points look running (fresh heartbeat); if another "
                      f"warpfilm study works on this workspace, stop one of them\n")
-    if todo:
+    if todo and in_process:
+        _run_here(ws, st, todo, device, worlds, stream)
+    elif todo:
         _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stream, progress_interval,
                 dashboard_address, worlds)
-    table = write_table(ws, st)
+    try:
+        table = write_table(ws, st)
+    except ImportError:  # pyarrow absent (a bare GPU machine): the points' files hold every result
+        table = None
+        stream.write("  note: pyarrow is not installed: no table written; `warpfilm study DIR` writes it where "
+                     "pyarrow is (the points' observables.json files hold the results)\n")
     final = status_table(ws, st)
     res = StudyResult(ws, len(todo), sum(r["state"] == "done" for r in final),
                       sum(r["state"] == "failed" for r in final),
@@ -216,6 +261,41 @@ def _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stre
             o.close()
 
 
+def _run_here(ws, st, todo, device, worlds, stream):
+    """The points in this process, one task (a point, or a batch of worlds) after another."""
+    dev = device if device not in (None, "auto") else None
+    on_gpu = dev != "cpu" and (dev is not None or gpu_count() > 0)
+    tasks = pack_points(todo, worlds, on_gpu)
+    t0 = time.time()
+    total, ndone, nfail, walls = sum(len(t) for t in tasks), 0, 0, []
+    stream.write(f"  in this process (no Dask): {total} points as {len(tasks)} tasks on {dev or 'the default device'}\n")
+    for t in tasks:
+        pdirs = [str(ws / "points" / p.id) for p in t]
+        if len(t) == 1:
+            rs = [run_point(pdirs[0], t[0].data, st.quantities, st.times, dev)]
+        else:
+            rs = run_points(pdirs, [p.data for p in t], st.quantities, st.times, dev)
+        stopped = False
+        for p, r in zip(t, rs):
+            if r["state"] == "done":
+                ndone += 1
+                walls.append(r.get("wall_s") or 0.0)
+            elif r["state"] == "interrupted":
+                stopped = True
+                stream.write(f"  point {p.id} ({_label(p)}) {r.get('error')}: run the study again to resume it\n")
+            else:
+                nfail += 1
+                stream.write(f"  point {p.id} ({_label(p)}) failed: {r.get('error')}\n")
+        if stopped:  # a signal: the points after it are left for the next call
+            stream.write("  stopped by a signal; the points not done stay left\n")
+            break
+        left = total - ndone - nfail
+        eta = f", ETA {_hms(np.mean(walls) * left)}" if walls and left else ""
+        stream.write(f"  [{_hms(time.time() - t0)}] done {ndone}/{total}, failed {nfail}, left {left}{eta}"
+                     f" (last: {', '.join(_label(p) for p in t)}, {_hms(sum(r.get('wall_s') or 0 for r in rs))})\n")
+        stream.flush()
+
+
 def _progress(ws, st, futs, slots, stream, interval, wait):
     t0 = time.time()
     pending = set(futs)
@@ -246,6 +326,8 @@ def _progress(ws, st, futs, slots, stream, interval, wait):
             for p, r in zip(task, rs):
                 if r["state"] == "done":
                     walls.append(r.get("wall_s") or 0.0)
+                elif r["state"] == "interrupted":
+                    stream.write(f"  point {p.id} ({_label(p)}) {r.get('error')}: run the study again to resume it\n")
                 else:
                     nfail += 1
                     stream.write(f"  point {p.id} ({_label(p)}) failed: {r.get('error')}\n")

@@ -100,6 +100,14 @@ QUICK_COLONY = {"time step": ([("dt 1.2 s", ["numerics.steps_per_doubling=3000.0
 QUICK_GEL = ([("a 1.4 um", ["gel.lattice_constant=1.4"], False)], ("a 1.15 um", []))
 
 
+#: the settings that are a ``numerics.preset`` (warpfilm/params.py NUMERICS_PRESETS): the table names them
+PRESET_OF = {"dt 0.36 s": "default", "dt 0.09 s": "accurate", "global dt 12 s": "fast"}
+
+
+def _named(label: str) -> str:
+    return f"{label} (preset {PRESET_OF[label]})" if label in PRESET_OF else label
+
+
 def _toml_str(s):
     return json.dumps(s)
 
@@ -237,6 +245,8 @@ def main():
     ap.add_argument("--knobs", nargs="+", default=None, metavar="KNOB",
                     help=f"only these colony knobs (of {', '.join([*COLONY_KNOBS, *EXTRA_KNOBS])}), no gel; "
                          "writes benchmarks/results/accuracy_cost_scheme.json and docs/img/accuracy_cost_scheme.png")
+    ap.add_argument("--tag", default=None, help="suffix of the JSON and figure names (default: '_scheme' with "
+                                                "--knobs, else none), e.g. _noise for a rerun beside the old numbers")
     a = ap.parse_args()
     if a.from_json:
         res = json.loads(Path(a.from_json).read_text())
@@ -333,7 +343,7 @@ def main():
             cells = " ".join(f"{fmt(k, r['error'][k]) + ' ±' + fmt(k, r['ci95'][k]).lstrip('+'):>16}" for k in obs)
             print(f" {'*' if r['default'] else ' '}{r['setting']:>14} {r['wall_s']:7.1f} {cells}")
             print(f"  {'':>14} -> {verdict(r)}")
-    tag = "_scheme" if a.knobs else ""
+    tag = a.tag if a.tag is not None else ("_scheme" if a.knobs else "")
     out = ws / "accuracy_cost_quick.json" if a.quick else ROOT / f"benchmarks/results/accuracy_cost{tag}.json"
     out.write_text(json.dumps(res, indent=1, default=float))
     fig = ws / "accuracy_cost_quick.png" if a.quick else ROOT / f"docs/img/accuracy_cost{tag}.png"
@@ -358,7 +368,7 @@ def markdown(res):
             " | ".join(("" if k not in f else fmt(k, f[k]).lstrip("+"))
                        for k in ("count", "radius_um", "height_um")) + \
             " | gel disp " + fmt("gel_displacement_um", f["gel_displacement_um"]).lstrip("+") + " | | |"
-        lines.append(f"| {kn['knob']} | ref. {ref['setting']} (spread = SD) | {ref['wall_s']:.1f} | {spread} | |")
+        lines.append(f"| {kn['knob']} | ref. {_named(ref['setting'])} (spread = SD) | {ref['wall_s']:.1f} | {spread} | |")
         for r in kn["rows"]:
             cells = []
             gel_cols = ("count", "radius_um", "height_um", "gel_displacement_um", None, None, None)
@@ -371,7 +381,7 @@ def markdown(res):
                     c = "gel disp " + c
                 cells.append(f"**{c}**" if k in r["biased"] else c)
             v = ("biased: " + ", ".join(SHORT[k] for k in r["biased"])) if r["biased"] else "no bias detected"
-            lines.append(f"| | {r['setting']}{' *' if r['default'] else ''} | {r['wall_s']:.1f} | "
+            lines.append(f"| | {_named(r['setting'])}{' *' if r['default'] else ''} | {r['wall_s']:.1f} | "
                          + " | ".join(cells) + f" | {v} |")
     return head + "\n".join(lines) + "\n"
 

@@ -119,6 +119,8 @@ def cmd_modulus(a):
     }
     if a.graded_only:  # the uniform network's values from an earlier run (its block size differs)
         cases = {k: v for k, v in cases.items() if k.startswith("graded, coarse") or k.startswith("graded, straddling")}
+    if a.case:  # e.g. --case straddling: only the cases whose name holds it
+        cases = {k: v for k, v in cases.items() if a.case in k}
     rows = []
     print(f"block {a.size:g}^3 um, requested Y = 1000 Pa, float64, {a.steps} steps; grading ratio {a.ratio:g}")
     print(f"{'case':44s} {'N':>7s} {'s inner':>11s} {'Y [Pa]':>8s} {'nu':>6s} {'G [Pa]':>8s} {'Y/2(1+nu)':>9s}")
@@ -287,6 +289,7 @@ def main(argv=None):
     m.add_argument("--ratio", type=float, default=1.2)
     m.add_argument("--graded-only", action="store_true", help="only the coarse and straddling blocks")
     m.add_argument("--tag", default="", help="suffix of the results file")
+    m.add_argument("--case", default="", help="only the cases whose name holds this text (e.g. straddling)")
     c = sub.add_parser("cavity")
     c.add_argument("--box", type=float, default=40.0)
     c.add_argument("--radius", type=float, default=3.0)

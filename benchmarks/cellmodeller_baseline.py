@@ -12,7 +12,7 @@ PyOpenCL and PoCL (the portable OpenCL CPU driver) from the registry:
 then
 
     python benchmarks/cellmodeller_baseline.py --cellmodeller-python /tmp/cmvenv/bin/python \\
-        [--cells 5000] [--scheme block|global] [--time-step 0.36]
+        [--cells 5000] [--scheme block|global] [--time-step 0.36] [--presets default fast accurate]
 
 CellModeller side: its ``CLBacterium`` (constraint-based contacts solved by conjugate gradients on
 OpenCL, ``jitter_z=True``: a 3-D colony), the Tutorial_1a model (target volume 3.5–4 µm³ then
@@ -96,20 +96,27 @@ def run_cellmodeller(python: str, cells: int, reps: int) -> list[dict]:
     return json.loads(line[len("RESULT "):])
 
 
-def run_warpfilm(cells: int, scheme: str, dt: float, reps: int) -> list[dict]:
+def pocl_device(python: str) -> str:
+    """The OpenCL platform and device CellModeller runs on (its clPlatformNum/clDeviceNum 0)."""
+    code = ("import pyopencl as cl; p = cl.get_platforms()[0]; d = p.get_devices()[0]; "
+            "print(p.name, '/', p.version, '/', d.name, '/', d.max_compute_units, 'compute units')")
+    r = subprocess.run([python, "-c", code], capture_output=True, text=True)
+    return r.stdout.strip() or f"unknown ({r.stderr.strip()[-200:]})"
+
+
+def run_warpfilm(cells: int, sets: list, reps: int) -> list[dict]:
     import warpfilm as wf  # noqa: F401
     from warpfilm.runner import build_scene
     from warpfilm.scene import load_scene
 
     out = []
     for rep in range(reps + 1):  # the first run loads the kernels and is not reported
-        sc = load_scene("colony", [f"run.stop_count={cells}", f'numerics.scheme="{scheme}"',
-                                   f"numerics.time_step={dt}", f"dynamics.seed={rep}"])
+        sc = load_scene("colony", [f"run.stop_count={cells}", *sets, f"dynamics.seed={rep}"])
         model, sim = build_scene(sc, device="cpu")
         st = sim.run(100 * 3600.0, stop_count=cells if rep else 2)
         row = {"wall_s": st["wall_s"], "steps": st["steps"], "cells": st["cells"], "dt_s": model.dt,
-               "simulated_h": st["steps"] * model.dt / 3600.0}
-        if scheme == "global":
+               "scheme": sc.params.numerics.scheme, "simulated_h": st["steps"] * model.dt / 3600.0}
+        if sc.params.numerics.scheme == "global":
             row["solve"] = sim.solver.solve_stats()
         if rep:
             out.append(row)
@@ -123,16 +130,25 @@ def main():
     ap.add_argument("--scheme", default="block", choices=("block", "global"))
     ap.add_argument("--time-step", type=float, default=0.36)
     ap.add_argument("--reps", type=int, default=2)
+    ap.add_argument("--cm-reps", type=int, default=None, help="CellModeller's runs (default --reps; the first is cold)")
+    ap.add_argument("--presets", nargs="+", default=None, choices=("default", "accurate", "fast"),
+                    help="run warpfilm once per numerics.preset (instead of --scheme/--time-step)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks/results/cellmodeller_baseline.json"))
     a = ap.parse_args()
     load = os.getloadavg()
     res = {"date": time.strftime("%Y-%m-%d %H:%M"), "device": "cpu", "cells": a.cells, "load_before": load,
            "command": " ".join(["python benchmarks/cellmodeller_baseline.py", *sys.argv[1:]])}
     if a.cellmodeller_python:
-        res["cellmodeller"] = run_cellmodeller(a.cellmodeller_python, a.cells, a.reps)
+        res["opencl_device"] = pocl_device(a.cellmodeller_python)
+        res["cellmodeller"] = run_cellmodeller(a.cellmodeller_python, a.cells, a.cm_reps or a.reps)
     else:
         print("no --cellmodeller-python: CellModeller not run (see this file's docstring to install it)")
-    res["warpfilm"] = {"scheme": a.scheme, "time_step_s": a.time_step,
-                       "runs": run_warpfilm(a.cells, a.scheme, a.time_step, a.reps)}
+    if a.presets:
+        res["warpfilm_presets"] = {p: run_warpfilm(a.cells, [f'numerics.preset="{p}"'], a.reps) for p in a.presets}
+    else:
+        res["warpfilm"] = {"scheme": a.scheme, "time_step_s": a.time_step,
+                           "runs": run_warpfilm(a.cells, [f'numerics.scheme="{a.scheme}"',
+                                                          f"numerics.time_step={a.time_step}"], a.reps)}
     res["load_after"] = os.getloadavg()
     print(f"colony 1 -> {a.cells} cells on this CPU ({res['date']}, load {load[0]:.1f} before, "
           f"{res['load_after'][0]:.1f} after)")
@@ -140,10 +156,16 @@ def main():
     for i, r in enumerate(res.get("cellmodeller", [])):
         print(f"{'CellModeller (PoCL, dt 0.025)':>34} {('cold' if i == 0 else 'warm'):>4} {r['wall_s']:8.1f} "
               f"{r['steps']:8d} {r['cells']:6d}")
-    for i, r in enumerate(res["warpfilm"]["runs"]):
-        print(f"{f'warpfilm {a.scheme} dt {a.time_step:g} s':>34} {i + 1:>4} {r['wall_s']:8.1f} {r['steps']:8d} "
-              f"{r['cells']:6d}" + (f"  solve {r['solve']}" if "solve" in r else ""))
-    out = ROOT / "benchmarks/results/cellmodeller_baseline.json"
+    runs = ({f"warpfilm preset {p}": rs for p, rs in res["warpfilm_presets"].items()} if a.presets
+            else {f"warpfilm {a.scheme} dt {a.time_step:g} s": res["warpfilm"]["runs"]})
+    for label, rs in runs.items():
+        for i, r in enumerate(rs):
+            name = f"{label} ({r['scheme']} {r['dt_s']:g} s)" if a.presets else label
+            print(f"{name:>34} {i + 1:>4} {r['wall_s']:8.1f} {r['steps']:8d} {r['cells']:6d}"
+                  + (f"  solve {r['solve']}" if "solve" in r else ""))
+    if "opencl_device" in res:
+        print(f"CellModeller's OpenCL device: {res['opencl_device']}")
+    out = Path(a.out)
     out.write_text(json.dumps(res, indent=1))
     print(f"wrote {out}")
 

@@ -1,6 +1,7 @@
 """Biofilms in the graded gel against the uniform one (issue 26): the graded-gel studies' table,
 each observable at each frame time, the uniform ensemble's mean ± 95 % interval and each graded
 variant's difference from it with its Welch 95 % interval ("inside" when the interval holds 0).
+``--reference VARIANT`` compares against another variant (fast-preset-g2-small: "block 1.8 s").
 
     warpfilm study graded-gel-g2-small --out studies/graded-gel-g2-small --device cpu
     python benchmarks/graded_ensembles.py studies/graded-gel-g2-small [--times 6]
@@ -30,10 +31,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("workspace", type=Path)
     ap.add_argument("--times", type=float, nargs="*", default=None, help="frame times [h] (default: every one)")
+    ap.add_argument("--reference", default="uniform", help="the variant the others are compared with (default uniform)")
     a = ap.parse_args(argv)
     ws, st = open_workspace(a.workspace)
     rows = [r for r in table_rows(a.workspace, st) if r["status"] == "done"]
-    variants = sorted({r["variant"] for r in rows}, key=lambda v: (v != "uniform", v))
+    ref = a.reference
+    variants = sorted({r["variant"] for r in rows}, key=lambda v: (v != ref, v))
+    if ref not in variants:
+        ap.error(f"--reference {ref!r}: no done point of that variant (variants: {variants})")
     done = {v: len({r["seed"] for r in rows if r["variant"] == v}) for v in variants}
     print(f"{st.name}: done seeds per variant {done} (of {len(st.seeds)})")
     cols = [c for c in rows[0] if c not in SKIP] if rows else []
@@ -42,10 +47,10 @@ def main(argv=None):
     for t in times:
         at = [r for r in rows if abs(r["time_h"] - t) < 1e-6]
         for c in cols:
-            base = [r[c] for r in at if r["variant"] == "uniform"]
+            base = [r[c] for r in at if r["variant"] == ref]
             m, h, n = mean_ci(base)
-            row = {"time_h": t, "observable": c, "uniform": [m, h, n]}
-            line = f"t = {t:4.1f} h {c:24s} uniform {m:10.4g} ± {h:<9.3g} (n={n})"
+            row = {"time_h": t, "observable": c, ref: [m, h, n]}
+            line = f"t = {t:4.1f} h {c:24s} {ref} {m:10.4g} ± {h:<9.3g} (n={n})"
             for v in variants[1:]:
                 other = [r[c] for r in at if r["variant"] == v]
                 d, dh = diff_ci(other, base)
@@ -58,7 +63,7 @@ def main(argv=None):
     res = HERE / "results" / f"graded_ensembles_{st.name}.json"
     res.parent.mkdir(parents=True, exist_ok=True)
     res.write_text(json.dumps({"study": st.name, "command": "python benchmarks/graded_ensembles.py " + " ".join(
-        sys.argv[1:]), "date": time.strftime("%Y-%m-%d"), "done_seeds": done, "rows": out}, indent=1, default=float))
+        sys.argv[1:]), "date": time.strftime("%Y-%m-%d"), "done_seeds": done, "reference": ref, "rows": out}, indent=1, default=float))
     print(f"wrote {res.relative_to(HERE.parent)}")
     return 0
 

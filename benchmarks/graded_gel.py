@@ -158,8 +158,13 @@ def cavity_run(p, box, a, b, u0, steps, snaps, exact, fine_radius=None):
     anchor = np.zeros(gel.count, dtype=np.int32)
     anchor[wall | outside] = 7
     xr = x0.copy()
-    # the wall shell follows the exact field, so the solution below holds from its outer edge on
-    xr[wall] += (exact(r[wall]) / r[wall])[:, None] * d[wall]
+    # the wall shell and every anchored particle beyond b follow the exact field (a Dirichlet
+    # condition at each anchored particle's own position): the solution then holds between
+    # them whatever the boundary's roughness. (Anchoring those beyond b at zero displacement put
+    # the effective boundary about half a local spacing beyond b: +24 % near b in the graded
+    # network, whose spacing there is ~3.5 µm, exactly the exact field's change for b → b + 1.75 µm.)
+    held = wall | outside
+    xr[held] += (exact(r[held]) / r[held])[:, None] * d[held]
     gel.anchor.assign(anchor)
     gel.x_ref.assign(xr.astype(model.np_real))
     sim = wf.Simulation(model, capacity=2)

@@ -200,8 +200,8 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
     res = StudyResult(ws, len(todo), sum(r["state"] == "done" for r in final),
                       sum(r["state"] == "failed" for r in final),
                       sum(r["state"] not in ("done", "failed") for r in final), table)
-    stream.write(f"study {st.name}: {res.done} done, {res.failed} failed, {res.left} left; table {table} "
-                 f"(and .csv); figures: warpfilm study-report {ws}\n")
+    where = f"table {table} (and .csv); figures: warpfilm study-report {ws}" if table else "no table (no pyarrow)"
+    stream.write(f"study {st.name}: {res.done} done, {res.failed} failed, {res.left} left; {where}\n")
     return res
 
 

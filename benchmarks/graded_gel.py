@@ -13,9 +13,11 @@ network's), (b) a half ball on the block's bottom face of radius size/4 (the mea
 60 % is coarse, s from ~1.5 up), (c) a ball of radius size/5 at the block's centre (the
 transition runs through the measured part); its k_r calibrated on the fine region's interior; stress volume-weighted (Σ W_i / Σ V_i, V_i = s_i³/ρ₀).
 
-*cavity*: a spherical cavity of radius a in a ball of gel of radius b (particles outside b held
-fixed), its wall (a shell of 1 µm) displaced radially by the exact field
-u(r) = u₀ a² (1/r² − r/b³)/(1/a² − a/b³) (linear elasticity, u(a) = u₀, u(b) = 0, any ν). Radial displacement binned in 1 µm shells from
+*cavity*: a spherical cavity of radius a in a ball of gel of radius b, its wall (a shell of 1 µm)
+and every particle outside b held at the exact field u(r) = u₀ a² (1/r² − r/b³)/(1/a² − a/b³)
+(linear elasticity, u(a) = u₀, u(b) = 0, any ν; each held particle at its own r, so a rough
+boundary does not move it — held at zero beyond b, the boundary sat about half a local spacing
+out: +24 % next to b in a coarse layer, in graded_cavity.json of 2026-12-18). Radial displacement binned in 1 µm shells from
 1.5 a to 0.85 b after relaxation, for the uniform network and a graded one whose fine region
 ends at 2a; the transient u(r, t) of both at the same times (a reflection at the transition
 would show as a graded–uniform difference growing there).
@@ -255,12 +257,13 @@ def _step_time(scene_sets, steps, label):
     model, sim = build([sc], device="cpu")
     t_build = time.perf_counter() - t0
     sim.step(2)  # compile, first launches
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sim.step(steps)
     sim.check()
     dt = (time.perf_counter() - t0) / steps
-    return {"case": label, "particles": sim.gel.count, "build_s": t_build, "step_s": dt,
-            "particle_steps_per_s": sim.gel.count / dt}
+    cpu = (time.process_time() - c0) / steps  # Warp's CPU kernels run on one thread: this process's own time
+    return {"case": label, "particles": sim.gel.count, "build_s": t_build, "step_s": dt, "cpu_step_s": cpu,
+            "particle_steps_per_s": sim.gel.count / dt, "cpu_particle_steps_per_s": sim.gel.count / cpu}
 
 
 def cmd_steptime(a):
@@ -274,15 +277,19 @@ def cmd_steptime(a):
         rows.append(_step_time(box8, a.steps, "uniform, 1/8 of the paper-size box"))
         for r in rows[-2:]:
             print(f"  {r['case']:38s} {r['particles']:9d} particles  build {r['build_s']:6.1f} s  "
-                  f"{1e3 * r['step_s']:8.1f} ms/step  {r['particle_steps_per_s']:.3g} particle-steps/s")
+                  f"{1e3 * r['step_s']:8.1f} ms/step wall, {1e3 * r['cpu_step_s']:8.1f} ms/step CPU  "
+                  f"{r['cpu_particle_steps_per_s']:.3g} particle-steps per CPU-s")
     g = [r for r in rows if r["case"].startswith("graded")]
     u = [r for r in rows if r["case"].startswith("uniform")]
-    full_uniform = 6.26e6 / np.mean([r["particle_steps_per_s"] for r in u])
-    graded = np.mean([r["step_s"] for r in g])
-    print(f"paper-size G-II per step on this CPU: graded {graded:.2f} s measured; uniform {full_uniform:.2f} s "
-          f"(its 1/8 box's rate × 6.26·10⁶ particles); ratio {full_uniform / graded:.1f}")
-    _record("steptime", rows, {"uniform_full_step_s_from_rate": full_uniform, "graded_step_s": graded,
-                               "ratio": full_uniform / graded})
+    out = {}
+    for key, rate in (("step_s", "particle_steps_per_s"), ("cpu_step_s", "cpu_particle_steps_per_s")):
+        full_uniform = 6.26e6 / np.mean([r[rate] for r in u])
+        graded = np.mean([r[key] for r in g])
+        out[key] = {"uniform_full_from_rate": full_uniform, "graded": graded, "ratio": full_uniform / graded}
+        print(f"paper-size G-II per step on this CPU ({'wall' if key == 'step_s' else 'CPU'} time): graded "
+              f"{graded:.3f} s measured; uniform {full_uniform:.2f} s (its 1/8 box's rate × 6.26·10⁶ particles); "
+              f"ratio {full_uniform / graded:.1f}")
+    _record("steptime", rows, out)
 
 
 def main(argv=None):

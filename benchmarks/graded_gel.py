@@ -270,7 +270,7 @@ def cmd_steptime(a):
     """CPU time per step of the paper-size G-II, graded (the whole box) against uniform (its
     1/8 box, 100 × 100 × 60 µm, whose per-particle cost is the full box's: the uniform full box
     is 6.3·10⁶ particles, a ~20 min build here), alternated ``--repeat`` times."""
-    box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]"]
+    box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]", 'gel.grading="off"']
     rows = []
     for k in range(a.repeat):
         rows.append(_step_time(['gel.grading="on"'], a.steps, "graded, paper size"))

@@ -143,6 +143,10 @@ def test_estimates_agree_with_the_measured_runs():
     assert 216.7 / 1.5 < small["cpu"]["total_s"] < 216.7 * 1.5
     colony = estimate_wall(load_scene("colony"))
     assert 7.2 / 1.5 < colony["cpu"]["total_s"] < 7.2 * 1.5
+    # the fast preset (global scheme): its solve's cost per step counts (the 7 h colony alone: 4.6 s
+    # of stepping for 2100 steps, benchmarks/RESULTS.md §Globally implicit step); it did not before
+    fast = estimate_wall(load_scene("colony", ['numerics.preset="fast"', "run.duration=25200.0"]))
+    assert fast["steps"] == 2100 and 4.6 / 1.5 < fast["cpu"]["total_s"] < 4.6 * 1.5
 
 
 def test_gel_scene_without_cell_gel_warns_naming_the_effect():

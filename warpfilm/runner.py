@@ -54,6 +54,11 @@ RATES = {
         "cell_rate": 5.2e5,
         # gel build [particles, s]: §Gel step throughput (build column) and §Full-size G-II started on the CPU (~19 min)
         "build": ((9236, 0.34), (96456, 3.89), (983549, 69.3), (6262334, 1140.0)),
+        # numerics.scheme = "global": its conjugate-gradient solve adds a roughly fixed cost per step
+        # (the launches of its iterations), §Globally implicit step: the 7 h colony alone 2.19 ms per step
+        # at 12 s against block's 0.14 ms at 0.36 s (+2.05 ms); 1 -> 5000 cells 4.6 against 1.9 ms (+2.7 ms),
+        # §CellModeller — on a GPU it has not been measured, so the GPU estimate has no such term
+        "global_step_overhead": 2.3e-3,
     },
     "cuda": {
         "what": "one NVIDIA H100, captured CUDA graphs",
@@ -120,6 +125,8 @@ def estimate_wall(scene, settings: dict | None = None) -> dict:
     out = {"steps": steps, "particles": m, "cells_end": float(n[-1]), "dt": dt}
     c = RATES["cpu"]
     cpu_step = np.mean(n / c["cell_rate"] + m / c["gel_rate"])
+    if params.numerics.scheme == "global" and "growth" in scene.effects:
+        cpu_step += c["global_step_overhead"]
     cpu_build = _loglog(c["build"], m) if m else 0.0
     out["cpu"] = {"build_s": cpu_build, "step_s": float(cpu_step), "total_s": cpu_build + steps * float(cpu_step),
                   "what": c["what"]}
@@ -128,7 +135,9 @@ def estimate_wall(scene, settings: dict | None = None) -> dict:
     gel = max(g["gel_floor"], m / g["gel_rate"]) if m else 0.0
     gpu_step = float(np.mean(cells + gel)) if m else float(np.mean(cells))
     gpu_build = g["startup_per_particle"] * m
-    out["cuda"] = {"build_s": gpu_build, "step_s": gpu_step, "total_s": gpu_build + steps * gpu_step, "what": g["what"]}
+    gwhat = g["what"] + ("; the global scheme's solve not measured on a GPU, not counted"
+                         if params.numerics.scheme == "global" else "")
+    out["cuda"] = {"build_s": gpu_build, "step_s": gpu_step, "total_s": gpu_build + steps * gpu_step, "what": gwhat}
     return out
 
 

@@ -248,7 +248,7 @@ def cmd_cost(a):
     _record("cost", rows)
 
 
-def _step_time(scene_sets, steps, label):
+def _built(scene_sets, label):
     from warpfilm.runner import build
     from warpfilm.scene import load_scene
 
@@ -257,28 +257,37 @@ def _step_time(scene_sets, steps, label):
     model, sim = build([sc], device="cpu")
     t_build = time.perf_counter() - t0
     sim.step(2)  # compile, first launches
+    sim.check()
+    print(f"  built {label}: {sim.gel.count} particles in {t_build:.0f} s", flush=True)
+    return {"case": label, "sim": sim, "particles": sim.gel.count, "build_s": t_build}
+
+
+def _step_time(b, steps):
+    sim = b["sim"]
     t0, c0 = time.perf_counter(), time.process_time()
     sim.step(steps)
     sim.check()
     dt = (time.perf_counter() - t0) / steps
     cpu = (time.process_time() - c0) / steps  # Warp's CPU kernels run on one thread: this process's own time
-    return {"case": label, "particles": sim.gel.count, "build_s": t_build, "step_s": dt, "cpu_step_s": cpu,
-            "particle_steps_per_s": sim.gel.count / dt, "cpu_particle_steps_per_s": sim.gel.count / cpu}
+    return {"case": b["case"], "particles": b["particles"], "build_s": b["build_s"], "step_s": dt, "cpu_step_s": cpu,
+            "particle_steps_per_s": b["particles"] / dt, "cpu_particle_steps_per_s": b["particles"] / cpu}
 
 
 def cmd_steptime(a):
     """CPU time per step of the paper-size G-II, graded (the whole box) against uniform (its
     1/8 box, 100 × 100 × 60 µm, whose per-particle cost is the full box's: the uniform full box
-    is 6.3·10⁶ particles, a ~20 min build here), alternated ``--repeat`` times."""
+    is 6.3·10⁶ particles, a ~20 min build here): each built once, then stepped in turn
+    ``--repeat`` times (alternated in one process; wall and this process's CPU time)."""
     box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]", 'gel.grading="off"']
+    built = [_built(['gel.grading="on"'], "graded, paper size"), _built(box8, "uniform, 1/8 of the paper-size box")]
     rows = []
     for k in range(a.repeat):
-        rows.append(_step_time(['gel.grading="on"'], a.steps, "graded, paper size"))
-        rows.append(_step_time(box8, a.steps, "uniform, 1/8 of the paper-size box"))
-        for r in rows[-2:]:
+        for b in built:
+            rows.append(_step_time(b, a.steps))
+            r = rows[-1]
             print(f"  {r['case']:38s} {r['particles']:9d} particles  build {r['build_s']:6.1f} s  "
                   f"{1e3 * r['step_s']:8.1f} ms/step wall, {1e3 * r['cpu_step_s']:8.1f} ms/step CPU  "
-                  f"{r['cpu_particle_steps_per_s']:.3g} particle-steps per CPU-s")
+                  f"{r['cpu_particle_steps_per_s']:.3g} particle-steps per CPU-s", flush=True)
     g = [r for r in rows if r["case"].startswith("graded")]
     u = [r for r in rows if r["case"].startswith("uniform")]
     out = {}
@@ -313,7 +322,7 @@ def main(argv=None):
     sub.add_parser("cost")
     t = sub.add_parser("steptime")
     t.add_argument("--steps", type=int, default=20)
-    t.add_argument("--repeat", type=int, default=2)
+    t.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args(argv)
     {"modulus": cmd_modulus, "cavity": cmd_cavity, "cost": cmd_cost, "steptime": cmd_steptime}[a.cmd](a)
     return 0

@@ -6,8 +6,8 @@
 #   bash benchmarks/gpu_session.sh            # benchmarks (~6 min on an H100/H200)
 #   bash benchmarks/gpu_session.sh g2 SECONDS # full-size G-II for SECONDS of stepping, then stop
 #                                             # at a checkpoint in /tmp/g2.h5
-#   bash benchmarks/gpu_session.sh g2resume SECONDS  # continue it (the 12 h run is ~24 min on an
-#                                             # H100: one g2 call and two g2resume calls of 500 s)
+#   bash benchmarks/gpu_session.sh g2resume SECONDS  # continue it (g2 uses the graded gel: the 12 h run is
+#                                             # ~2 min on an H100, projected; uniform, ~22 min: g2rate below)
 #   bash benchmarks/gpu_session.sh quick      # graph check, consistency, cell throughput, profiles (~3 min)
 #   bash benchmarks/gpu_session.sh diag       # the float32 cells+gel fault diagnosis of 2026-12-13
 #   bash benchmarks/gpu_session.sh vert [N] [S] # verticalization of 4 colonies on glass to N cells (≤ S s)
@@ -24,7 +24,7 @@
 #   bash benchmarks/gpu_session.sh speedg2resume S  # continue it; the last call prints the chain:
 #                                             # stepping time summed over the calls, ms/step, cells
 #   bash benchmarks/gpu_session.sh g2rate S   # ms/step of the paper-size G-II for S s of stepping (SPEED_G2_SETS:
-#                                             # overrides, e.g. 'gel.grading="on"'; the baseline of a chain)
+#                                             # overrides, e.g. 'gel.grading="off"' for the uniform baseline)
 #   bash benchmarks/gpu_session.sh repro STUDY S [FIELD=V1,V2 ...]  # a study's points (those selected) in
 #                                             # this process for at most S s; the workspace, run files cut to
 #                                             # cells and frames, comes back as $OUT/ws_STUDY.tgz (benchmarks/pack_workspace.py)
@@ -49,7 +49,7 @@ log() { echo "=== $(date +%T) $*"; }
 keep() { cp -f benchmarks/results/*.json /tmp/res/ 2>/dev/null; tar czf "$OUT/res.tgz" -C /tmp res; }
 py=${PY:-python3}
 case $py in */*) py="$(cd "$(dirname "$py")" && pwd)/$(basename "$py")" ;; esac  # the speed modes run some commands from /tmp
-BOX8=(--set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]")  # G-II at 1/8 of its volume
+BOX8=(--set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]" --set 'gel.grading="off"')  # uniform G-II at 1/8 of its volume
 
 graphs() {
   log "captured graphs on gel scenes (cells and gel neighbour searches in one captured step)"

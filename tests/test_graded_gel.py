@@ -180,3 +180,25 @@ def test_resume_of_a_graded_run_is_bit_identical(tmp_path):
                     assert np.array_equal(ds[()], fb[g][name][()], equal_nan=True), (g, name)
     with wf.open_run(b) as run:
         assert run.gel_network()["region"]["radius"] == 5.0
+
+
+def test_patterned_stiffness_on_a_graded_network():
+    """The soft cylinder reaches into the coarse gel unchanged: every particle inside it, fine or
+    coarse, has the soft factor, and the graded patterned network is stress-free at rest and stays
+    still over 200 steps (the paper-size patterned-gel scene uses the graded gel)."""
+    sets = ["box.lo=[-10.0,-10.0,0.0]", "box.hi=[10.0,10.0,10.0]", *GRADED, "gel.soft_cylinder_radius=4.0"]
+    model, sim = build([load_scene("patterned-gel-small", sets)], device="cpu")
+    gel = sim.gel
+    x = gel.x_ref.numpy().astype(np.float64)
+    s = gel.hscale.numpy()
+    ymod = gel.ymod.numpy()
+    inside = np.hypot(x[:, 0], x[:, 1]) < 4.0
+    assert np.any(inside & (s > 1.5)) and np.any(inside & (s == 1.0))  # the cylinder crosses the transition
+    np.testing.assert_allclose(ymod[inside], 0.1)
+    np.testing.assert_allclose(ymod[~inside], 1.0)
+    x0 = sim.state.gel_x.numpy().copy()
+    sim.step(200)
+    sim.check()
+    moved = np.linalg.norm(sim.state.gel_x.numpy() - x0, axis=1)
+    far = np.linalg.norm(x - np.array([0.0, 0.0, 0.0]), axis=1) > 6.0  # away from the seed cell's void
+    assert np.all(np.isfinite(moved)) and moved[far].max() < 0.05 * model.params.gel.spacing

@@ -90,9 +90,12 @@ def test_preset_validation_names_the_preset():
         wf.Model(p, device="cpu", worlds=[p, p])
 
 
-def test_fast_preset_price_says_g2_small_is_not_measured():
+def test_fast_preset_price_names_its_measured_bias_in_gel():
+    """The price printed at every run states the g2-small measurement (fast-preset-g2-small,
+    benchmarks/RESULTS.md): stresses in gel nearly doubled."""
     text = NUMERICS_PRESETS["fast"]["price"]
-    assert "g2-small" in text and "NOT been measured" in text and "12 s" in NUMERICS_PRESETS["fast"]["what"]
+    assert "g2-small" in text and "pressure +92" in text and "not for stresses in gel" in text
+    assert "12 s" in NUMERICS_PRESETS["fast"]["what"]
 
 
 @pytest.mark.parametrize("preset", ["fast", None])

@@ -256,8 +256,10 @@ NUMERICS_PRESETS = {
         "price": "7 h colony on glass (~89 cells, 8 seeds): no observable biased against block 0.09 s "
                  "(pressure +7.8 +- 13.9%), 2.1x less stepping there and 13.5x to 5000 cells (accuracy at "
                  "5000 cells not measured); growth phases to 2000 cells differ from block 0.09 s by -0.024 to "
-                 "-0.032 in vertical fraction at 80-299 cells (4 seeds); on gel scenes (g2-small included) its "
-                 "price has NOT been measured (that needs an 8-seed study, not run yet)",
+                 "-0.032 in vertical fraction at 80-299 cells (4 seeds); on a gel scene (g2-small, graded gel, "
+                 "6 h, 4 seeds, against its block 1.8 s): 3.3x less stepping, shape, S, vertical fraction and "
+                 "gel displacement inside the intervals, but mean pressure +92 +- 14%, tau_eq +84 +- 28% and "
+                 "on-glass fraction -0.08 +- 0.06 at 6 h: not for stresses in gel",
     },
 }
 
@@ -275,7 +277,7 @@ class NumericsParams(_Validated):
     preset: str = _p("default", "", choices=tuple(NUMERICS_PRESETS),
                      doc="scheme and step together (docs/numerics.md §Presets): default = block at t_double/1e4 "
                          "(0.36 s); accurate = block at t_double/4e4 (0.09 s, the fine reference); fast = global at "
-                         "t_double/300 (12 s; measured on the colony only); explicit numerics.scheme, "
+                         "t_double/300 (12 s; on gel scenes it doubles the stresses); explicit numerics.scheme, "
                          "steps_per_doubling or time_step win over it")
     precision: str = _p("float32", "", choices=("float32", "float64"), doc="floating-point type of all kernels")
     integrator: str = _p("implicit", "", choices=("implicit", "explicit"),

@@ -209,7 +209,7 @@ def gel_network_kernels(real):
 
     @wp.kernel
     def pack_relax_graded(
-        grid: wp.uint64,
+        grids: wp.array(dtype=wp.uint64),
         d0: real,
         centre: vec,
         fine_radius: real,
@@ -221,12 +221,18 @@ def gel_network_kernels(real):
         x_out: wp.array(dtype=vec),
     ):
         """``pack_relax`` with the local diameter of the spacing field: pair diameter
-        d0·(sᵢ + sⱼ)/2, move capped at d0·sᵢ/4."""
+        d0·(sᵢ + sⱼ)/2, move capped at d0·sᵢ/4. ``grids[l]`` holds every particle in cells of
+        d0·2^l; a particle of scale s queries level floor(log2 s), so its reach spans 1–2.3
+        cells whatever s (one grid of d0 cells made a coarse particle visit ~10⁴ cells). The
+        reach is the largest pair diameter possible: s is Lipschitz (|sⱼ − sᵢ| ≤ slope·r), so
+        r < d0(sᵢ + sⱼ)/2 needs r < d0 sᵢ/(1 − d0·slope/2) — 1.105 d0 sᵢ at the default ratio."""
         i = wp.tid()
         xi = x[i]
         si = field_scale(xi, centre, fine_radius, slope, smax)
         dx = vec(real(0.0), real(0.0), real(0.0))
-        query = wp.hash_grid_query(grid, xi, real(1.6) * d0 * si)
+        level = wp.min(int(wp.floor(wp.log2(si))), grids.shape[0] - 1)
+        reach = d0 * si / wp.max(real(0.5), real(1.0) - real(0.5) * d0 * slope)
+        query = wp.hash_grid_query(grids[wp.max(level, 0)], xi, reach)
         j = int(0)
         while wp.hash_grid_query_next(query, j):
             if j != i:

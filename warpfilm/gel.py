@@ -275,6 +275,11 @@ class Gel:
         d0 = 0.95 * spacing
         dims = [max(1, min(512, int(math.ceil((h - l) / d0)) + 1)) for l, h in zip(lo, hi)]
         grid = wp.HashGrid(*dims, device=dev, dtype=real)
+        if region is not None:  # one grid per scale level: cells of d0·2^l (kernels pack_relax_graded)
+            sizes = [d0 * 2.0 ** lv for lv in range(int(math.floor(math.log2(region.max_factor) + 1e-9)) + 1)]
+            grids = [grid] + [wp.HashGrid(*[max(1, min(512, int(math.ceil((h - l) / c)) + 1)) for l, h in zip(lo, hi)],
+                                          device=dev, dtype=real) for c in sizes[1:]]
+            grid_ids = wp.array([g.id for g in grids], dtype=wp.uint64, device=dev)
         lo_v, hi_v = vec(*lo.astype(npr)), vec(*hi.astype(npr))
         t0 = time.perf_counter()
         for it in range(gp.packing_iterations):
@@ -282,12 +287,14 @@ class Gel:
                 progress.write(f"\r  building gel: {m} particles, packing sweep {it + 1}/{gp.packing_iterations} "
                                f"({time.perf_counter() - t0:.0f} s)")
                 progress.flush()
-            grid.build(xa, d0)
             if region is None:
+                grid.build(xa, d0)
                 wp.launch(k.pack_relax, dim=m, inputs=[grid.id, d0, lo_v, hi_v, xa], outputs=[xb], device=dev)
             else:
+                for g, c in zip(grids, sizes):
+                    g.build(xa, c)
                 wp.launch(k.pack_relax_graded, dim=m,
-                          inputs=[grid.id, d0, vec(*np.asarray(region.centre, dtype=npr)), region.radius,
+                          inputs=[grid_ids, d0, vec(*np.asarray(region.centre, dtype=npr)), region.radius,
                                   (region.ratio - 1.0) / region.a0, region.max_factor, lo_v, hi_v, xa],
                           outputs=[xb], device=dev)
             xa, xb = xb, xa

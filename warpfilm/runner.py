@@ -59,6 +59,10 @@ RATES = {
         # at 12 s against block's 0.14 ms at 0.36 s (+2.05 ms); 1 -> 5000 cells 4.6 against 1.9 ms (+2.7 ms),
         # §CellModeller — on a GPU it has not been measured, so the GPU estimate has no such term
         "global_step_overhead": 2.3e-3,
+        # a graded network's build per particle: the paper-size G-II's 489 271 particles in 160 s of CPU
+        # time (250 s wall beside other jobs), §The graded gel, second session — 1.8x the uniform
+        # build's 1140 s / 6.26·10⁶ per particle (its packing reaches over the local spacing)
+        "build_graded_per_particle": 160.0 / 489271,
     },
     "cuda": {
         "what": "one NVIDIA H100, captured CUDA graphs",
@@ -127,14 +131,16 @@ def estimate_wall(scene, settings: dict | None = None) -> dict:
     cpu_step = np.mean(n / c["cell_rate"] + m / c["gel_rate"])
     if params.numerics.scheme == "global" and "growth" in scene.effects:
         cpu_step += c["global_step_overhead"]
-    cpu_build = _loglog(c["build"], m) if m else 0.0
+    graded = "gel" in scene.effects and params.gel.grading == "on"
+    cpu_build = (c["build_graded_per_particle"] * m if graded else _loglog(c["build"], m)) if m else 0.0
     out["cpu"] = {"build_s": cpu_build, "step_s": float(cpu_step), "total_s": cpu_build + steps * float(cpu_step),
                   "what": c["what"]}
     g = RATES["cuda"]
     cells = np.array([_loglog(g["cells"], max(v, g["cells"][0][0])) for v in n])
     gel = max(g["gel_floor"], m / g["gel_rate"]) if m else 0.0
     gpu_step = float(np.mean(cells + gel)) if m else float(np.mean(cells))
-    gpu_build = g["startup_per_particle"] * m
+    # graded: not measured on a GPU; the uniform start-up per particle times the CPU's graded/uniform ratio
+    gpu_build = g["startup_per_particle"] * m * (c["build_graded_per_particle"] / (1140.0 / 6262334) if graded else 1.0)
     gwhat = g["what"] + ("; the global scheme's solve not measured on a GPU, not counted"
                          if params.numerics.scheme == "global" else "")
     out["cuda"] = {"build_s": gpu_build, "step_s": gpu_step, "total_s": gpu_build + steps * gpu_step, "what": gwhat}

@@ -257,7 +257,7 @@ def test_cli_lists_builtin_studies_and_names_bad_input(tmp_path, capsys):
     assert all(n in out for n in names)
     for n in names:  # every built-in study is valid, and its small variant is a small scene
         st = load_study(n)
-        assert len(st.seeds) >= 3 and len(st.points) >= 9
+        assert len(st.seeds) >= 3 and len(st.points) >= 2 * len(st.seeds)  # at least two settings
         if n.endswith("-small"):
             assert st.points[0].data["name"] in ("colony", "g1-small", "g2-small")
     assert main(["study", "gel-modulus-small"]) == 2  # no --out

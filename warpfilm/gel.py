@@ -273,12 +273,15 @@ class Gel:
         xa = wp.array(pts.astype(npr), dtype=vec, device=dev)
         xb = wp.empty_like(xa)
         d0 = 0.95 * spacing
-        dims = [max(1, min(512, int(math.ceil((h - l) / d0)) + 1)) for l, h in zip(lo, hi)]
-        grid = wp.HashGrid(*dims, device=dev, dtype=real)
+
+        def grid_of(cell):
+            return wp.HashGrid(*[max(1, min(512, int(math.ceil((h - l) / cell)) + 1)) for l, h in zip(lo, hi)],
+                               device=dev, dtype=real)
+
+        grid = grid_of(d0)
         if region is not None:  # one grid per scale level: cells of d0·2^l (kernels pack_relax_graded)
             sizes = [d0 * 2.0 ** lv for lv in range(int(math.floor(math.log2(region.max_factor) + 1e-9)) + 1)]
-            grids = [grid] + [wp.HashGrid(*[max(1, min(512, int(math.ceil((h - l) / c)) + 1)) for l, h in zip(lo, hi)],
-                                          device=dev, dtype=real) for c in sizes[1:]]
+            grids = [grid] + [grid_of(c) for c in sizes[1:]]
             grid_ids = wp.array([g.id for g in grids], dtype=wp.uint64, device=dev)
         lo_v, hi_v = vec(*lo.astype(npr)), vec(*hi.astype(npr))
         t0 = time.perf_counter()

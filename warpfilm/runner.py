@@ -140,7 +140,8 @@ def estimate_wall(scene, settings: dict | None = None) -> dict:
     gel = max(g["gel_floor"], m / g["gel_rate"]) if m else 0.0
     gpu_step = float(np.mean(cells + gel)) if m else float(np.mean(cells))
     # graded: not measured on a GPU; the uniform start-up per particle times the CPU's graded/uniform ratio
-    gpu_build = g["startup_per_particle"] * m * (c["build_graded_per_particle"] / (1140.0 / 6262334) if graded else 1.0)
+    uniform_per_particle = c["build"][-1][1] / c["build"][-1][0]  # the full-size uniform G-II's build
+    gpu_build = g["startup_per_particle"] * m * (c["build_graded_per_particle"] / uniform_per_particle if graded else 1.0)
     gwhat = g["what"] + ("; the global scheme's solve not measured on a GPU, not counted"
                          if params.numerics.scheme == "global" else "")
     out["cuda"] = {"build_s": gpu_build, "step_s": gpu_step, "total_s": gpu_build + steps * gpu_step, "what": gwhat}

@@ -147,14 +147,8 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
                 stats = start(scene, out, device=dev, overwrite=True, progress=False, stream=log)
         if _stopped(stats):  # a signal: the run stopped at a checkpoint, unfinished; resumed by the next call
             return _interrupted(pdir, status, stats, t0)
-        with open_run(out) as r:
-            rows = observe_run(r, quantities, times)
-        _write_json(pdir / "observables.json", rows)
-        status.update(state="done", finished=time.time(), wall_s=time.perf_counter() - t0,
-                      stepping_s=stats["wall_s"], steps=stats["steps"], cells=stats["cells"])
-        status.pop("heartbeat", None)
-        _write_json(pdir / "status.json", status)
-        return {"id": pdir.name, "state": "done", "wall_s": status["wall_s"], "rows": rows}
+        wall = time.perf_counter() - t0
+        return _done(pdir, status, stats, wall, wall, stats["wall_s"], quantities, times)
     except Exception as e:  # a failing point records its error; the study goes on
         msg = f"{type(e).__name__}: {e}".strip()
         with open(pdir / "log.txt", "a") as log:
@@ -216,7 +210,8 @@ def run_points(pdirs, datas, quantities, times, device=None) -> list:
             wall = time.perf_counter() - t0
             for (k, status, st) in zip(todo, statuses, stats):
                 results[k] = (_interrupted(pdirs[k], status, st, t0) if _stopped(st) else
-                              _done_world(pdirs[k], status, st, wall, len(todo), quantities, times))
+                              _done(pdirs[k], status, st, wall, wall / len(todo), st["batch_wall_s"], quantities,
+                                    times))
             return results
         except Exception:  # noqa: BLE001 (the points run alone below, each recording its own outcome)
             with open(pdirs[todo[0]] / "log.txt", "a") as log:
@@ -251,17 +246,20 @@ def _interrupted(pdir: Path, status: dict, stats: dict, t0: float) -> dict:
             "wall_s": status["wall_s"], "rows": []}
 
 
-def _done_world(pdir: Path, status: dict, st: dict, wall: float, n: int, quantities, times) -> dict:
+def _done(pdir: Path, status: dict, st: dict, wall: float, share: float, stepping: float, quantities,
+          times) -> dict:
+    """Record a finished point: its observables and status (``wall`` its status's wall time,
+    ``share`` the result's: a batch's wall over its worlds; ``stepping`` [s])."""
     from ..io import open_run
 
     with open_run(pdir / "run.h5") as r:
         rows = observe_run(r, quantities, times)
     _write_json(pdir / "observables.json", rows)
-    status.update(state="done", finished=time.time(), wall_s=wall, stepping_s=st["batch_wall_s"],
+    status.update(state="done", finished=time.time(), wall_s=wall, stepping_s=stepping,
                   steps=st["steps"], cells=st["cells"])
     status.pop("heartbeat", None)
     _write_json(pdir / "status.json", status)
-    return {"id": pdir.name, "state": "done", "wall_s": wall / n, "rows": rows}
+    return {"id": pdir.name, "state": "done", "wall_s": share, "rows": rows}
 
 
 class _Heartbeats:

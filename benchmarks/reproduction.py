@@ -20,8 +20,9 @@ and it exits 0 when nothing is there (1 only if a figure failed).
 relative to the current directory: run it from the repository root); ``--ws NAME=DIR`` gives one
 study's workspace elsewhere. Claims and their studies:
 
- 1 G-II growth phases           adhesion-onoff (variant "Gamma 50": the default g2, graded gel)
- 2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus if present
+ 1 G-II growth phases           adhesion-onoff (variant "Gamma 50": the default g2, graded gel);
+                                dome-lens-medium's 1 kPa points (CPU size: 9 h, fast preset)
+ 2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus, dome-lens-medium if present
  3 stress profiles G-I, G-II    adhesion (Gamma 50 = g1), adhesion-onoff ("Gamma 50")
  4 boundary shear stress        adhesion-onoff
  5 bipolar boundary layer       adhesion, shell-modulus
@@ -44,12 +45,14 @@ ROOT = Path(__file__).resolve().parent.parent
 PHASES = (6, 100, 200, 2000)  # experimental phase boundaries on glass (Drescher et al. 2016; docs/model.md §9a)
 GLASS_JSON = ROOT / "benchmarks" / "results" / "verticalization_cpu2000.json"
 REF_VARIANT = "Gamma 50"  # adhesion-onoff's default-g2 variant: the G-II reference runs
+MEDIUM = "dome-lens-medium"  # the CPU-size G-II study (source's box, graded gel, 9 h, fast preset)
+MEDIUM_LABEL = "G-II in gel (graded, 9 h, fast preset)"
 T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the scene does not say
 
 #: claim → (title, studies it reads, figure function name)
 CLAIMS = {
-    1: ("G-II growth phases", ["adhesion-onoff"], "claim1"),
-    2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus"], "claim2"),
+    1: ("G-II growth phases", ["adhesion-onoff", "dome-lens-medium"], "claim1"),
+    2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus", "dome-lens-medium"], "claim2"),
     3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff"], "claim3"),
     4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff"], "claim4"),
     5: ("bipolar boundary layer", ["adhesion", "shell-modulus"], "claim5"),
@@ -291,11 +294,21 @@ def glass_reference():
 
 
 def claim1(W, out, files):
-    """G-II growth: vertical and on-glass fraction against N (per seed), glass reference."""
-    ws = W["adhesion-onoff"]
-    idx = ws.select(variant=REF_VARIANT)
-    if not len(idx):
-        print(f"  adhesion-onoff: no finished point of variant {REF_VARIANT!r}")
+    """G-II growth: vertical and on-glass fraction against N (per seed), glass reference; the
+    paper-size runs (adhesion-onoff's reference variant) and the CPU-size 1 kPa runs."""
+    sources = []
+    if "adhesion-onoff" in W:
+        idx = W["adhesion-onoff"].select(variant=REF_VARIANT)
+        if len(idx):
+            sources.append((W["adhesion-onoff"], idx, "G-II in gel (graded, paper size)"))
+        else:
+            print(f"  adhesion-onoff: no finished point of variant {REF_VARIANT!r}")
+    if MEDIUM in W:
+        ws = W[MEDIUM]
+        idx = [i for i in range(len(ws)) if np.isclose(ws.f("gel.modulus")[i], 1000.0)]
+        if idx:
+            sources.append((ws, idx, MEDIUM_LABEL + ", 1 kPa"))
+    if not sources:
         return
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -307,15 +320,18 @@ def claim1(W, out, files):
                         label="glass, no gel (CPU, 4 seeds)" if k == 0 else None)
             axs[1].plot(N, [row["on_glass"] for row in r["rows"]], color="0.6", lw=0.8, ls="--",
                         label="glass, no gel (CPU, 4 seeds)" if k == 0 else None)
-    first, low = [], []
-    for k, (rid, rows) in enumerate(ws.runs(idx).items()):
-        N, vf, og = ws.f("count", rows), ws.f("vertical_fraction", rows), ws.f("on_glass_fraction", rows)
-        axs[0].plot(N, vf, marker=".", label="G-II in gel (graded, paper size)" if k == 0 else None, color="C0")
-        axs[1].plot(N, og, marker=".", label="G-II in gel (graded, paper size)" if k == 0 else None, color="C0")
-        hit = np.flatnonzero(vf > 0)
-        first.append(N[hit[0]] if len(hit) else np.nan)
-        m = N <= 100
-        low.append(np.nanmin(og[m]) if m.any() else np.nan)
+    for colour, (ws, idx, label) in enumerate(sources):
+        first, low = [], []
+        for k, (rid, rows) in enumerate(ws.runs(idx).items()):
+            N, vf, og = ws.f("count", rows), ws.f("vertical_fraction", rows), ws.f("on_glass_fraction", rows)
+            axs[0].plot(N, vf, marker=".", label=label if k == 0 else None, color=f"C{colour}")
+            axs[1].plot(N, og, marker=".", label=label if k == 0 else None, color=f"C{colour}")
+            hit = np.flatnonzero(vf > 0)
+            first.append(N[hit[0]] if len(hit) else np.nan)
+            m = N <= 100
+            low.append(np.nanmin(og[m]) if m.any() else np.nan)
+        print(f"  {label}: N at the first frame with a vertical cell: {fmt(first)}; fewest on the glass at "
+              f"N <= 100: {fmt(low)}")
     for ax, lab in zip(axs, ("vertical fraction (|n_z| > 0.8)", "fraction touching the glass")):
         for b in PHASES:
             ax.axvline(b, color="k", lw=0.6, ls=":")
@@ -323,8 +339,12 @@ def claim1(W, out, files):
         ax.legend(fontsize=7)
     fig.suptitle("claim 1: G-II growth phases, one line per seed (dotted: experimental phase boundaries)", fontsize=9)
     save(fig, out, "repro_claim1_g2_phases.png", files)
-    print(f"  N at the first frame with a vertical cell: {fmt(first)}; fewest on the glass at N <= 100: {fmt(low)}")
-    # in-plane pressure of the bottom layer at the last frame before the first vertical cell
+    for ws, idx, label in sources:
+        _threshold_pressure(ws, idx, label)
+
+
+def _threshold_pressure(ws, idx, label):
+    """The bottom layer's in-plane pressure at the last frame before the first vertical cell."""
     p_par = []
     for rid in ws.runs(idx):
         frs = frames_of(ws, rid)
@@ -342,7 +362,8 @@ def claim1(W, out, files):
             if on.any():
                 p_par.append(float(np.mean(-(s[on, 0, 0] + s[on, 1, 1]) / 2)))
     if p_par:
-        print(f"  bottom-layer in-plane pressure p_par at the frame before the first vertical cell [Pa]: {fmt(p_par)}")
+        print(f"  {label}: bottom-layer in-plane pressure p_par at the frame before the first vertical cell "
+              f"[Pa]: {fmt(p_par)}")
 
 
 def claim2(W, out, files):
@@ -373,6 +394,27 @@ def claim2(W, out, files):
               + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
         if sections is None or not sections[1]:
             sections = (ws2, list(last))
+    ws3 = W.get(MEDIUM)
+    if ws3 is not None and len(ws3):
+        last = ws3.last()
+        mod = ws3.f("gel.modulus")
+        mods = sorted({mod[i] for i in last})
+        for col, name in (("contact_angle_deg", "contact angle [deg]"), ("height_um", "height [µm]"),
+                          ("radius_um", "base radius [µm]"), ("aspect_ratio", "aspect ratio h/r"),
+                          ("count", "cells"), ("vertical_fraction", "vertical fraction"),
+                          ("on_glass_fraction", "on-glass fraction")):
+            v = ws3.f(col)
+            groups = [[v[i] for i in last if np.isclose(mod[i], m)] for m in mods]
+            if col == "contact_angle_deg":
+                errorbar(ax, mods, groups, MEDIUM_LABEL + ", Σ₀ = 150", ls=":")
+            print(f"  {MEDIUM}, {name} at {time_label(ws3, last)}: "
+                  + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
+        lo, hi = min(mods), max(mods)
+        ang = ws3.f("contact_angle_deg")
+        print(f"  {MEDIUM}, contact angle {hi:g} Pa − {lo:g} Pa (Welch 95%): "
+              + welch([ang[i] for i in last if np.isclose(mod[i], hi)], [ang[i] for i in last if np.isclose(mod[i], lo)]))
+        if sections is None or not sections[1]:
+            sections = (ws3, list(last))
     ax.set(xscale="log", xlabel="gel modulus [Pa]", ylabel="contact angle [deg]",
            title="claim 2: dome-to-lens, mean ± 95% CI over seeds")
     ax.legend(fontsize=7)

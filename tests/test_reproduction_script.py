@@ -55,3 +55,40 @@ def test_a_finished_workspace_gives_its_figure(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "9 of 9 points done" in out and "mean τ_eq at 12 h" in out
     assert [f.name for f in img.iterdir()] == ["repro_claim4_boundary_tau.png"]
+
+
+def _synthetic_workspace(root: Path, name: str, times=(0.0, 6.0, 12.0), seed=0):
+    """A workspace of built-in study ``name`` laid out as the runner leaves it, every point done
+    with random observables (counts rising with time) and no run files."""
+    from warpfilm.study import builtin_studies, load_study
+
+    st = load_study(name)
+    ws = root / name
+    (ws / "points").mkdir(parents=True)
+    (ws / "study.toml").write_text(builtin_studies()[name].read_text())
+    (ws / "study.json").write_text(json.dumps({"source": name, "base_dir": None, "name": name}))
+    rng = np.random.default_rng(seed)
+    for p in st.points:
+        d = ws / "points" / p.id
+        d.mkdir()
+        (d / "status.json").write_text(json.dumps({"state": "done", "wall_s": 1.0}))
+        rows = [{"time_h": t, "frame_time_h": t, **{c: float(rng.random()) for c in st.columns},
+                 "count": float(2 ** t)} for t in times]
+        (d / "observables.json").write_text(json.dumps(rows))
+    return st
+
+
+def test_the_cpu_size_dome_lens_study_feeds_claims_1_and_2(tmp_path, capsys):
+    """dome-lens-medium alone (no paper-size workspace) draws claim 1's phases from its 1 kPa
+    points and claim 2's contact angle from all, with the stiff-minus-soft difference printed."""
+    repro = _script()
+    st = _synthetic_workspace(tmp_path / "studies", "dome-lens-medium", times=(0.0, 4.5, 9.0))
+    assert len(st.points) == 9 and sorted({p.values["gel.modulus"] for p in st.points}) == [100.0, 1000.0, 10000.0]
+    img = tmp_path / "img"
+    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "1", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "9 of 9 points done" in out
+    assert "G-II in gel (graded, 9 h, fast preset), 1 kPa: N at the first frame with a vertical cell" in out
+    assert "dome-lens-medium, contact angle 10000 Pa − 100 Pa (Welch 95%)" in out
+    assert "(n = 3)" in out
+    assert sorted(f.name for f in img.iterdir()) == ["repro_claim1_g2_phases.png", "repro_claim2_contact_angle.png"]

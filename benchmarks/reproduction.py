@@ -415,6 +415,7 @@ def claim2(W, out, files):
               + welch([ang[i] for i in last if np.isclose(mod[i], hi)], [ang[i] for i in last if np.isclose(mod[i], lo)]))
         if sections is None or not sections[1]:
             sections = (ws3, list(last))
+        _angle_against_time(ws3, out, files)
     ax.set(xscale="log", xlabel="gel modulus [Pa]", ylabel="contact angle [deg]",
            title="claim 2: dome-to-lens, mean ± 95% CI over seeds")
     ax.legend(fontsize=7)
@@ -431,7 +432,7 @@ def claim2(W, out, files):
             picks.append((mods[j], wsx.tab["seed"][ii[j]], fr))
     if not picks:
         return
-    fig, axs = plt.subplots(1, len(picks), figsize=(6 * len(picks), 3.2), squeeze=False)
+    fig, axs = plt.subplots(1, len(picks), figsize=(6 * len(picks), 2.4), squeeze=False, sharex=True, sharey=True)
     for ax, (m, seed, fr) in zip(axs[0], picks):
         c = fr.cells
         pos, d, L = c["position"], c["director"], c["length"]
@@ -446,6 +447,24 @@ def claim2(W, out, files):
         ax.title.set_fontsize(8)
     fig.suptitle("claim 2: cross-sections through the biofilm (cell axes)", fontsize=9)
     save(fig, out, "repro_claim2_sections.png", files)
+
+
+def _angle_against_time(ws, out, files):
+    """The CPU-size study's contact angle and height against time, one band (mean ± 95% CI over
+    seeds) per gel modulus: where the stiff gel's early cap (cells pushed off the glass, the
+    smoke test's reading) turns into the flat lens."""
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
+    mod = ws.f("gel.modulus")
+    for m in sorted({float(v) for v in mod if np.isfinite(v)}):
+        idx = [i for i in range(len(ws)) if np.isclose(mod[i], m)]
+        for ax, col in zip(axs, ("contact_angle_deg", "height_um")):
+            band(ax, ws, idx, ws.f("time_h"), col, f"{m:g} Pa")
+    for ax, lab in zip(axs, ("contact angle [deg]", "height [µm]")):
+        ax.set(xlabel="time [h]", ylabel=lab)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"claim 2 at CPU size ({MEDIUM}: {MEDIUM_LABEL}), mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, "repro_claim2_angle_time.png", files)
 
 
 def _profiles(ws, idx, on_substrate, quantities):

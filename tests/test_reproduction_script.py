@@ -91,4 +91,5 @@ def test_the_cpu_size_dome_lens_study_feeds_claims_1_and_2(tmp_path, capsys):
     assert "G-II in gel (graded, 9 h, fast preset), 1 kPa: N at the first frame with a vertical cell" in out
     assert "dome-lens-medium, contact angle 10000 Pa − 100 Pa (Welch 95%)" in out
     assert "(n = 3)" in out
-    assert sorted(f.name for f in img.iterdir()) == ["repro_claim1_g2_phases.png", "repro_claim2_contact_angle.png"]
+    assert sorted(f.name for f in img.iterdir()) == ["repro_claim1_g2_phases.png", "repro_claim2_angle_time.png",
+                                                     "repro_claim2_contact_angle.png"]

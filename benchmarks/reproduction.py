@@ -23,7 +23,8 @@ study's workspace elsewhere. Claims and their studies:
  1 G-II growth phases           adhesion-onoff (variant "Gamma 50": the default g2, graded gel);
                                 dome-lens-medium's 1 kPa points (CPU size: 9 h, fast preset)
  2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus, dome-lens-medium if present
- 3 stress profiles G-I, G-II    adhesion (Gamma 50 = g1), adhesion-onoff ("Gamma 50")
+ 3 stress profiles G-I, G-II    adhesion (Gamma 50 = g1), adhesion-onoff ("Gamma 50"); dome-lens-medium's
+                                1 kPa points (CPU size; the fast preset's stresses are biased, shape only)
  4 boundary shear stress        adhesion-onoff
  5 bipolar boundary layer       adhesion, shell-modulus
  6 alignment, stress direction  adhesion-onoff ("Gamma 50")
@@ -53,7 +54,7 @@ T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the 
 CLAIMS = {
     1: ("G-II growth phases", ["adhesion-onoff", "dome-lens-medium"], "claim1"),
     2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus", "dome-lens-medium"], "claim2"),
-    3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff"], "claim3"),
+    3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff", "dome-lens-medium"], "claim3"),
     4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff"], "claim4"),
     5: ("bipolar boundary layer", ["adhesion", "shell-modulus"], "claim5"),
     6: ("alignment and principal stress direction", ["adhesion-onoff"], "claim6"),
@@ -504,6 +505,10 @@ def claim3(W, out, files):
     if "adhesion-onoff" in W:
         cases.append((f"G-II (adhesion-onoff, {REF_VARIANT})", W["adhesion-onoff"],
                       W["adhesion-onoff"].select(variant=REF_VARIANT), True))
+    if MEDIUM in W:  # the fast preset's stresses are ~+90 % in gel (docs/numerics.md §Presets): the shape only
+        ws = W[MEDIUM]
+        cases.append((f"G-II CPU size ({MEDIUM}, 1 kPa, fast preset: magnitudes biased)", ws,
+                      [i for i in ws.last() if np.isclose(ws.f("gel.modulus")[i], 1000.0)], True))
     cases = [c for c in cases if len(c[2])]
     if not cases:
         print("  no finished reference points")

@@ -80,16 +80,18 @@ def _synthetic_workspace(root: Path, name: str, times=(0.0, 6.0, 12.0), seed=0):
 
 def test_the_cpu_size_dome_lens_study_feeds_claims_1_and_2(tmp_path, capsys):
     """dome-lens-medium alone (no paper-size workspace) draws claim 1's phases from its 1 kPa
-    points and claim 2's contact angle from all, with the stiff-minus-soft difference printed."""
+    points and claim 2's contact angle from all, with the stiff-minus-soft difference printed;
+    claim 3 looks for its run files."""
     repro = _script()
     st = _synthetic_workspace(tmp_path / "studies", "dome-lens-medium", times=(0.0, 4.5, 9.0))
-    assert len(st.points) == 9 and sorted({p.values["gel.modulus"] for p in st.points}) == [100.0, 1000.0, 10000.0]
+    assert len(st.points) == 12 and sorted({p.values["gel.modulus"] for p in st.points}) == [100.0, 316.2, 1000.0, 10000.0]
     img = tmp_path / "img"
-    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "1", "2"]) == 0
+    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "1", "2", "3"]) == 0
     out = capsys.readouterr().out
-    assert "9 of 9 points done" in out
+    assert "12 of 12 points done" in out
     assert "G-II in gel (graded, 9 h, fast preset), 1 kPa: N at the first frame with a vertical cell" in out
     assert "dome-lens-medium, contact angle 10000 Pa − 100 Pa (Welch 95%)" in out
     assert "(n = 3)" in out
+    assert "no run files with stress" in out  # claim 3 reads the run files, which this workspace lacks
     assert sorted(f.name for f in img.iterdir()) == ["repro_claim1_g2_phases.png", "repro_claim2_angle_time.png",
                                                      "repro_claim2_contact_angle.png"]

@@ -30,8 +30,8 @@ study's workspace elsewhere. Claims and their studies:
  6 alignment, stress direction  adhesion-onoff ("Gamma 50")
  7 lateral compression          lateral-compression
  8 patterned gel                patterned-gel
- 9 division                     none (not measured; docs/reproduction.md)
-10 contact law                  contact-law
+ 9 division                     divisions-small (CPU size: g2-small, cells every 5 min; warpfilm.divisions)
+10 contact law                  contact-law; divisions-small (CPU size)
 """
 from __future__ import annotations
 
@@ -48,6 +48,8 @@ GLASS_JSON = ROOT / "benchmarks" / "results" / "verticalization_cpu2000.json"
 REF_VARIANT = "Gamma 50"  # adhesion-onoff's default-g2 variant: the G-II reference runs
 MEDIUM = "dome-lens-medium"  # the CPU-size G-II study (source's box, graded gel, 9 h, fast preset)
 MEDIUM_LABEL = "G-II in gel (graded, 9 h, fast preset)"
+DIVISION_WINDOW_S = 1200.0  # claim 9: each pair followed 20 min (a third of the doubling time)
+UNSTABLE_DEG = 30.0  # claim 9: the daughters' axis angle that makes a division unstable
 T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the scene does not say
 
 #: claim → (title, studies it reads, figure function name)
@@ -60,8 +62,8 @@ CLAIMS = {
     6: ("alignment and principal stress direction", ["adhesion-onoff"], "claim6"),
     7: ("lateral compression", ["lateral-compression"], "claim7"),
     8: ("patterned gel", ["patterned-gel"], "claim8"),
-    9: ("division configurations", [], None),
-    10: ("contact law", ["contact-law"], "claim10"),
+    9: ("division configurations", ["divisions-small"], "claim9"),
+    10: ("contact law", ["contact-law", "divisions-small"], "claim10"),
 }
 
 
@@ -720,9 +722,69 @@ def claim8(W, out, files):
         print(f"  {v}: bleb {fmt(bleb[v])} µm, vertical fraction {fmt(vf[v])}, height {fmt(h[v])} µm")
 
 
+def claim9(W, out, files):
+    """Division events (warpfilm.divisions) of the point-law runs: unstable fraction per seed and
+    the daughters' axis angle, faster rotation speed and mean τ_eq against the time since the
+    division, mean ± 95% CI over the events of each class."""
+    from warpfilm.divisions import Divisions
+
+    ws = W["divisions-small"]
+    idx = ws.select(variant="point")
+    if not len(idx):
+        print("  divisions-small: no finished point-law run")
+        return
+    fracs, events = [], []
+    for rid in ws.runs(idx):
+        frs = frames_of(ws, rid)
+        if len(frs) < 2:
+            continue
+        dv = Divisions(window_s=DIVISION_WINDOW_S, unstable_deg=UNSTABLE_DEG).compute(frs)
+        c = dv.counts()
+        fracs.append(dv.unstable_fraction())
+        events += dv.events
+        print(f"  run {rid}: {len(dv.events)} divisions: {c['unstable']} unstable, {c['stable']} stable, "
+              f"{c['open']} open (window {DIVISION_WINDOW_S:g} s, θ ≥ {UNSTABLE_DEG:g}°)")
+    if not events:
+        print("  no run files with divisions to follow")
+        return
+    print(f"  unstable fraction (θ between the daughters' axes reaches {UNSTABLE_DEG:g}° within "
+          f"{DIVISION_WINDOW_S / 60:g} min): {fmt(fracs)} over seeds")
+    plt = _plt()
+    fig, axs = plt.subplots(1, 4, figsize=(15, 3.4))
+    for state in ("stable", "unstable"):
+        evs = [e for e in events if e.state == state]
+        if not evs:
+            continue
+        ts = sorted({round(float(t), 3) for e in evs for t in e.t})
+        traces = (("θ [deg]", lambda e: e.theta_deg), ("faster |ω| [deg/min]", lambda e: np.nanmax(e.omega_deg_min, axis=1)),
+                  ("daughters' mean τ_eq [Pa]", lambda e: np.nanmean(e.tau_eq, axis=1)),
+                  ("higher tilt [deg]", lambda e: np.nanmax(e.tilt_deg, axis=1)))
+        for ax, (lab, get) in zip(axs, traces):
+            groups = [[float(get(e)[k]) for e in evs for k in range(len(e.t)) if round(float(e.t[k]), 3) == t]
+                      for t in ts]
+            m, h = errorbar(ax, np.array(ts) / 60.0, groups, f"{state} ({len(evs)})")
+            ax.set(xlabel="time since the division [min]", ylabel=lab)
+        om = [float(np.nanmax(e.omega_deg_min)) for e in evs]
+        tau = [float(np.nanmean(e.tau_eq[0])) for e in evs]
+        ln = [float(np.mean(e.length[0])) for e in evs]
+        print(f"  {state}: {len(evs)} events; daughters' length at the first frame {fmt(ln)} µm, peak |ω| "
+              f"{fmt(om)} deg/min, mean τ_eq at the first frame {fmt(tau)} Pa (mean ± 95% CI over events)")
+    for ax in axs:
+        ax.legend(fontsize=7)
+    fig.suptitle("claim 9: the daughters after a division (divisions-small, point law), mean ± 95% CI over events",
+                 fontsize=9)
+    save(fig, out, "repro_claim9_divisions.png", files)
+
+
 def claim10(W, out, files):
-    """Vertical fraction against N and alignment over time, point vs line contact law."""
-    ws = W["contact-law"]
+    """Vertical fraction against N and alignment over time, point vs line contact law (paper
+    size and the CPU-size divisions-small)."""
+    for name, suffix, what in (("contact-law", "", "G-II"), ("divisions-small", "_small", "G-II, g2-small")):
+        if name in W:
+            _contact_law(W[name], out, files, f"repro_claim10_contact_law{suffix}.png", what)
+
+
+def _contact_law(ws, out, files, fname, what):
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     last = ws.last()
@@ -738,16 +800,16 @@ def claim10(W, out, files):
             first.append(N[hit[0]] if len(hit) else np.nan)
         ii = [i for i in last if ws.tab["variant"][i] == v]
         res[v] = (ws.f("vertical_fraction", ii), ws.f("mean_alignment", ii), first)
-        print(f"  {v}: vertical fraction {fmt(res[v][0])}, alignment {fmt(res[v][1])} at {time_label(ws, ii)}; "
-              f"N at the first vertical cell {fmt(first)}")
+        print(f"  {ws.name} {v}: vertical fraction {fmt(res[v][0])}, alignment {fmt(res[v][1])} at "
+              f"{time_label(ws, ii)}; N at the first vertical cell {fmt(first)}")
     if "point" in res and "line" in res:
-        print(f"  line − point: vertical fraction {welch(res['line'][0], res['point'][0])}, alignment "
+        print(f"  {ws.name} line − point: vertical fraction {welch(res['line'][0], res['point'][0])}, alignment "
               f"{welch(res['line'][1], res['point'][1])}, first-vertical N {welch(res['line'][2], res['point'][2])}")
     for ax, lab in zip(axs, ("vertical fraction", "⟨|n̂₁·n̂_c|⟩")):
         ax.set(xlabel="t [h]", ylabel=lab)
         ax.legend(fontsize=7)
-    fig.suptitle("claim 10: point vs line contact law (G-II), mean ± 95% CI over seeds", fontsize=9)
-    save(fig, out, "repro_claim10_contact_law.png", files)
+    fig.suptitle(f"claim 10: point vs line contact law ({what}), mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, fname, files)
 
 
 # ---------------------------------------------------------------- driver

@@ -26,7 +26,6 @@ def test_without_workspaces_it_names_what_to_run_and_exits_0(tmp_path, monkeypat
         assert f"claim {claim} (" in out
         for n in names:
             assert f"no workspace studies/{n}: run `warpfilm study {n} --out studies/{n}`" in out
-    assert "not measured" in out  # claim 9 has no study
     assert "0 figure(s) written" in out
     assert list(tmp_path.iterdir()) == []  # nothing written
 
@@ -95,3 +94,17 @@ def test_the_cpu_size_dome_lens_study_feeds_claims_1_and_2(tmp_path, capsys):
     assert "no run files with stress" in out  # claim 3 reads the run files, which this workspace lacks
     assert sorted(f.name for f in img.iterdir()) == ["repro_claim1_g2_phases.png", "repro_claim2_angle_time.png",
                                                      "repro_claim2_contact_angle.png"]
+
+
+def test_divisions_small_feeds_claims_9_and_10(tmp_path, capsys):
+    """divisions-small: claim 10's CPU-size figure from the table; claim 9 follows the run files'
+    division events (none in this synthetic workspace, which it says)."""
+    repro = _script()
+    st = _synthetic_workspace(tmp_path / "studies", "divisions-small", times=(0.0, 3.0, 6.0))
+    assert {p.values["variant"] for p in st.points} == {"point", "line"} and len(st.points) == 6
+    img = tmp_path / "img"
+    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "9", "10"]) == 0
+    out = capsys.readouterr().out
+    assert "no run files with divisions to follow" in out
+    assert "divisions-small line − point: vertical fraction" in out
+    assert [f.name for f in img.iterdir()] == ["repro_claim10_contact_law_small.png"]

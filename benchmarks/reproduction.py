@@ -749,20 +749,26 @@ def claim9(W, out, files):
         return
     print(f"  unstable fraction (θ between the daughters' axes reaches {UNSTABLE_DEG:g}° within "
           f"{DIVISION_WINDOW_S / 60:g} min): {fmt(fracs)} over seeds")
+    decided = [e for e in events if e.state != "open"]
+    th = np.array([e.max_theta_deg for e in decided])
+    print(f"  largest θ within the window over the {len(decided)} decided events: quartiles "
+          + ", ".join(f"{q:.1f}°" for q in np.percentile(th, [25, 50, 75]))
+          + "; fraction reaching " + ", ".join(f"{a:g}°: {np.mean(th >= a):.2f}" for a in (15.0, 30.0, 45.0)))
     plt = _plt()
     fig, axs = plt.subplots(1, 4, figsize=(15, 3.4))
     for state in ("stable", "unstable"):
         evs = [e for e in events if e.state == state]
         if not evs:
             continue
-        ts = sorted({round(float(t), 3) for e in evs for t in e.t})
+        gap = float(np.median([g for e in events for g in np.diff(e.t)])) if any(len(e.t) > 1 for e in events) else 1.0
+        ts = sorted({int(round(float(t) / gap)) for e in evs for t in e.t})  # times binned to whole frame gaps
         traces = (("θ [deg]", lambda e: e.theta_deg), ("faster |ω| [deg/min]", lambda e: np.nanmax(e.omega_deg_min, axis=1)),
                   ("daughters' mean τ_eq [Pa]", lambda e: np.nanmean(e.tau_eq, axis=1)),
                   ("higher tilt [deg]", lambda e: np.nanmax(e.tilt_deg, axis=1)))
         for ax, (lab, get) in zip(axs, traces):
-            groups = [[float(get(e)[k]) for e in evs for k in range(len(e.t)) if round(float(e.t[k]), 3) == t]
+            groups = [[float(get(e)[k]) for e in evs for k in range(len(e.t)) if int(round(float(e.t[k]) / gap)) == t]
                       for t in ts]
-            m, h = errorbar(ax, np.array(ts) / 60.0, groups, f"{state} ({len(evs)})")
+            m, h = errorbar(ax, np.array(ts) * gap / 60.0, groups, f"{state} ({len(evs)})")
             ax.set(xlabel="time since the division [min]", ylabel=lab)
         om = [float(np.nanmax(e.omega_deg_min)) for e in evs]
         tau = [float(np.nanmean(e.tau_eq[0])) for e in evs]

@@ -93,3 +93,11 @@ def test_bad_settings_and_frames_without_ids_are_named():
         Divisions(unstable_deg=120.0)
     with pytest.raises(KeyError, match="cell ids"):
         Divisions().compute([as_frame({"position": np.zeros((1, 3)), "director": np.array([[1.0, 0, 0]])})] * 2)
+
+
+def test_frames_on_whole_steps_just_past_the_window_end_count_as_at_it():
+    # 300 s frames at dt = 1.8 s land every 300.6 s: the fifth frame (1202.4 s after the first) closes a 1200 s window
+    ev = {e.daughters: e for e in Divisions(window_s=1200.0).compute(_run(rate_deg_min=0.1, frames=6, dt=300.6)).events}
+    assert ev[(1, 2)].state == "stable" and len(ev[(1, 2)].t) == 5
+    assert {e.daughters: e.state for e in Divisions(window_s=1200.0).compute(_run(rate_deg_min=0.1, frames=5, dt=300.6)).events} \
+        == {(1, 2): "open", (4, 5): "open"}

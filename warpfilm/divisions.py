@@ -23,6 +23,10 @@ import numpy as np
 
 __all__ = ["Divisions", "DivisionEvent"]
 
+#: frames land on whole steps (300 s at Δt = 1.8 s is 300.6 s), so a frame within 1 % of the
+#: window's end counts as at it
+WINDOW_SLACK = 0.01
+
 
 @dataclass
 class DivisionEvent:
@@ -99,9 +103,10 @@ class Divisions:
         ev = DivisionEvent(t0, parent, ds, np.mean(np.asarray(c0["position"])[rows], axis=0))
         t, th, ln, om, tau, tilt = [], [], [], [], [], []
         covered = False
+        reach = self.window_s * (1.0 + WINDOW_SLACK)
         for f in range(f0, len(frames)):
             dt = float(frames[f].time) - t0
-            if dt > self.window_s + 1e-9:
+            if dt > reach:
                 covered = True
                 break
             if not all(d in index[f] for d in ds):  # a daughter divided again (or left): the pair ends
@@ -119,7 +124,7 @@ class Divisions:
             s = np.asarray(c["stress"], dtype=float)[r] if "stress" in c else None
             tau.append([_tau_eq(s[0]), _tau_eq(s[1])] if s is not None else [np.nan, np.nan])
             tilt.append(np.degrees(np.arcsin(np.clip(np.abs(n[:, 2]), 0.0, 1.0))))
-            if dt >= self.window_s - 1e-9:
+            if dt >= self.window_s * (1.0 - WINDOW_SLACK):
                 covered = True
         ev.t, ev.theta_deg = np.array(t), np.array(th)
         ev.length, ev.omega_deg_min = np.array(ln).reshape(-1, 2), np.array(om).reshape(-1, 2)

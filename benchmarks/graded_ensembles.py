@@ -6,7 +6,7 @@ variant's difference from it with its Welch 95 % interval ("inside" when the int
     warpfilm study graded-gel-g2-small --out studies/graded-gel-g2-small --device cpu
     python benchmarks/graded_ensembles.py studies/graded-gel-g2-small [--times 6]
 
-Writes benchmarks/results/graded_ensembles_<study>.json. Points not done are left out (and counted).
+Writes benchmarks/results/graded_ensembles_<study><--tag>.json. Points not done are left out (and counted).
 """
 from __future__ import annotations
 
@@ -32,6 +32,7 @@ def main(argv=None):
     ap.add_argument("workspace", type=Path)
     ap.add_argument("--times", type=float, nargs="*", default=None, help="frame times [h] (default: every one)")
     ap.add_argument("--reference", default="uniform", help="the variant the others are compared with (default uniform)")
+    ap.add_argument("--tag", default="", help="suffix of the JSON's name (graded_ensembles_<study><tag>.json)")
     a = ap.parse_args(argv)
     ws, st = open_workspace(a.workspace)
     rows = [r for r in table_rows(a.workspace, st) if r["status"] == "done"]
@@ -60,7 +61,7 @@ def main(argv=None):
                 line += f"   {v}: {d:+10.4g} ± {dh:<9.3g} {'inside' if inside else ('OUTSIDE' if np.isfinite(dh) else '-')}"
             out.append(row)
             print(line)
-    res = HERE / "results" / f"graded_ensembles_{st.name}.json"
+    res = HERE / "results" / f"graded_ensembles_{st.name}{a.tag}.json"
     res.parent.mkdir(parents=True, exist_ok=True)
     res.write_text(json.dumps({"study": st.name, "command": "python benchmarks/graded_ensembles.py " + " ".join(
         sys.argv[1:]), "date": time.strftime("%Y-%m-%d"), "done_seeds": done, "reference": ref, "rows": out}, indent=1, default=float))

@@ -256,10 +256,11 @@ NUMERICS_PRESETS = {
         "price": "7 h colony on glass (~89 cells, 8 seeds): no observable biased against block 0.09 s "
                  "(pressure +7.8 +- 13.9%), 2.1x less stepping there and 13.5x to 5000 cells (accuracy at "
                  "5000 cells not measured); growth phases to 2000 cells differ from block 0.09 s by -0.024 to "
-                 "-0.032 in vertical fraction at 80-299 cells (4 seeds); on a gel scene (g2-small, graded gel, "
-                 "6 h, 4 seeds, against its block 1.8 s): 3.3x less stepping, shape, S, vertical fraction and "
-                 "gel displacement inside the intervals, but mean pressure +92 +- 14%, tau_eq +84 +- 28% and "
-                 "on-glass fraction -0.08 +- 0.06 at 6 h: not for stresses in gel",
+                 "-0.032 in vertical fraction at 80-299 cells (4 seeds); 1 -> 5000 cells 4.5x faster than "
+                 "CellModeller on the same 2-core CPU; on a gel scene (g2-small, graded gel, 6 h, 4 seeds, against "
+                 "the fine block 0.36 s): 3.3x less stepping than block 1.8 s, shape, contact angle, S and vertical "
+                 "fraction inside the intervals, but mean pressure +138 +- 24%, tau_eq +121 +- 34% and on-glass "
+                 "fraction -0.11 +- 0.11 at 6 h: not for stresses in gel",
     },
 }
 

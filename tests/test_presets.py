@@ -91,10 +91,11 @@ def test_preset_validation_names_the_preset():
 
 
 def test_fast_preset_price_names_its_measured_bias_in_gel():
-    """The price printed at every run states the g2-small measurement (fast-preset-g2-small,
-    benchmarks/RESULTS.md): stresses in gel nearly doubled."""
+    """The price printed at every run states the g2-small measurement against the fine reference
+    (fast-preset-g2-small, block 0.36 s; benchmarks/RESULTS.md): stresses in gel more than doubled."""
     text = NUMERICS_PRESETS["fast"]["price"]
-    assert "g2-small" in text and "pressure +92" in text and "not for stresses in gel" in text
+    assert "g2-small" in text and "block 0.36 s" in text and "pressure +138" in text
+    assert "not for stresses in gel" in text and "CellModeller" in text
     assert "12 s" in NUMERICS_PRESETS["fast"]["what"]
 
 

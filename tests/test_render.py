@@ -16,7 +16,7 @@ def gel_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("r") / "g.h5"
     eff = 'effects=["cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate", "cell_gel", "stress"]'
     ov = ["box.lo=[-8.0, -8.0, 0.0]", "box.hi=[8.0, 8.0, 6.0]", "run.frame_interval=1800.0", "run.stop_count=4",
-          "run.gel_every=2", eff]
+          "run.gel_every=3", eff]
     start(load_scene("g2-small", ov), out, device="cpu", duration=7200.0, progress=False)
     return out
 
@@ -78,7 +78,8 @@ def test_render_png_movie_and_vtk(gel_run, tmp_path):
 def test_vtk_gel_arrays_and_a_pvd_with_every_step(gel_run, tmp_path):
     """The .pvd, read the way ParaView reads it (vtkPVDReader through pyvista), has every frame
     time, and each step has both parts (cells, gel) with the gel's arrays, also at frames without
-    stored gel positions (gel_every = 2)."""
+    stored gel positions (gel_every = 3); the run's last frame (its stop_count, frame 4) carries
+    the gel although 4 is not a multiple of 3."""
     import pyvista as pv
 
     with wf.open_run(gel_run) as run:
@@ -86,7 +87,7 @@ def test_vtk_gel_arrays_and_a_pvd_with_every_step(gel_run, tmp_path):
         times = run.times
         stored = [f.gel is not None for f in run.frames]
         ref = run.gel_reference()
-    assert not all(stored) and any(stored)
+    assert stored == [True, False, False, True, True]
     reader = pv.get_reader(str(tmp_path / "vtk" / "run.pvd"))
     np.testing.assert_allclose(reader.time_values, np.round(times, 3), rtol=0, atol=1e-6)
     disp = []

@@ -5,9 +5,9 @@ cadence, frames, per-world stop conditions, the wall limit, a clean stop on a si
 of ``model.nworlds`` = B ≥ 1 worlds) until every world has stopped: world w at its own
 ``end_steps[w]`` (its duration) or once it holds ``settings[w]["stop_count"]`` cells. Frames go
 to ``writers[w]`` (anything with ``write_frame(frame, checkpoint)``, ``write_checkpoint(ck)``,
-``nframes``, ``gel_due`` and ``close()``, e.g. ``warpfilm.io.RunWriter``; None writes nothing)
-every ``frame_interval`` of simulated time counted from t = 0, at a fresh run's first step,
-and at each world's last step. The steps between host checks are the simulation's
+``nframes``, ``gel_wanted(final)`` and ``close()``, e.g. ``warpfilm.io.RunWriter``; None writes
+nothing) every ``frame_interval`` of simulated time counted from t = 0, at a fresh run's first
+step, and at each world's last step (which always carries the gel when ``gel_every`` > 0). The steps between host checks are the simulation's
 (``numerics.check_interval``; ``Simulation.step`` replays them as one captured graph); a frame
 step and a world's last step are host-checked too, so a world stops at the step its run alone
 would. A world that has stopped while others run is *retired*: its file is closed and its live
@@ -63,10 +63,10 @@ def drive(sim, writers, settings, end_steps, *, progress: bool = False, stream=s
     t0 = time.perf_counter()
     sim.check()
 
-    def frame(w):
+    def frame(w, final=False):
         wr = writers[w]
         if wr is not None:
-            wr.write_frame(sim.frame(w, gel=wr.gel_due), checkpoint=lambda: sim.checkpoint(w))
+            wr.write_frame(sim.frame(w, gel=wr.gel_wanted(final)), checkpoint=lambda: sim.checkpoint(w))
 
     def finish(w, why):
         active[w] = False
@@ -109,7 +109,7 @@ def drive(sim, writers, settings, end_steps, *, progress: bool = False, stream=s
             ended = step >= end[w]
             stopped = checked and stop[w] is not None and sim.counts[w] >= stop[w]
             if at_frame or ended or stopped:
-                frame(w)
+                frame(w, final=ended or stopped)
             if ended or stopped:
                 done.append((w, "stop_count" if stopped else "duration"))
         for w, why in done:

@@ -250,10 +250,15 @@ class RunWriter:
         """Whether the next frame stores the gel (every ``gel_every``-th frame of a gel run)."""
         return self.has_gel and bool(self.gel_every) and self.nframes % self.gel_every == 0
 
+    def gel_wanted(self, final: bool = False) -> bool:
+        """Whether the next frame should carry the gel: when ``gel_due``, and at a run's last frame
+        (``final``) whenever ``gel_every`` > 0, so the run's end always has its gel observables."""
+        return self.gel_due or (final and self.has_gel and bool(self.gel_every))
+
     def write_frame(self, frame: dict, checkpoint=None):
         """Append one frame and commit it last: ``frame`` holds ``time`` [s], ``step``, ``cells``
-        (a dict of the live cells' arrays, ``cell_fields``) and, when ``gel_due``,
-        ``gel_position`` (m, 3) [µm] and, with stress, ``gel_stress`` (m, 6) [Pa].
+        (a dict of the live cells' arrays, ``cell_fields``) and, for a frame that stores the gel
+        (``gel_wanted``), ``gel_position`` (m, 3) [µm] and, with stress, ``gel_stress`` (m, 6) [Pa].
         ``checkpoint``: a callable giving the checkpoint written after every
         ``checkpoint_every``-th frame (``write_checkpoint``)."""
         d = frame["cells"]
@@ -267,7 +272,7 @@ class RunWriter:
             ds.resize(off + n, axis=0)
             ds[off:off + n] = d[name]
         gi = -1
-        if self.gel_due:
+        if self.has_gel and "gel_position" in frame:
             ds = f["gel/position"]
             gi = ds.shape[0]
             ds.resize(gi + 1, axis=0)

@@ -25,11 +25,11 @@ study's workspace elsewhere. Claims and their studies:
  2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus, dome-lens-medium if present
  3 stress profiles G-I, G-II    adhesion (Gamma 50 = g1), adhesion-onoff ("Gamma 50"); dome-lens-medium's
                                 1 kPa points (CPU size; the fast preset's stresses are biased, shape only)
- 4 boundary shear stress        adhesion-onoff
+ 4 boundary shear stress        adhesion-onoff; adhesion-onoff-medium (CPU size: source's box, 9 h, fast preset)
  5 bipolar boundary layer       adhesion, shell-modulus
- 6 alignment, stress direction  adhesion-onoff ("Gamma 50")
+ 6 alignment, stress direction  adhesion-onoff ("Gamma 50"); adhesion-onoff-medium ("Gamma 50", CPU size)
  7 lateral compression          lateral-compression
- 8 patterned gel                patterned-gel
+ 8 patterned gel                patterned-gel; patterned-gel-medium (CPU size: a 10 µm cylinder, 9 h)
  9 division                     divisions-small (CPU size: g2-small, cells every 5 min; warpfilm.divisions)
 10 contact law                  contact-law; divisions-small (CPU size)
 """
@@ -48,6 +48,14 @@ GLASS_JSON = ROOT / "benchmarks" / "results" / "verticalization_cpu2000.json"
 REF_VARIANT = "Gamma 50"  # adhesion-onoff's default-g2 variant: the G-II reference runs
 MEDIUM = "dome-lens-medium"  # the CPU-size G-II study (source's box, graded gel, 9 h, fast preset)
 MEDIUM_LABEL = "G-II in gel (graded, 9 h, fast preset)"
+#: the paper-size study of a claim and its CPU-size counterpart (source's box, 9 h, fast preset):
+#: (workspace name, figure-name suffix, what the figure title says of its size)
+SIZES = {
+    "adhesion-onoff": (("adhesion-onoff", "", "G-II, paper size"),
+                       ("adhesion-onoff-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
+    "patterned-gel": (("patterned-gel", "", "G-II, paper size"),
+                      ("patterned-gel-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
+}
 DIVISION_WINDOW_S = 1200.0  # claim 9: each pair followed 20 min (a third of the doubling time)
 UNSTABLE_DEG = 30.0  # claim 9: the daughters' axis angle that makes a division unstable
 T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the scene does not say
@@ -57,11 +65,11 @@ CLAIMS = {
     1: ("G-II growth phases", ["adhesion-onoff", "dome-lens-medium"], "claim1"),
     2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus", "dome-lens-medium"], "claim2"),
     3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff", "dome-lens-medium"], "claim3"),
-    4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff"], "claim4"),
+    4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff", "adhesion-onoff-medium"], "claim4"),
     5: ("bipolar boundary layer", ["adhesion", "shell-modulus"], "claim5"),
-    6: ("alignment and principal stress direction", ["adhesion-onoff"], "claim6"),
+    6: ("alignment and principal stress direction", ["adhesion-onoff", "adhesion-onoff-medium"], "claim6"),
     7: ("lateral compression", ["lateral-compression"], "claim7"),
-    8: ("patterned gel", ["patterned-gel"], "claim8"),
+    8: ("patterned gel", ["patterned-gel", "patterned-gel-medium"], "claim8"),
     9: ("division configurations", ["divisions-small"], "claim9"),
     10: ("contact law", ["contact-law", "divisions-small"], "claim10"),
 }
@@ -541,11 +549,17 @@ def claim3(W, out, files):
 
 
 def claim4(W, out, files):
-    """Boundary τ_eq (outermost 1 µm shell) and mean τ_eq over time, with and without adhesion."""
+    """Boundary τ_eq (outermost 1 µm shell) and mean τ_eq over time, with and without adhesion
+    (paper size and the CPU-size adhesion-onoff-medium)."""
+    for name, suffix, what in SIZES["adhesion-onoff"]:
+        if name in W:
+            _claim4(W[name], out, files, suffix, what)
+
+
+def _claim4(ws, out, files, suffix, what):
     from warpfilm.analysis import Interface
     from warpfilm.profiles import ShellProfile
 
-    ws = W["adhesion-onoff"]
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     variants = ws.values("variant")
@@ -568,16 +582,19 @@ def claim4(W, out, files):
     axs[0].set(ylabel="boundary τ_eq [Pa] (d < 1 µm)", xlabel="cell–gel adhesion")
     axs[1].set(xlabel="t [h]", ylabel="mean τ_eq over cells [Pa]")
     axs[1].legend(fontsize=7)
-    fig.suptitle("claim 4: shear stress with and without cell–gel adhesion (G-II, mean ± 95% CI over seeds)",
+    fig.suptitle(f"claim 4: shear stress with and without cell–gel adhesion ({what}), mean ± 95% CI over seeds",
                  fontsize=9)
-    save(fig, out, "repro_claim4_boundary_tau.png", files)
+    save(fig, out, f"repro_claim4_boundary_tau{suffix}.png", files)
     last = ws.last()
+    mean_tau = {}
     for v in variants:
         ii = [i for i in last if ws.tab["variant"][i] == v]
-        print(f"  {v}: boundary τ_eq [Pa] {fmt(bound[v])}; mean τ_eq at {time_label(ws, ii)} "
-              f"{fmt(ws.f('mean_tau_eq_Pa', ii))}")
+        mean_tau[v] = ws.f("mean_tau_eq_Pa", ii)
+        print(f"  {ws.name} {v}: boundary τ_eq [Pa] {fmt(bound[v])}; mean τ_eq at {time_label(ws, ii)} "
+              f"{fmt(mean_tau[v])}")
     if "off" in bound and REF_VARIANT in bound:
-        print(f"  boundary τ_eq off − {REF_VARIANT}: {welch(bound['off'], bound[REF_VARIANT])} Pa (Welch 95%)")
+        print(f"  {ws.name} off − {REF_VARIANT} (Welch 95%): boundary τ_eq {welch(bound['off'], bound[REF_VARIANT])} Pa, "
+              f"mean τ_eq {welch(mean_tau['off'], mean_tau[REF_VARIANT])} Pa")
 
 
 def claim5(W, out, files):
@@ -623,13 +640,19 @@ def claim5(W, out, files):
 
 
 def claim6(W, out, files):
-    """Alignment |n̂₁·n̂_c| over time, anisotropy and the bottom layer's stress direction (G-II)."""
+    """Alignment |n̂₁·n̂_c| over time, anisotropy and the bottom layer's stress direction (G-II;
+    paper size and the CPU-size adhesion-onoff-medium)."""
+    for name, suffix, what in SIZES["adhesion-onoff"]:
+        if name in W:
+            _claim6(W[name], out, files, suffix, what)
+
+
+def _claim6(ws, out, files, suffix, what):
     from warpfilm.profiles import StressAnisotropy
 
-    ws = W["adhesion-onoff"]
     idx = ws.select(variant=REF_VARIANT)
     if not len(idx):
-        print(f"  adhesion-onoff: no finished point of variant {REF_VARIANT!r}")
+        print(f"  {ws.name}: no finished point of variant {REF_VARIANT!r}")
         return
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -652,11 +675,11 @@ def claim6(W, out, files):
         errorbar(axs[1], np.arange(4), [al1, alm, an, bz], "last frame", ls="none")
         axs[1].set_xticks(np.arange(4), labels)
         axs[1].set(ylim=(0, 1), ylabel="mean over cells")
-    fig.suptitle(f"claim 6: stress direction and alignment, G-II ({REF_VARIANT}), mean ± 95% CI over seeds",
+    fig.suptitle(f"claim 6: stress direction and alignment ({what}, {REF_VARIANT}), mean ± 95% CI over seeds",
                  fontsize=9)
-    save(fig, out, "repro_claim6_alignment.png", files)
+    save(fig, out, f"repro_claim6_alignment{suffix}.png", files)
     for lab, v in zip(labels, (al1, alm, an, bz)):
-        print(f"  {lab} at the last frame: {fmt(v)}")
+        print(f"  {ws.name} {lab} at the last frame: {fmt(v)}")
 
 
 def claim7(W, out, files):
@@ -690,13 +713,23 @@ def claim7(W, out, files):
 
 
 def claim8(W, out, files):
-    """Bleb height over the soft cylinder and vertical fraction per gel."""
+    """Bleb height over the soft cylinder and vertical fraction per gel (paper size and the
+    CPU-size patterned-gel-medium)."""
+    for name, suffix, what in SIZES["patterned-gel"]:
+        if name in W:
+            _claim8(W[name], out, files, suffix, what)
+
+
+def _claim8(ws, out, files, suffix, what):
     from warpfilm.profiles import bleb_height
 
-    ws = W["patterned-gel"]
     plt = _plt()
     variants = ws.values("variant")
     last = ws.last()
+    # the soft cylinder's radius, the same footprint for every gel (the uniform ones are the control)
+    radii = [float(d["gel"]["soft_cylinder_radius"]) for d in (ws.point_data(r) for r in ws.tab["run_id"])
+             if "patterned_stiffness" in d.get("effects", ()) and "soft_cylinder_radius" in d.get("gel", {})]
+    radius = max(radii) if radii else 20.0
     bleb, vf, h = {}, {}, {}
     for v in variants:
         ii = [i for i in last if ws.tab["variant"][i] == v]
@@ -705,21 +738,27 @@ def claim8(W, out, files):
         bleb[v] = []
         for i in ii:
             rid = ws.tab["run_id"][i]
-            radius = float(ws.point_data(rid).get("gel", {}).get("soft_cylinder_radius", 20.0))
             fr = last_frame(ws, rid)
             if fr is not None and len(fr.cells["position"]):
                 bleb[v].append(bleb_height(fr, axis_xy=(0.0, 0.0), radius=radius))
     fig, axs = plt.subplots(1, 3, figsize=(13, 3.8))
     x = np.arange(len(variants))
-    for ax, d, lab in ((axs[0], bleb, "bleb height [µm] (95% top, r < 20 µm vs 20–40 µm)"),
+    for ax, d, lab in ((axs[0], bleb, f"bleb height [µm] (95% top, r < {radius:g} µm vs {radius:g}–{2 * radius:g} µm)"),
                        (axs[1], vf, "vertical fraction"), (axs[2], h, "height [µm]")):
         errorbar(ax, x, [d[v] for v in variants], "last frame", ls="none")
         ax.set_xticks(x, variants)
         ax.set(ylabel=lab)
-    fig.suptitle("claim 8: patterned gel (G-II, 20 kPa with a 2 kPa cylinder), mean ± 95% CI over seeds", fontsize=9)
-    save(fig, out, "repro_claim8_patterned.png", files)
+    fig.suptitle(f"claim 8: patterned gel ({what}; 20 kPa with a 2 kPa cylinder of radius {radius:g} µm), "
+                 "mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, f"repro_claim8_patterned{suffix}.png", files)
     for v in variants:
-        print(f"  {v}: bleb {fmt(bleb[v])} µm, vertical fraction {fmt(vf[v])}, height {fmt(h[v])} µm")
+        print(f"  {ws.name} {v}: bleb {fmt(bleb[v])} µm, vertical fraction {fmt(vf[v])}, height {fmt(h[v])} µm "
+              f"at {time_label(ws, [i for i in last if ws.tab['variant'][i] == v])}")
+    ref = next((v for v in variants if "cylinder" in str(v)), None)
+    for v in variants:
+        if ref is not None and v != ref:
+            print(f"  {ws.name} {ref} − {v} (Welch 95%): bleb {welch(bleb[ref], bleb[v])} µm, "
+                  f"vertical fraction {welch(vf[ref], vf[v])}")
 
 
 def claim9(W, out, files):
@@ -845,9 +884,6 @@ def main(argv=None) -> int:
     for c in args.claims:
         title, names, fn = CLAIMS[c]
         print(f"claim {c} ({title}):")
-        if fn is None:
-            print("  not measured: no study measures it (docs/reproduction.md, claim 9, says what it would take)")
-            continue
         if c == 1:
             glass_reference()
         W = {}

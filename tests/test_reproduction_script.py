@@ -108,3 +108,25 @@ def test_divisions_small_feeds_claims_9_and_10(tmp_path, capsys):
     assert "no run files with divisions to follow" in out
     assert "divisions-small line − point: vertical fraction" in out
     assert [f.name for f in img.iterdir()] == ["repro_claim10_contact_law_small.png"]
+
+
+def test_the_cpu_size_adhesion_and_patterned_studies_feed_claims_4_6_8(tmp_path, capsys):
+    """adhesion-onoff-medium and patterned-gel-medium alone (no paper-size workspace) give claims
+    4, 6 and 8 their CPU-size figures (suffix _medium), with the off − on and cylinder − uniform
+    differences printed; the bleb needs the run files, which these workspaces lack."""
+    repro = _script()
+    a = _synthetic_workspace(tmp_path / "studies", "adhesion-onoff-medium", times=(0.0, 4.5, 9.0))
+    p = _synthetic_workspace(tmp_path / "studies", "patterned-gel-medium", times=(0.0, 4.5, 9.0), seed=1)
+    assert {q.values["variant"] for q in a.points} == {"off", "Gamma 50"} and len(a.points) == 6
+    assert {q.values["variant"] for q in p.points} == {"uniform 20 kPa", "uniform 2 kPa", "soft cylinder"}
+    cyl = [q.data["gel"]["soft_cylinder_radius"] for q in p.points if "patterned_stiffness" in q.data["effects"]]
+    assert cyl == [10.0] * 3
+    img = tmp_path / "img"
+    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "4", "6", "8"]) == 0
+    out = capsys.readouterr().out
+    assert "adhesion-onoff-medium off − Gamma 50 (Welch 95%): boundary τ_eq" in out
+    assert "patterned-gel-medium soft cylinder − uniform 20 kPa (Welch 95%): bleb" in out
+    assert "vertical fraction n/a (n = 0)" not in out and "(n = 3)" in out
+    assert sorted(f.name for f in img.iterdir()) == ["repro_claim4_boundary_tau_medium.png",
+                                                     "repro_claim6_alignment_medium.png",
+                                                     "repro_claim8_patterned_medium.png"]

@@ -3,8 +3,9 @@
 Every family of kernels is built by a memoised factory ``*_kernels(real)`` for one
 floating-point type (``wp.float32`` or ``wp.float64``), so a run compiles only the
 variants it uses. Modules: ``geometry`` (``@wp.func`` helpers and the cell-list query struct),
-``contact`` (cell–cell), ``substrate`` (cell–plane); the gel in four: ``gel_network`` (the
-network's structs and its build), ``gel_forces`` (springs, angles, excluded volume, virial),
+``contact`` (cell–cell), ``substrate`` (cell–plane); the gel in five: ``gel_network`` (the
+network's structs and its build), ``gel_forces`` (springs, angles, virial), ``gel_exclusion``
+(the excluded volume and its Verlet list),
 ``cell_gel`` (cell–gel contact), ``gel_motion`` (gel–glass, gel integration, compression ramp);
 the cells' dynamics in three: ``integrator`` (noise, integration, drag virial), ``implicit``
 (the coupled solve), ``population`` (growth, division, cell-list keys), joined as one

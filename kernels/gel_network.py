@@ -21,9 +21,9 @@ world (``particle_world``, ``net_world``) and the build: the packing relaxation
 and the angle incidence rows of the gathered layout (``incidence_*``); for a graded network
 (docs/model.md §5 Decision) the spacing field (``field_scale``) and the build with local
 spacings (``pack_relax_graded``; ``build_bonds`` and ``build_angles`` read the local scale). The other gel kernel
-modules take these structs from ``gel_network_kernels``: ``gel_forces`` (the network's forces),
-``cell_gel`` (cell–gel contact), ``gel_motion`` (gel on glass, integration, compression);
-``gel`` gathers all four into one namespace.
+modules take these structs from ``gel_network_kernels``: ``gel_forces`` (the network's springs),
+``gel_exclusion`` (its excluded volume), ``cell_gel`` (cell–gel contact), ``gel_motion`` (gel on
+glass, integration, compression).
 """
 import functools
 
@@ -86,6 +86,12 @@ def gel_network_kernels(real):
     def net_world(net: GelNetwork, i: int) -> int:
         """The world of gel particle ``i`` of the network ``net`` (``particle_world``)."""
         return particle_world(i, net.ymod.shape[0], net.k_unit.shape[0])
+
+    @wp.func
+    def harmonic_mean(a: real, b: real) -> real:
+        """The harmonic mean of two particles' modulus factors: the stiffness factor of a bond
+        or an excluded-volume pair between them."""
+        return real(2.0) * a * b / (a + b)
 
     @wp.kernel
     def pack_relax(
@@ -305,7 +311,7 @@ def gel_network_kernels(real):
 
     k = K()
     for name in (
-        "GelNetwork", "AngleIncidence", "particle_world", "net_world", "pack_relax", "build_bonds",
+        "GelNetwork", "AngleIncidence", "particle_world", "net_world", "harmonic_mean", "pack_relax", "build_bonds",
         "bond_angle", "build_angles", "incidence_count", "incidence_fill", "incidence_sort", "field_scale",
         "pack_relax_graded",
     ):

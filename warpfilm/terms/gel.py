@@ -1,7 +1,7 @@
 """The gel's terms, docs/model.md §4–6 and §12, each with its binding, launches and virial:
 
 - ``GelExclusion``: the excluded volume between unbonded gel particles, from a Verlet list
-  (part of the ``gel`` effect; kernels: ``kernels.gel_forces``);
+  (part of the ``gel`` effect; kernels: ``kernels.gel_exclusion``);
 - ``GelNetwork``: pair and angle springs (and the excluded volume), gathered or scattered
   (``kernels.gel_forces``);
 - ``GelSubstrate``: gel particles on the glass (``kernels.gel_motion``);
@@ -22,6 +22,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels.cell_gel import cell_gel_kernels
+from ..kernels.gel_exclusion import gel_exclusion_kernels
 from ..kernels.gel_forces import gel_force_kernels
 from ..kernels.gel_motion import gel_motion_kernels
 from ..params import ParameterError, Parameters
@@ -50,7 +51,7 @@ class GelExclusion:
     closer than r_ex = ``gel.exclusion_range`` × spacing that are not bonded. Part of the
     ``gel`` effect (built by ``GelNetwork`` when ``gel.exclusion_stiffness`` > 0).
 
-    The pairs come from a Verlet list (``kernels.gel_forces.GelPairList``): each particle's unbonded
+    The pairs come from a Verlet list (``kernels.gel_exclusion.GelPairList``): each particle's unbonded
     neighbours within r_ex + skin (skin = ``gel.exclusion_skin`` × spacing), ``pair_slots``
     per particle, rebuilt in the step where some particle has moved more than skin/2 since the
     last build — decided on the device (a flag that gates the build kernels), so the step stays
@@ -66,10 +67,10 @@ class GelExclusion:
 
     @staticmethod
     def bind(p: Parameters, real, device=None, effects=(), x_ref=None):
-        """``kernels.gel_forces.GelExclusionParams`` of ``p`` (``x_ref``: the network's reference
+        """``kernels.gel_exclusion.GelExclusionParams`` of ``p`` (``x_ref``: the network's reference
         positions, ``model.gel.x_ref``)."""
         gp = p.gel
-        b = gel_force_kernels(real).GelExclusionParams()
+        b = gel_exclusion_kernels(real).GelExclusionParams()
         b.exclusion_stiffness = gp.exclusion_stiffness
         b.exclusion_distance = gp.exclusion_range * gp.spacing
         b.bond_distance = gp.bond_cutoff * gp.spacing
@@ -78,7 +79,7 @@ class GelExclusion:
         return b
 
     def __init__(self, model, capacity: int = 0):
-        self.k = gel_force_kernels(model.real)
+        self.k = gel_exclusion_kernels(model.real)
         gp = model.params.gel
         self.p = self.bind(model.params, model.real, x_ref=model.gel.x_ref)
         m, dev = model.gel.count, model.device
@@ -139,7 +140,7 @@ class GelExclusion:
     # -- the reference: a walk over a cell list of all gel particles (every step rebuilt)
     def reference_ops(self, model, state, acc, dt: float = 0.0, virial=None):
         """The same forces (or, with ``virial`` a (m,) mat33 array, the virial) from the
-        cell-list walk ``kernels.gel_forces.exclusion_walk`` — no Verlet list."""
+        cell-list walk ``kernels.gel_exclusion.exclusion_walk`` — no Verlet list."""
         if self._ref is None:
             self._ref = (gel_cell_list(model, self.p.exclusion_distance),
                          wp.zeros(model.gel.count, dtype=model.vec, device=model.device))
@@ -184,7 +185,8 @@ class GelNetwork:
         if layout == "gather":
             self.incidence = model.gel.angle_incidence()
             if self.exclusion is None:  # the kernel's unused excluded-volume arguments
-                self._p, self._pl = self.k.GelExclusionParams(), self.k.GelPairList()
+                ex = gel_exclusion_kernels(model.real)
+                self._p, self._pl = ex.GelExclusionParams(), ex.GelPairList()
             else:
                 self._p, self._pl = self.exclusion.p, self.exclusion.pl
 

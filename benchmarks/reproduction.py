@@ -22,7 +22,8 @@ study's workspace elsewhere. Claims and their studies:
 
  1 G-II growth phases           adhesion-onoff (variant "Gamma 50": the default g2, graded gel);
                                 dome-lens-medium's 1 kPa points (CPU size: 9 h, fast preset)
- 2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus, dome-lens-medium if present
+ 2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus, dome-lens-medium and
+                                dome-lens-sigma-medium (CPU size: Σ₀ 150, and 10, 50 pN/µm) if present
  3 stress profiles G-I, G-II    adhesion (Gamma 50 = g1), adhesion-onoff ("Gamma 50"); dome-lens-medium's
                                 1 kPa points (CPU size; the fast preset's stresses are biased, shape only)
  4 boundary shear stress        adhesion-onoff; adhesion-onoff-medium (CPU size: source's box, 9 h, fast preset)
@@ -63,7 +64,8 @@ T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the 
 #: claim → (title, studies it reads, figure function name)
 CLAIMS = {
     1: ("G-II growth phases", ["adhesion-onoff", "dome-lens-medium"], "claim1"),
-    2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus", "dome-lens-medium"], "claim2"),
+    2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus", "dome-lens-medium", "dome-lens-sigma-medium"],
+        "claim2"),
     3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff", "dome-lens-medium"], "claim3"),
     4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff", "adhesion-onoff-medium"], "claim4"),
     5: ("bipolar boundary layer", ["adhesion", "shell-modulus"], "claim5"),
@@ -237,7 +239,8 @@ def errorbar(ax, xs, groups, label, **kw):
     st = [ci(g) for g in groups]
     m = np.array([s[0] for s in st])
     h = np.array([s[1] for s in st])
-    ax.errorbar(xs, m, yerr=np.where(np.isfinite(h), h, 0.0), marker="o", ms=4, capsize=3, label=label, **kw)
+    kw.setdefault("marker", "o")
+    ax.errorbar(xs, m, yerr=np.where(np.isfinite(h), h, 0.0), ms=4, capsize=3, label=label, **kw)
     return m, h
 
 
@@ -420,13 +423,25 @@ def claim2(W, out, files):
                 errorbar(ax, mods, groups, MEDIUM_LABEL + ", Σ₀ = 150", ls=":")
             print(f"  {MEDIUM}, {name} at {time_label(ws3, last)}: "
                   + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
-        lo, hi = min(mods), max(mods)
-        ang = ws3.f("contact_angle_deg")
-        print(f"  {MEDIUM}, contact angle {hi:g} Pa − {lo:g} Pa (Welch 95%): "
-              + welch([ang[i] for i in last if np.isclose(mod[i], hi)], [ang[i] for i in last if np.isclose(mod[i], lo)]))
+        _stiff_minus_soft(ws3, last, mods, MEDIUM)
         if sections is None or not sections[1]:
             sections = (ws3, list(last))
         _angle_against_time(ws3, out, files)
+    ws4 = W.get("dome-lens-sigma-medium")
+    if ws4 is not None and len(ws4):
+        last = ws4.last()
+        sig, mod, ang = ws4.f("substrate.adhesion"), ws4.f("gel.modulus"), ws4.f("contact_angle_deg")
+        for k, s0 in enumerate(ws4.values("substrate.adhesion")):
+            ii = [i for i in last if np.isclose(sig[i], float(s0))]
+            mods = sorted({mod[i] for i in ii})
+            groups = [[ang[i] for i in ii if np.isclose(mod[i], m)] for m in mods]
+            errorbar(ax, mods, groups, f"{MEDIUM_LABEL}, Σ₀ = {float(s0):g}", ls=":", marker="sv"[k % 2])
+            for col, name in (("contact_angle_deg", "contact angle [deg]"), ("aspect_ratio", "aspect ratio h/r"),
+                              ("on_glass_fraction", "on-glass fraction")):
+                v = ws4.f(col)
+                print(f"  dome-lens-sigma-medium, Σ₀ = {float(s0):g} pN/µm, {name} at {time_label(ws4, ii)}: "
+                      + "; ".join(f"{m:g} Pa: {fmt([v[i] for i in ii if np.isclose(mod[i], m)])}" for m in mods))
+            _stiff_minus_soft(ws4, ii, mods, f"dome-lens-sigma-medium, Σ₀ = {float(s0):g} pN/µm")
     ax.set(xscale="log", xlabel="gel modulus [Pa]", ylabel="contact angle [deg]",
            title="claim 2: dome-to-lens, mean ± 95% CI over seeds")
     ax.legend(fontsize=7)
@@ -458,6 +473,16 @@ def claim2(W, out, files):
         ax.title.set_fontsize(8)
     fig.suptitle("claim 2: cross-sections through the biofilm (cell axes)", fontsize=9)
     save(fig, out, "repro_claim2_sections.png", files)
+
+
+def _stiff_minus_soft(ws, rows, mods, label):
+    """The stiffest gel's contact angle minus each softer one's (Welch 95%), over the rows ``rows``."""
+    mod, ang = ws.f("gel.modulus"), ws.f("contact_angle_deg")
+    hi = max(mods)
+    stiff = [ang[i] for i in rows if np.isclose(mod[i], hi)]
+    print(f"  {label}, contact angle {hi:g} Pa − softer (Welch 95%): "
+          + "; ".join(f"− {m:g} Pa: {welch(stiff, [ang[i] for i in rows if np.isclose(mod[i], m)])}"
+                      for m in mods if m != hi))
 
 
 def _angle_against_time(ws, out, files):

@@ -83,17 +83,33 @@ def test_the_cpu_size_dome_lens_study_feeds_claims_1_and_2(tmp_path, capsys):
     claim 3 looks for its run files."""
     repro = _script()
     st = _synthetic_workspace(tmp_path / "studies", "dome-lens-medium", times=(0.0, 4.5, 9.0))
-    assert len(st.points) == 12 and sorted({p.values["gel.modulus"] for p in st.points}) == [100.0, 316.2, 1000.0, 10000.0]
+    assert len(st.points) == 18 and sorted({p.values["gel.modulus"] for p in st.points}) == [10.0, 31.6, 100.0, 316.2,
+                                                                                          1000.0, 10000.0]
     img = tmp_path / "img"
     assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "1", "2", "3"]) == 0
     out = capsys.readouterr().out
-    assert "12 of 12 points done" in out
+    assert "18 of 18 points done" in out
     assert "G-II in gel (graded, 9 h, fast preset), 1 kPa: N at the first frame with a vertical cell" in out
-    assert "dome-lens-medium, contact angle 10000 Pa − 100 Pa (Welch 95%)" in out
+    assert "dome-lens-medium, contact angle 10000 Pa − softer (Welch 95%): − 10 Pa: " in out and "; − 100 Pa: " in out
     assert "(n = 3)" in out
     assert "no run files with stress" in out  # claim 3 reads the run files, which this workspace lacks
     assert sorted(f.name for f in img.iterdir()) == ["repro_claim1_g2_phases.png", "repro_claim2_angle_time.png",
                                                      "repro_claim2_contact_angle.png"]
+
+
+def test_the_sigma_study_draws_one_curve_per_substrate_adhesion(tmp_path, capsys):
+    """dome-lens-sigma-medium (Σ₀ 10 and 50 pN/µm) adds one contact-angle curve per Σ₀ to claim 2's
+    figure, each with its stiff-minus-soft differences."""
+    repro = _script()
+    st = _synthetic_workspace(tmp_path / "studies", "dome-lens-sigma-medium", times=(0.0, 4.5, 9.0))
+    assert len(st.points) == 24 and {p.values["substrate.adhesion"] for p in st.points} == {10.0, 50.0}
+    img = tmp_path / "img"
+    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "2"]) == 0
+    out = capsys.readouterr().out
+    for s0 in (10, 50):
+        assert f"dome-lens-sigma-medium, Σ₀ = {s0} pN/µm, contact angle [deg] at 9 h: 10 Pa: " in out
+        assert f"dome-lens-sigma-medium, Σ₀ = {s0} pN/µm, contact angle 10000 Pa − softer (Welch 95%): − 10 Pa" in out
+    assert [f.name for f in img.iterdir()] == ["repro_claim2_contact_angle.png"]
 
 
 def test_divisions_small_feeds_claims_9_and_10(tmp_path, capsys):

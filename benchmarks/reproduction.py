@@ -25,9 +25,11 @@ study's workspace elsewhere. Claims and their studies:
  2 dome-to-lens                 substrate-adhesion-dome-lens; gel-modulus, dome-lens-medium and
                                 dome-lens-sigma-medium (CPU size: Σ₀ 150, and 10, 50 pN/µm) if present
  3 stress profiles G-I, G-II    adhesion (Gamma 50 = g1), adhesion-onoff ("Gamma 50"); dome-lens-medium's
-                                1 kPa points (CPU size; the fast preset's stresses are biased, shape only)
+                                1 kPa points and adhesion-medium's Gamma 50 (CPU size; the fast preset's
+                                stresses are biased, shape only)
  4 boundary shear stress        adhesion-onoff; adhesion-onoff-medium (CPU size: source's box, 9 h, fast preset)
- 5 bipolar boundary layer       adhesion, shell-modulus
+ 5 bipolar boundary layer       adhesion, shell-modulus; adhesion-medium, shell-modulus-medium (CPU size:
+                                G-I in the source's box, 9 h, fast preset)
  6 alignment, stress direction  adhesion-onoff ("Gamma 50"); adhesion-onoff-medium ("Gamma 50", CPU size)
  7 lateral compression          lateral-compression
  8 patterned gel                patterned-gel; patterned-gel-medium (CPU size: a 10 µm cylinder, 9 h)
@@ -66,9 +68,9 @@ CLAIMS = {
     1: ("G-II growth phases", ["adhesion-onoff", "dome-lens-medium"], "claim1"),
     2: ("dome-to-lens", ["substrate-adhesion-dome-lens", "gel-modulus", "dome-lens-medium", "dome-lens-sigma-medium"],
         "claim2"),
-    3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff", "dome-lens-medium"], "claim3"),
+    3: ("stress profiles G-I and G-II", ["adhesion", "adhesion-onoff", "dome-lens-medium", "adhesion-medium"], "claim3"),
     4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff", "adhesion-onoff-medium"], "claim4"),
-    5: ("bipolar boundary layer", ["adhesion", "shell-modulus"], "claim5"),
+    5: ("bipolar boundary layer", ["adhesion", "shell-modulus", "adhesion-medium", "shell-modulus-medium"], "claim5"),
     6: ("alignment and principal stress direction", ["adhesion-onoff", "adhesion-onoff-medium"], "claim6"),
     7: ("lateral compression", ["lateral-compression"], "claim7"),
     8: ("patterned gel", ["patterned-gel", "patterned-gel-medium"], "claim8"),
@@ -540,6 +542,10 @@ def claim3(W, out, files):
     if "adhesion-onoff" in W:
         cases.append((f"G-II (adhesion-onoff, {REF_VARIANT})", W["adhesion-onoff"],
                       W["adhesion-onoff"].select(variant=REF_VARIANT), True))
+    if "adhesion-medium" in W:  # CPU size, fast preset: the profile's shape only
+        ws = W["adhesion-medium"]
+        cases.append(("G-I CPU size (adhesion-medium, Γ = 50, fast preset: magnitudes biased)", ws,
+                      [i for i in ws.last() if np.isclose(ws.f("gel.cell_adhesion")[i], 50.0)], False))
     if MEDIUM in W:  # the fast preset's stresses are ~+90 % in gel (docs/numerics.md §Presets): the shape only
         ws = W[MEDIUM]
         cases.append((f"G-II CPU size ({MEDIUM}, 1 kPa, fast preset: magnitudes biased)", ws,
@@ -623,10 +629,18 @@ def _claim4(ws, out, files, suffix, what):
 
 
 def claim5(W, out, files):
-    """S_b and the boundary layer d against Γ and E₀, d/R over time (G-I)."""
+    """S_b and the boundary layer d against Γ and E₀, d/R over time (G-I; paper size and the
+    CPU-size adhesion-medium, shell-modulus-medium)."""
+    for (na, ne), suffix, what in ((("adhesion", "shell-modulus"), "", "G-I, paper size"),
+                                   (("adhesion-medium", "shell-modulus-medium"), "_medium",
+                                    "G-I, source's box, 9 h, fast preset")):
+        if na in W or ne in W:
+            _claim5(W.get(na), W.get(ne), out, files, suffix, what)
+
+
+def _claim5(ws, ws_e, out, files, suffix, what):
     plt = _plt()
     fig, axs = plt.subplots(1, 4, figsize=(17, 3.8))
-    ws = W.get("adhesion")
     if ws is not None and len(ws):
         last = ws.last()
         gs = [float(g) for g in ws.values("gel.cell_adhesion")]
@@ -634,9 +648,11 @@ def claim5(W, out, files):
         for ax, col, lab in ((axs[0], "S_b", "S_b"), (axs[1], "boundary_layer_um", "d [µm]")):
             y = ws.f(col)
             groups = [[y[i] for i in last if np.isclose(gam[i], g)] for g in gs]
-            errorbar(ax, gs, groups, f"adhesion study, {time_label(ws, last)}")
+            errorbar(ax, gs, groups, f"{ws.name}, {time_label(ws, last)}")
             ax.set(xlabel="cell–gel adhesion Γ [pN/µm]", ylabel=lab)
-            print(f"  {lab} against Γ: " + "; ".join(f"{g:g}: {fmt(x)}" for g, x in zip(gs, groups)))
+            print(f"  {ws.name} {lab} against Γ: " + "; ".join(f"{g:g}: {fmt(x)}" for g, x in zip(gs, groups)))
+            if len(gs) >= 2:
+                print(f"  {ws.name} {lab} Γ = {gs[-1]:g} − Γ = {gs[0]:g} (Welch 95%): {welch(groups[-1], groups[0])}")
         r = ws.f("radius_um")
         with np.errstate(invalid="ignore", divide="ignore"):
             d_over_r = np.where(r > 0, ws.f("boundary_layer_um") / r, np.nan)
@@ -645,23 +661,26 @@ def claim5(W, out, files):
             band(axs[3], ws, ws.select(**{"gel.cell_adhesion": g}), t, d_over_r, f"Γ = {g:g}")
         axs[3].set(xlabel="t [h]", ylabel="d / R (R = radius_um)")
         axs[3].legend(fontsize=7)
-    ws = W.get("shell-modulus")
+    ws = ws_e
     if ws is not None and len(ws):
         last = ws.last()
         es = [float(e) for e in ws.values("cell.shell_modulus")]
-        e0, y = ws.f("cell.shell_modulus"), ws.f("boundary_layer_um")
-        groups = [[y[i] for i in last if np.isclose(e0[i], e)] for e in es]
-        m, _ = errorbar(axs[2], es, groups, f"shell-modulus study, {time_label(ws, last)}")
+        e0 = ws.f("cell.shell_modulus")
+        for col, lab in (("boundary_layer_um", "d"), ("S_b", "S_b")):
+            y = ws.f(col)
+            groups = [[y[i] for i in last if np.isclose(e0[i], e)] for e in es]
+            if col == "boundary_layer_um":
+                m, _ = errorbar(axs[2], es, groups, f"{ws.name}, {time_label(ws, last)}")
+            print(f"  {ws.name} {lab} against E₀: " + "; ".join(f"{e:g} Pa: {fmt(x)}" for e, x in zip(es, groups)))
         axs[2].set(xscale="log", xlabel="shell stiffness E₀ [Pa]", ylabel="d [µm]")
-        print("  d against E₀: " + "; ".join(f"{e:g} Pa: {fmt(x)}" for e, x in zip(es, groups)))
         if len(m) >= 2 and np.isfinite(m[0]) and m[0] > 0:
-            print(f"  d(E₀ = {es[-1]:g}) / d(E₀ = {es[0]:g}) = {m[-1] / m[0]:.2f} (ratio of means)")
+            print(f"  {ws.name} d(E₀ = {es[-1]:g}) / d(E₀ = {es[0]:g}) = {m[-1] / m[0]:.2f} (ratio of means)")
     for ax in axs[:3]:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    fig.suptitle("claim 5: bipolar boundary layer (G-I; d: running S_b ≥ 0.4 from the interface, 0.2 µm steps), "
-                 "mean ± 95% CI over seeds", fontsize=9)
-    save(fig, out, "repro_claim5_boundary_layer.png", files)
+    fig.suptitle(f"claim 5: bipolar boundary layer ({what}; d: running S_b ≥ 0.4 from the interface, 0.2 µm "
+                 "steps), mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, f"repro_claim5_boundary_layer{suffix}.png", files)
 
 
 def claim6(W, out, files):

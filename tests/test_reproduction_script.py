@@ -146,3 +146,21 @@ def test_the_cpu_size_adhesion_and_patterned_studies_feed_claims_4_6_8(tmp_path,
     assert sorted(f.name for f in img.iterdir()) == ["repro_claim4_boundary_tau_medium.png",
                                                      "repro_claim6_alignment_medium.png",
                                                      "repro_claim8_patterned_medium.png"]
+
+
+def test_the_cpu_size_g1_studies_feed_claim_5(tmp_path, capsys):
+    """adhesion-medium and shell-modulus-medium (G-I in the source's box) give claim 5's CPU-size
+    figure with S_b and d against Γ and E₀ and their differences; claim 3 takes adhesion-medium's
+    Γ = 50 points as its G-I case (and says their run files are missing)."""
+    repro = _script()
+    a = _synthetic_workspace(tmp_path / "studies", "adhesion-medium", times=(0.0, 4.5, 9.0))
+    e = _synthetic_workspace(tmp_path / "studies", "shell-modulus-medium", times=(0.0, 4.5, 9.0), seed=2)
+    assert sorted({p.values["gel.cell_adhesion"] for p in a.points}) == [0.0, 50.0, 200.0] and len(a.points) == 9
+    assert sorted({p.values["cell.shell_modulus"] for p in e.points}) == [100.0, 5000.0] and len(e.points) == 6
+    img = tmp_path / "img"
+    assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "3", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "adhesion-medium S_b against Γ: 0: " in out and "adhesion-medium d [µm] Γ = 200 − Γ = 0 (Welch 95%)" in out
+    assert "shell-modulus-medium d against E₀: 100 Pa: " in out and "d(E₀ = 5000) / d(E₀ = 100) = " in out
+    assert "no run files with stress" in out
+    assert [f.name for f in img.iterdir()] == ["repro_claim5_boundary_layer_medium.png"]

@@ -703,7 +703,7 @@ def _claim6(ws, out, files, suffix, what):
     band(axs[0], ws, idx, ws.f("time_h"), "mean_alignment", "⟨|n̂₁·n̂_c|⟩ (table)")
     axs[0].set(xlabel="t [h]", ylabel="alignment")
     axs[0].legend(fontsize=7)
-    al1, alm, an, bz = [], [], [], []
+    al1, alm, an, bz, b1 = [], [], [], [], []
     for rid in ws.runs(idx):
         fr = last_frame(ws, rid)
         if fr is None or "stress" not in fr.cells or not len(fr.cells["position"]):
@@ -714,16 +714,20 @@ def _claim6(ws, out, files, suffix, what):
         alm.append(am.mean_alignment)
         an.append(float(np.mean(am.anisotropy)))
         bz.append(am.bottom_vertical_fraction)
-    labels = ["|n̂₁·n̂_c|", "|n̂_σ·n̂_c|", "α_σ", "bottom: n̂_σ ∥ z"]
+        b1.append(a1.bottom_vertical_fraction)
+    # which principal direction the source's "mostly along z" means is not recorded: both shares
+    labels = ["|n̂₁·n̂_c|", "|n̂_σ·n̂_c|", "α_σ", "bottom: n̂_σ ∥ z", "bottom: n̂₁ ∥ z"]
     if al1:
-        errorbar(axs[1], np.arange(4), [al1, alm, an, bz], "last frame", ls="none")
-        axs[1].set_xticks(np.arange(4), labels)
+        errorbar(axs[1], np.arange(5), [al1, alm, an, bz, b1], "last frame", ls="none")
+        axs[1].axhline(1.0 - 1.0 / np.sqrt(2.0), color="0.5", lw=0.8, ls="--")  # random directions within 45° of z
+        axs[1].set_xticks(np.arange(5), labels, fontsize=8)
         axs[1].set(ylim=(0, 1), ylabel="mean over cells")
     fig.suptitle(f"claim 6: stress direction and alignment ({what}, {REF_VARIANT}), mean ± 95% CI over seeds",
                  fontsize=9)
     save(fig, out, f"repro_claim6_alignment{suffix}.png", files)
-    for lab, v in zip(labels, (al1, alm, an, bz)):
+    for lab, v in zip(labels, (al1, alm, an, bz, b1)):
         print(f"  {ws.name} {lab} at the last frame: {fmt(v)}")
+    print(f"  (isotropic random directions: ⟨|n̂·n̂_c|⟩ = 0.5, a share {1.0 - 1.0 / np.sqrt(2.0):.3f} within 45° of z)")
 
 
 def claim7(W, out, files):

@@ -462,19 +462,25 @@ def claim2(W, out, files):
         return
     fig, axs = plt.subplots(1, len(picks), figsize=(6 * len(picks), 2.4), squeeze=False, sharex=True, sharey=True)
     for ax, (m, seed, fr) in zip(axs[0], picks):
-        c = fr.cells
-        pos, d, L = c["position"], c["director"], c["length"]
-        cy = np.mean(pos[:, 1]) if len(pos) else 0.0
-        sl = np.abs(pos[:, 1] - cy) < 2.0
-        for p, n, ln in zip(pos[sl], d[sl], L[sl]):
-            a, b = p - 0.5 * ln * n, p + 0.5 * ln * n
-            ax.plot([a[0], b[0]], [a[2], b[2]], lw=2.5, solid_capstyle="round", color="C0")
-        ax.axhline(0.0, color="k", lw=1)
-        ax.set(aspect="equal", xlabel="x [µm]", ylabel="z [µm]",
-               title=f"{m:g} Pa, seed {seed}, t = {fr.time / 3600:g} h, |y − ȳ| < 2 µm ({int(sl.sum())} cells)")
-        ax.title.set_fontsize(8)
+        section(ax, fr, f"{m:g} Pa, seed {seed}")
     fig.suptitle("claim 2: cross-sections through the biofilm (cell axes)", fontsize=9)
     save(fig, out, "repro_claim2_sections.png", files)
+
+
+def section(ax, fr, title, half_width=2.0):
+    """An x–z cross-section of a frame: the axes of the cells within ``half_width`` [µm] of the
+    colony's mean y, drawn as thick segments, the glass at z = 0."""
+    c = fr.cells
+    pos, d, L = c["position"], c["director"], c["length"]
+    cy = np.mean(pos[:, 1]) if len(pos) else 0.0
+    sl = np.abs(pos[:, 1] - cy) < half_width
+    for p, n, ln in zip(pos[sl], d[sl], L[sl]):
+        a, b = p - 0.5 * ln * n, p + 0.5 * ln * n
+        ax.plot([a[0], b[0]], [a[2], b[2]], lw=2.5, solid_capstyle="round", color="C0")
+    ax.axhline(0.0, color="k", lw=1)
+    ax.set(aspect="equal", xlabel="x [µm]", ylabel="z [µm]",
+           title=f"{title}, t = {fr.time / 3600:g} h, |y − ȳ| < {half_width:g} µm ({int(sl.sum())} cells)")
+    ax.title.set_fontsize(8)
 
 
 def _stiff_minus_soft(ws, rows, mods, label):
@@ -778,21 +784,27 @@ def _claim8(ws, out, files, suffix, what):
     radii = [float(d["gel"]["soft_cylinder_radius"]) for d in (ws.point_data(r) for r in ws.tab["run_id"])
              if "patterned_stiffness" in d.get("effects", ()) and "soft_cylinder_radius" in d.get("gel", {})]
     radius = max(radii) if radii else 20.0
-    bleb, vf, h = {}, {}, {}
+    bleb, vf, vin, h, frames = {}, {}, {}, {}, {}
     for v in variants:
         ii = [i for i in last if ws.tab["variant"][i] == v]
         vf[v] = list(ws.f("vertical_fraction", ii))
         h[v] = list(ws.f("height_um", ii))
-        bleb[v] = []
+        bleb[v], vin[v] = [], []
         for i in ii:
             rid = ws.tab["run_id"][i]
             fr = last_frame(ws, rid)
             if fr is not None and len(fr.cells["position"]):
+                frames.setdefault(v, (ws.tab["seed"][i], fr))
                 bleb[v].append(bleb_height(fr, axis_xy=(0.0, 0.0), radius=radius))
-    fig, axs = plt.subplots(1, 3, figsize=(13, 3.8))
+                c = fr.cells
+                over = np.hypot(c["position"][:, 0], c["position"][:, 1]) < radius
+                if over.any():  # |n_z| > 0.8, the table's vertical_fraction criterion, over the footprint
+                    vin[v].append(float(np.mean(np.abs(c["director"][over, 2]) > 0.8)))
+    fig, axs = plt.subplots(1, 4, figsize=(17, 3.8))
     x = np.arange(len(variants))
-    for ax, d, lab in ((axs[0], bleb, f"bleb height [µm] (95% top, r < {radius:g} µm vs {radius:g}–{2 * radius:g} µm)"),
-                       (axs[1], vf, "vertical fraction"), (axs[2], h, "height [µm]")):
+    for ax, d, lab in ((axs[0], bleb, f"bleb [µm] (top, r < {radius:g} vs {radius:g}–{2 * radius:g} µm)"),
+                       (axs[1], vf, "vertical fraction (all cells)"),
+                       (axs[2], vin, f"vertical fraction (r < {radius:g} µm)"), (axs[3], h, "height [µm]")):
         errorbar(ax, x, [d[v] for v in variants], "last frame", ls="none")
         ax.set_xticks(x, variants)
         ax.set(ylabel=lab)
@@ -800,13 +812,24 @@ def _claim8(ws, out, files, suffix, what):
                  "mean ± 95% CI over seeds", fontsize=9)
     save(fig, out, f"repro_claim8_patterned{suffix}.png", files)
     for v in variants:
-        print(f"  {ws.name} {v}: bleb {fmt(bleb[v])} µm, vertical fraction {fmt(vf[v])}, height {fmt(h[v])} µm "
-              f"at {time_label(ws, [i for i in last if ws.tab['variant'][i] == v])}")
+        print(f"  {ws.name} {v}: bleb {fmt(bleb[v])} µm, vertical fraction {fmt(vf[v])} (over the cylinder's "
+              f"footprint {fmt(vin[v])}), height {fmt(h[v])} µm at "
+              f"{time_label(ws, [i for i in last if ws.tab['variant'][i] == v])}")
     ref = next((v for v in variants if "cylinder" in str(v)), None)
     for v in variants:
         if ref is not None and v != ref:
             print(f"  {ws.name} {ref} − {v} (Welch 95%): bleb {welch(bleb[ref], bleb[v])} µm, "
-                  f"vertical fraction {welch(vf[ref], vf[v])}")
+                  f"vertical fraction {welch(vf[ref], vf[v])}, over the footprint {welch(vin[ref], vin[v])}")
+    if frames:
+        fig, axs = plt.subplots(len(frames), 1, figsize=(8, 2.3 * len(frames)), squeeze=False, sharex=True, sharey=True)
+        for ax, v in zip(axs[:, 0], [v for v in variants if v in frames]):
+            seed, fr = frames[v]
+            section(ax, fr, f"{v}, seed {seed}")
+            for xr in (-radius, radius):
+                ax.axvline(xr, color="C3", lw=0.8, ls="--")
+        fig.suptitle(f"claim 8: cross-sections ({what}; dashed: the soft cylinder's wall, r = {radius:g} µm)",
+                     fontsize=9)
+        save(fig, out, f"repro_claim8_sections{suffix}.png", files)
 
 
 def claim9(W, out, files):

@@ -31,7 +31,8 @@ study's workspace elsewhere. Claims and their studies:
  5 bipolar boundary layer       adhesion, shell-modulus; adhesion-medium, shell-modulus-medium (CPU size:
                                 G-I in the source's box, 9 h, fast preset)
  6 alignment, stress direction  adhesion-onoff ("Gamma 50"); adhesion-onoff-medium ("Gamma 50", CPU size)
- 7 lateral compression          lateral-compression
+ 7 lateral compression          lateral-compression; lateral-compression-medium (CPU size: 60 x 60 x 30 µm
+                                uniform gel, t0 = 6 h, fast preset)
  8 patterned gel                patterned-gel; patterned-gel-medium (CPU size: a 10 µm cylinder, 9 h)
  9 division                     divisions-small (CPU size: g2-small, cells every 5 min; warpfilm.divisions)
 10 contact law                  contact-law; divisions-small (CPU size)
@@ -56,6 +57,8 @@ MEDIUM_LABEL = "G-II in gel (graded, 9 h, fast preset)"
 SIZES = {
     "adhesion-onoff": (("adhesion-onoff", "", "G-II, paper size"),
                        ("adhesion-onoff-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
+    "lateral-compression": (("lateral-compression", "", "G-II, paper size, uniform gel"),
+                            ("lateral-compression-medium", "_medium", "G-II, 60 × 60 × 30 µm uniform gel, fast preset")),
     "patterned-gel": (("patterned-gel", "", "G-II, paper size"),
                       ("patterned-gel-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
 }
@@ -72,7 +75,7 @@ CLAIMS = {
     4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff", "adhesion-onoff-medium"], "claim4"),
     5: ("bipolar boundary layer", ["adhesion", "shell-modulus", "adhesion-medium", "shell-modulus-medium"], "claim5"),
     6: ("alignment and principal stress direction", ["adhesion-onoff", "adhesion-onoff-medium"], "claim6"),
-    7: ("lateral compression", ["lateral-compression"], "claim7"),
+    7: ("lateral compression", ["lateral-compression", "lateral-compression-medium"], "claim7"),
     8: ("patterned gel", ["patterned-gel", "patterned-gel-medium"], "claim8"),
     9: ("division configurations", ["divisions-small"], "claim9"),
     10: ("contact law", ["contact-law", "divisions-small"], "claim10"),
@@ -737,11 +740,19 @@ def _claim6(ws, out, files, suffix, what):
 
 
 def claim7(W, out, files):
-    """τ_eq and alignment against (t − t₀)/T_double per strain."""
-    ws = W["lateral-compression"]
+    """τ_eq and alignment against (t − t₀)/T_double per strain (paper size and the CPU-size
+    lateral-compression-medium)."""
+    for name, suffix, what in SIZES["lateral-compression"]:
+        if name in W:
+            _claim7(W[name], out, files, suffix, what)
+
+
+def _claim7(ws, out, files, suffix, what):
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     t = ws.f("time_h") * 3600.0
+    rels = (-0.1, 0.0, 0.2, 0.5, 1.0, 2.0, 3.0)
+    at = {}  # (strain, column) → [values at each rel]
     for s in ws.values("compression.strain"):
         idx = ws.select(**{"compression.strain": float(s)})
         data = ws.point_data(ws.tab["run_id"][idx[0]]) if len(idx) else {}
@@ -754,16 +765,22 @@ def claim7(W, out, files):
         for col in ("mean_tau_eq_Pa", "mean_alignment"):
             y = ws.f(col)
             parts = []
-            for rel in (0.0, 0.2, 0.5, 1.0, 2.0, 3.0):
+            for rel in rels:
                 sel = [i for i in idx if abs(x(i) - rel) < 0.05]
+                at.setdefault((float(s), col), []).append(list(y[sel]))
                 parts.append(f"{rel:+g} T: {fmt(y[sel])}")
-            print(f"  strain {float(s):g}, {col} at (t − t₀)/T_double " + "; ".join(parts))
+            print(f"  {ws.name} strain {float(s):g}, {col} at (t − t₀)/T_double " + "; ".join(parts))
+    for (s, col), vals in sorted(at.items()):
+        ctrl = at.get((0.0, col))
+        if s != 0.0 and ctrl is not None:
+            print(f"  {ws.name} strain {s:g} − strain 0, {col} (Welch 95%): "
+                  + "; ".join(f"{rel:+g} T: {welch(v, c)}" for rel, v, c in zip(rels, vals, ctrl)))
     for ax, lab in zip(axs, ("mean τ_eq [Pa]", "⟨|n̂₁·n̂_c|⟩")):
         ax.axvspan(0.0, 0.5, color="0.9", zorder=0)
         ax.set(xlabel="(t − t₀) / T_double", ylabel=lab)
         ax.legend(fontsize=7)
-    fig.suptitle("claim 7: lateral compression (ramp shaded), mean ± 95% CI over seeds", fontsize=9)
-    save(fig, out, "repro_claim7_compression.png", files)
+    fig.suptitle(f"claim 7: lateral compression ({what}; ramp shaded), mean ± 95% CI over seeds", fontsize=9)
+    save(fig, out, f"repro_claim7_compression{suffix}.png", files)
 
 
 def claim8(W, out, files):

@@ -577,6 +577,15 @@ def claim3(W, out, files):
             if len(x):
                 print(f"  {lab} {q} [Pa] by distance from the interface: "
                       + "; ".join(f"{xx:g} µm: {fmt(g)}" for xx, g in list(zip(x, groups))[:8]) + (" …" if len(x) > 8 else ""))
+    if MEDIUM in W:  # the other moduli of the CPU-size study: printed, not drawn
+        ws = W[MEDIUM]
+        for m in (100.0, 1.0e4):
+            idx = [i for i in ws.last() if np.isclose(ws.f("gel.modulus")[i], m)]
+            prof, _ = _profiles(ws, idx, True, ("pressure", "tau_eq")) if idx else ({}, [])
+            for q, (x, groups) in prof.items():
+                if len(x):
+                    print(f"  G-II CPU size ({MEDIUM}, {m:g} Pa) {q} [Pa] by distance from the interface: "
+                          + "; ".join(f"{xx:g} µm: {fmt(g)}" for xx, g in list(zip(x, groups))[:8]))
     if not drew:
         print("  no run files with stress (points' run.h5) to profile")
         _plt().close(fig)
@@ -902,6 +911,11 @@ def claim9(W, out, files):
         ln = [float(np.mean(e.length[0])) for e in evs]
         print(f"  {state}: {len(evs)} events; daughters' length at the first frame {fmt(ln)} µm, peak |ω| "
               f"{fmt(om)} deg/min, mean τ_eq at the first frame {fmt(tau)} Pa (mean ± 95% CI over events)")
+        late = [[k for k in range(len(e.t)) if float(e.t[k]) >= 300.0] for e in evs]  # from 5 min on
+        tilt = [float(np.nanmean(np.nanmax(e.tilt_deg, axis=1)[k])) for e, k in zip(evs, late) if k]
+        tau_l = [float(np.nanmean(np.nanmean(e.tau_eq, axis=1)[k])) for e, k in zip(evs, late) if k]
+        print(f"  {state}, from 5 min after the division to the window's end: higher daughter's tilt {fmt(tilt)} deg, "
+              f"daughters' mean τ_eq {fmt(tau_l)} Pa (each event's mean over those frames; mean ± 95% CI over events)")
     for ax in axs:
         ax.legend(fontsize=7)
     fig.suptitle("claim 9: the daughters after a division (divisions-small, point law), mean ± 95% CI over events",

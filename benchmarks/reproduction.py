@@ -442,7 +442,7 @@ def claim2(W, out, files):
             groups = [[ang[i] for i in ii if np.isclose(mod[i], m)] for m in mods]
             errorbar(ax, mods, groups, f"{MEDIUM_LABEL}, Σ₀ = {float(s0):g}", ls=":", marker="sv"[k % 2])
             for col, name in (("contact_angle_deg", "contact angle [deg]"), ("aspect_ratio", "aspect ratio h/r"),
-                              ("on_glass_fraction", "on-glass fraction")):
+                              ("vertical_fraction", "vertical fraction"), ("on_glass_fraction", "on-glass fraction")):
                 v = ws4.f(col)
                 print(f"  dome-lens-sigma-medium, Σ₀ = {float(s0):g} pN/µm, {name} at {time_label(ws4, ii)}: "
                       + "; ".join(f"{m:g} Pa: {fmt([v[i] for i in ii if np.isclose(mod[i], m)])}" for m in mods))

@@ -282,7 +282,8 @@ def _plt():
 def save(fig, out: Path, name: str, files: list):
     out.mkdir(parents=True, exist_ok=True)
     f = out / name
-    fig.tight_layout()
+    if not fig.legends:  # a figure-level legend has laid itself out
+        fig.tight_layout()
     fig.savefig(f, dpi=110)
     _plt().close(fig)
     files.append(f)
@@ -591,9 +592,11 @@ def claim3(W, out, files):
         _plt().close(fig)
         return
     for ax, q in zip(axs, ("pressure p [Pa]", "τ_eq [Pa]")):
-        ax.set(xlabel="distance from the biofilm–gel interface d [µm] (self-similar ellipsoids)", ylabel=q)
-        ax.legend(fontsize=7)
+        ax.set(xlabel="distance from the interface d [µm] (self-similar ellipsoids)", ylabel=q)
+    handles, labels = axs[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=1, fontsize=7, frameon=False)
     fig.suptitle("claim 3: stress profiles at the last frame, 1 µm shells, mean ± 95% CI over seeds", fontsize=9)
+    fig.tight_layout(rect=(0, 0.07 * len(labels), 1, 1))
     save(fig, out, "repro_claim3_stress_profiles.png", files)
 
 

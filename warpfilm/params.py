@@ -260,7 +260,9 @@ NUMERICS_PRESETS = {
                  "CellModeller on the same 2-core CPU; on a gel scene (g2-small, graded gel, 6 h, 4 seeds, against "
                  "the fine block 0.36 s): 3.3x less stepping than block 1.8 s, shape, contact angle, S and vertical "
                  "fraction inside the intervals, but mean pressure +138 +- 24%, tau_eq +121 +- 34% and on-glass "
-                 "fraction -0.11 +- 0.11 at 6 h: not for stresses in gel",
+                 "fraction -0.11 +- 0.11 at 6 h: not for stresses in gel; nor for 20% lateral compression in a "
+                 "60 x 60 x 30 um gel (its corner crowds past the excluded volume's list at ~13% strain, where "
+                 "the block 1.8 s step ramps to 20%)",
     },
 }
 

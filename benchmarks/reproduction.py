@@ -810,8 +810,8 @@ def _claim8(ws, out, files, suffix, what):
     variants = ws.values("variant")
     last = ws.last()
     # the soft cylinder's radius, the same footprint for every gel (the uniform ones are the control)
-    radii = [float(d["gel"]["soft_cylinder_radius"]) for d in (ws.point_data(r) for r in ws.tab["run_id"])
-             if "patterned_stiffness" in d.get("effects", ()) and "soft_cylinder_radius" in d.get("gel", {})]
+    radii = [float(p.data["gel"]["soft_cylinder_radius"]) for p in ws.points.values()
+             if "patterned_stiffness" in p.data.get("effects", ()) and "soft_cylinder_radius" in p.data.get("gel", {})]
     radius = max(radii) if radii else 20.0
     bleb, vf, vin, h, frames = {}, {}, {}, {}, {}
     for v in variants:

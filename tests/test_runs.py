@@ -99,7 +99,10 @@ def test_sigkill_at_random_moments_leaves_readable_files(tmp_path):
     duration = 3600.0
     ref = tmp_path / "ref.h5"
     p = _launch(ref, duration)
+    _wait_frames(ref, 1, p)
+    t0 = time.time()
     assert p.wait(timeout=600) == 0, p.stderr.read()
+    tail = time.time() - t0  # this machine's wall time from the first frame to the run's end
     nref = _consistent(ref)
     assert nref == 41
     rng = np.random.default_rng(5)
@@ -108,7 +111,8 @@ def test_sigkill_at_random_moments_leaves_readable_files(tmp_path):
         out = tmp_path / f"k{k}.h5"
         p = _launch(out, duration)
         _wait_frames(out, 1, p)
-        time.sleep(float(rng.uniform(0.0, 2.2)))
+        # a moment inside the run on any machine: a fraction of its own measured tail
+        time.sleep(float(rng.uniform(0.05, 0.6)) * tail)
         os.kill(p.pid, signal.SIGKILL)
         p.wait()
         counts.append(_consistent(out))

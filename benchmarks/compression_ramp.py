@@ -12,6 +12,10 @@ deviation from affine of the in-plane displacement of every particle with |x|, |
 interior (< 0: a bond turned over — a fold), and how many bonds turned.
 
     python benchmarks/compression_ramp.py [--exclusion-stiffness K] [--exclusion-range F] [--quick]
+                                          [--interior anchors|affine]
+
+Only the anchors move unless ``--interior affine`` (``compression.interior``; the scene default
+is "affine" since 2026-12-24, benchmarks/compression_lag.py says why).
 """
 import argparse
 import json
@@ -27,11 +31,13 @@ ROOT = Path(__file__).resolve().parent.parent
 CASES = ((0.02, 0.0), (0.2, 0.0), (0.2, 300.0), (0.2, 600.0), (0.2, 1200.0), (0.2, 1800.0))
 
 
-def profile(strain, ramp, t_end=3600.0, gel=None, seed=1):
+def profile(strain, ramp, t_end=3600.0, gel=None, seed=1, interior="anchors"):
     """Compress and relax; returns a dict of the measures above (µm). ``seed``: the packing's
-    (``dynamics.seed``; 1 is the default)."""
+    (``dynamics.seed``; 1 is the default). ``interior``: ``compression.interior`` — "anchors"
+    (only the anchors move: the case this script was written for, and the one every figure
+    of it in benchmarks/RESULTS.md measured) or "affine" (the default since 2026-12-24)."""
     gp = wf.GelParams(void_radius=0.0, **(gel or {}))
-    p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=strain), gel=gp,
+    p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=strain, interior=interior), gel=gp,
                       numerics=wf.NumericsParams(steps_per_doubling=2000.0), dynamics=wf.DynamicsParams(seed=seed))
     m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-12, -12, 0), (12, 12, 10)), device="cpu")
     g = Gel.build(m)
@@ -68,13 +74,15 @@ def main():
     ap.add_argument("--exclusion-stiffness", type=float, default=None)
     ap.add_argument("--exclusion-range", type=float, default=None)
     ap.add_argument("--quick", action="store_true", help="only the 20%% step and the 30 min ramp")
+    ap.add_argument("--interior", choices=("anchors", "affine"), default="anchors",
+                    help="compression.interior (default anchors: the recorded figures)")
     ap.add_argument("--out", default="benchmarks/results/compression_ramp.json")
     a = ap.parse_args()
     gel = {k: v for k, v in (("exclusion_stiffness", a.exclusion_stiffness), ("exclusion_range", a.exclusion_range))
            if v is not None}
     rows = []
     for strain, ramp in (((0.2, 0.0), (0.2, 1800.0)) if a.quick else CASES):
-        r = profile(strain, ramp, gel=gel)
+        r = profile(strain, ramp, gel=gel, interior=a.interior)
         rows.append(r)
         print(f"strain {strain:4.2f} ramp {ramp:6.0f} s: " + " ".join(f"{v:6.3f}" for v in r["mean_dx_um"])
               + f"   interior {r['interior_um']:.3f} rms {r['rms_um']:.3f} um, min_bond {r['min_bond']:+.2f} "

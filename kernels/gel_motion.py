@@ -4,8 +4,10 @@ them (docs/model.md §6, last paragraph), their integrator and the lateral compr
 
 ``gel_substrate`` (binding ``GelSubstrateParams``): Hertz E₁ and adhesion Σ₁ of a particle on
 the plane z = 0. ``gel_integrate``: the implicit step of every particle, anchored components
-set to their prescribed motion, with the non-finite force guard. ``compression_ramp`` (binding
-``CompressionParams``): the anchors' biaxial strain at the end of each step. A particle's world
+set to their prescribed motion, free components carried by the control's strain increment
+``strain_step`` (zero unless a compression carries the interior), with the non-finite force
+guard. ``compression_ramp`` (binding ``CompressionParams``): the anchors' biaxial strain at the
+end of each step and its increment over the step. A particle's world
 is ``gel_network``'s ``particle_world``.
 """
 import functools
@@ -37,11 +39,13 @@ def gel_motion_kernels(real):
     @wp.struct
     class CompressionParams:
         """The binding of the compression control (``warpfilm.terms.gel.LateralCompression.bind``):
-        ``start`` t₀ [s], ``ramp`` [s], ``strain`` [1]."""
+        ``start`` t₀ [s], ``ramp`` [s], ``strain`` [1], ``interior`` 1 when the free particles are
+        carried by the strain increment (``compression.interior`` = "affine"), else 0."""
 
         start: wp.float64
         ramp: wp.float64
         strain: real
+        interior: wp.int32
 
     @wp.kernel
     def gel_substrate(
@@ -97,6 +101,7 @@ def gel_motion_kernels(real):
         # Control:
         anchor_disp: wp.array(dtype=vec),
         anchor_strain: wp.array(dtype=vec),
+        strain_step: wp.array(dtype=vec),
         # State in:
         live: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -112,7 +117,9 @@ def gel_motion_kernels(real):
         """(m/Δt + η + Δt D) v⁺ = m/Δt v + F, x⁺ = x + Δt v⁺ per particle; anchored components
         (bit 0/1/2 of ``anchor`` for x/y/z) are set instead to x_ref + anchor_disp[0] +
         anchor_strain[0] ⊙ (x_ref − centre) (a uniform displacement [µm] plus a diagonal
-        affine strain about ``centre``, e.g. lateral compression). ``mass`` [pN·s²/µm] and
+        affine strain about ``centre``, e.g. lateral compression); free components are moved in
+        addition by ``strain_step[0]`` ⊙ (x_ref − centre), the increment of that strain over the
+        step when the compression carries the interior (docs/model.md §12). ``mass`` [pN·s²/µm] and
         ``drag`` [pN·s/µm]: one per world (particle i in world i // (m/B)), in a graded network
         (``hscale`` not empty) × s³, the particle's volume over a fine one's. Clears f, jac. A halted
         run or a retired world (``live`` = 0) carries its particles over unchanged."""
@@ -136,6 +143,12 @@ def gel_motion_kernels(real):
         vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi)
         xn = x[i] + vn * dt
         fl = anchor[i]
+        de = strain_step[0]
+        if de[0] != real(0.0) or de[1] != real(0.0) or de[2] != real(0.0):
+            carried = wp.cw_mul(de, x_ref[i] - centre)
+            for c in range(3):
+                if ((fl >> c) & 1) == 0:
+                    xn[c] = xn[c] + carried[c]
         if fl != 0:
             xr = x_ref[i]
             target = xr + anchor_disp[0] + wp.cw_mul(anchor_strain[0], xr - centre)
@@ -154,6 +167,16 @@ def gel_motion_kernels(real):
         f[i] = vec(real(0.0), real(0.0), real(0.0))
         jac[i] = mat()
 
+    @wp.func
+    def ramp_fraction(p: CompressionParams, t: wp.float64):
+        """s(t) = clamp((t − start)/ramp, 0, 1), a step at ``start`` when ramp = 0."""
+        s = wp.float64(0.0)
+        if t >= p.start:
+            s = wp.float64(1.0)
+            if p.ramp > wp.float64(0.0):
+                s = wp.min((t - p.start) / p.ramp, wp.float64(1.0))
+        return s
+
     @wp.kernel
     def compression_ramp(
         # Model:
@@ -163,21 +186,21 @@ def gel_motion_kernels(real):
         clock: wp.array(dtype=wp.float64),
         # Control out:
         anchor_strain: wp.array(dtype=vec),
+        strain_step: wp.array(dtype=vec),
     ):
         """Biaxial lateral compression (docs/model.md §12): anchor strain −strain·s(t) in x and y,
         s = clamp((t − start)/ramp, 0, 1) (a step when ramp = 0), at the end t = clock + Δt of
-        the step being taken; t, start, ramp, Δt in s."""
-        start = p.start
-        ramp = p.ramp
+        the step being taken; t, start, ramp, Δt in s. ``strain_step``: −strain·(s(t) − s(clock)),
+        its increment over the step, when ``interior`` is 1 (else zero)."""
         strain = p.strain
         t = clock[0] + dt
-        s = wp.float64(0.0)
-        if t >= start:
-            s = wp.float64(1.0)
-            if ramp > wp.float64(0.0):
-                s = wp.min((t - start) / ramp, wp.float64(1.0))
+        s = ramp_fraction(p, t)
         e = -strain * real(s)
         anchor_strain[0] = vec(e, e, real(0.0))
+        de = real(0.0)
+        if p.interior != 0:
+            de = e - (-strain * real(ramp_fraction(p, clock[0])))
+        strain_step[0] = vec(de, de, real(0.0))
 
     class K:
         pass

@@ -320,12 +320,13 @@ def test_exclusion_virial_sums_to_the_global_virial(rng):
 def test_twenty_percent_compression_does_not_fold(ramp):
     """20% biaxial compression of a small block, as a step and as a ramp: with the excluded
     volume no bond in the interior turns over and the interior follows the affine map; without
-    it the network folds (benchmarks/compression_ramp.py is the full-size measurement)."""
+    it the network folds (benchmarks/compression_ramp.py is the full-size measurement). Only the
+    anchors move (``compression.interior`` = "anchors"), the case that folded."""
     from warpfilm.params import CompressionParams
 
     out = {}
     for k_ex in (1.0, 0.0):
-        p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=0.2),
+        p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=0.2, interior="anchors"),
                           gel=wf.GelParams(void_radius=0.0, exclusion_stiffness=k_ex),
                           numerics=wf.NumericsParams(steps_per_doubling=2000.0))
         m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-8, -8, 0), (8, 8, 6)), device="cpu")
@@ -344,3 +345,34 @@ def test_twenty_percent_compression_does_not_fold(ramp):
     assert out[1.0][0] > 0.3, out  # no bond in the interior turned (affine: ≥ 0.64)
     assert out[1.0][1] < 0.3, out
     assert out[0.0][0] < 0 or out[0.0][1] > 2 * out[1.0][1], out  # without it: folded
+
+
+def _central_strain(interior, strain=0.2, ramp=600.0, t_end=600.0, box=((-16, -16, 0), (16, 16, 6))):
+    """Mean du_x/dx of the free particles with |x_ref|, |y_ref| ≤ 6 µm after a biaxial ramp of a
+    bare uniform block at the fast preset's step (12 s), and the anchors' strain then."""
+    from warpfilm.params import CompressionParams
+
+    p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=strain, interior=interior),
+                      gel=wf.GelParams(void_radius=0.0), numerics=wf.NumericsParams(steps_per_doubling=300.0))
+    m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box(*box), device="cpu")
+    g = Gel.build(m)
+    sim = wf.Simulation(m, capacity=2)
+    sim.step(int(round(t_end / m.dt)))
+    sim.check()
+    xr, x = g.x_ref.numpy().astype(np.float64), sim.state.gel_x.numpy().astype(np.float64)
+    sel = (g.anchor.numpy() == 0) & np.all(np.abs(xr[:, :2]) <= 6.0, axis=1)
+    return float(np.polyfit(xr[sel, 0], (x - xr)[sel, 0], 1)[0]), float(sim.control.anchor_strain.numpy()[0, 0])
+
+
+def test_compression_carries_the_interior_affinely():
+    """A 32 µm block ramped 20% in 50 steps of 12 s: with ``interior`` = "affine" (the default)
+    its centre is strained as the anchors are (the gel is quasi-static on the ramp's scale);
+    with "anchors" the centre lags far behind — the numerical relaxation needs ~n² steps across
+    n spacings (docs/model.md §12, the Decision; benchmarks/compression_lag.py at 60 µm)."""
+    affine, walls = _central_strain("affine")
+    anchors, _ = _central_strain("anchors")
+    assert walls == pytest.approx(-0.2, abs=1e-6)
+    assert affine == pytest.approx(walls, abs=0.01), (affine, walls)
+    assert anchors > 0.5 * walls, (anchors, walls)  # lags: less than half the anchors' strain
+    # no compression: the increment is zero and nothing is carried (bit for bit with "anchors")
+    assert _central_strain("affine", strain=0.0) == _central_strain("anchors", strain=0.0)

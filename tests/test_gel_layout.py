@@ -94,9 +94,10 @@ def test_verlet_list_overflow_halts_the_run_with_a_named_guard(monkeypatch):
     m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-5, -5, 0), (5, 5, 4)), device="cpu")
     Gel.build(m)
     sim = wf.Simulation(m, capacity=2)
-    with pytest.raises(wf.SimulationError, match="Verlet-list row"):
+    with pytest.raises(wf.SimulationError, match="Verlet-list row") as e:
         sim.step(40)
         sim.check()
+    assert f"run stopped at step {sim.state.steps} (t ~ {sim.state.time:.6g} s)" in str(e.value)
 
 
 def test_exclusion_step_in_graph_order_is_one_recorded_sequence():

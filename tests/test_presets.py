@@ -96,7 +96,7 @@ def test_fast_preset_price_names_its_measured_bias_in_gel():
     text = NUMERICS_PRESETS["fast"]["price"]
     assert "g2-small" in text and "block 0.36 s" in text and "pressure +138" in text
     assert "not for stresses in gel" in text and "CellModeller" in text
-    assert "20% lateral compression" in text  # the corner crowding of lateral-compression-medium (RESULTS)
+    assert "20% lateral compression" in text and "compression.interior" in text  # benchmarks/compression_lag.py
     assert "12 s" in NUMERICS_PRESETS["fast"]["what"]
 
 

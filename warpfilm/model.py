@@ -268,11 +268,15 @@ class Control:
     """Time-varying inputs of a step: ``anchor_disp`` (1,) vec3, a uniform prescribed
     displacement of the gel's anchors [µm], and ``anchor_strain`` (1,) vec3, their diagonal
     affine strain about the box centre [1] (set on the device by the ``lateral_compression``
-    control, or by the caller)."""
+    control, or by the caller), and ``strain_step`` (1,) vec3, the increment of that strain over
+    the step being taken by which the free gel particles are carried (the control sets it each
+    step from the clock when ``compression.interior`` = "affine"; zero otherwise, and not
+    checkpointed: no step reads it before the control writes it)."""
 
     def __init__(self, model: Model):
         self.anchor_disp = wp.zeros(1, dtype=model.vec, device=model.device)
         self.anchor_strain = wp.zeros(1, dtype=model.vec, device=model.device)
+        self.strain_step = wp.zeros(1, dtype=model.vec, device=model.device)
 
 
 class State:

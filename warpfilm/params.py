@@ -215,6 +215,11 @@ class CompressionParams(_Validated):
     strain: float = _p(0.2, "", 0.0, 0.9, doc="ΔL_x/L_x = ΔL_y/L_y at the end of the ramp")
     ramp: float = _p(1800.0, TIME, 0.0, 1e8,
                      doc="duration of the linear ramp (0 = a step; with the gel's excluded volume a step no longer folds it, docs/model.md)")
+    interior: str = _p("affine", "", choices=("affine", "anchors"),
+                       doc="affine: each step every free gel particle is carried by the strain's increment and the "
+                           "network relaxes from there (the gel is quasi-static on the ramp's scale, docs/model.md §12); "
+                           "anchors: only the anchors move and the interior follows by the gel's numerical relaxation "
+                           "(~n² steps across n spacings: at Δt = 12 s a 60 µm box's centre sees no strain in 30 min)")
 
 
 @dataclass(frozen=True)
@@ -260,9 +265,9 @@ NUMERICS_PRESETS = {
                  "CellModeller on the same 2-core CPU; on a gel scene (g2-small, graded gel, 6 h, 4 seeds, against "
                  "the fine block 0.36 s): 3.3x less stepping than block 1.8 s, shape, contact angle, S and vertical "
                  "fraction inside the intervals, but mean pressure +138 +- 24%, tau_eq +121 +- 34% and on-glass "
-                 "fraction -0.11 +- 0.11 at 6 h: not for stresses in gel; nor for 20% lateral compression in a "
-                 "60 x 60 x 30 um gel (its corner crowds past the excluded volume's list at ~13% strain, where "
-                 "the block 1.8 s step ramps to 20%)",
+                 "fraction -0.11 +- 0.11 at 6 h: not for stresses in gel; 20% lateral compression of a "
+                 "60 x 60 x 30 um gel ramps through with the interior carried (compression.interior = affine, "
+                 "the default; with anchors only its corner crowds past the excluded volume's list at ~13%)",
     },
 }
 

@@ -158,8 +158,10 @@ class Simulation:
     def _diagnose(self, err) -> str:
         """Name the step, the agent and the term of a fired guard (the device halted the state)."""
         st, code, slot = self.state, int(err[1]), int(err[2])
-        where = f"step {int(err[3])} (t ~ {st.time:.6g} s)"
-        if code in (ERR_NONFINITE_GEL, ERR_GEL_PAIR_OVERFLOW):
+        gel_code = code in (ERR_NONFINITE_GEL, ERR_GEL_PAIR_OVERFLOW)
+        # the gel's guards do not record the step; the halted state's counter is that step
+        where = f"step {st.steps if gel_code else int(err[3])} (t ~ {st.time:.6g} s)"
+        if gel_code:
             who = f"gel particle {slot}"
             if self.model.nworlds > 1:  # its index in its world's own network
                 ng = self.model.gel.world_size

@@ -389,6 +389,7 @@ class LateralCompression:
         b.start = cp.start
         b.ramp = cp.ramp
         b.strain = cp.strain
+        b.interior = 1 if cp.interior == "affine" else 0
         return b
 
     def __init__(self, model, capacity: int):
@@ -399,4 +400,5 @@ class LateralCompression:
         pass
 
     def ops(self, model, state, control, dt: float = 0.0):
-        return [launch(model, self.k.compression_ramp, 1, [self.p, dt, state.clock], [control.anchor_strain])]
+        return [launch(model, self.k.compression_ramp, 1, [self.p, dt, state.clock],
+                       [control.anchor_strain, control.strain_step])]

@@ -11,7 +11,8 @@ the place a biofilm grows), the r.m.s. in-plane deviation of all free particles 
 map, and the most unbonded neighbours any particle's excluded-volume list holds (its row has
 ``warpfilm.terms.gel.pair_slots`` = 48; the run halts when one would overflow).
 
-    python benchmarks/compression_lag.py [--box 60] [--out benchmarks/results/compression_lag.json]
+    python benchmarks/compression_lag.py [--box 60] [--interior anchors affine] [--steps-per-doubling 300 2000]
+                                         [--out benchmarks/results/compression_lag.json]
 """
 import argparse
 import json
@@ -66,12 +67,15 @@ def measure(interior: str, steps_per_doubling: float, half: float):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--box", type=float, default=60.0, help="lateral box size [um]; the height is half of it")
+    ap.add_argument("--interior", nargs="+", choices=("anchors", "affine"), default=["anchors", "affine"])
+    ap.add_argument("--steps-per-doubling", nargs="+", type=float, default=[300.0, 2000.0],
+                    help="numerics.steps_per_doubling of each run (300: the fast preset's 12 s; 2000: 1.8 s)")
     ap.add_argument("--out", default="benchmarks/results/compression_lag.json")
     a = ap.parse_args()
     out = []
     print(f"{'interior':>8} {'dt s':>5} {'t s':>6} {'anchors':>8} {'centre':>8} {'rms dev um':>10} {'max row':>7}")
-    for spd in (300.0, 2000.0):
-        for interior in ("anchors", "affine"):
+    for spd in a.steps_per_doubling:
+        for interior in a.interior:
             r = measure(interior, spd, a.box / 2)
             out.append(r)
             for q in r["rows"]:

@@ -172,10 +172,12 @@ def test_the_cpu_size_compression_study_feeds_claim_7(tmp_path, capsys):
     repro = _script()
     times = tuple(np.round(np.arange(0.0, 9.0 + 1e-9, 0.1), 1))
     st = _synthetic_workspace(tmp_path / "studies", "lateral-compression-medium", times=times)
-    assert {p.data["compression"]["start"] for p in st.points} == {21600.0} and len(st.points) == 6
+    assert {p.data["compression"]["start"] for p in st.points} == {21600.0} and len(st.points) == 9
+    assert {p.data["compression"]["interior"] for p in st.points} == {"affine"}
     img = tmp_path / "img"
     assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "7"]) == 0
     out = capsys.readouterr().out
     assert "lateral-compression-medium strain 0.1 − strain 0, mean_tau_eq_Pa (Welch 95%): -0.1 T: " in out
+    assert "lateral-compression-medium strain 0.2 − strain 0, mean_alignment (Welch 95%): -0.1 T: " in out
     assert "+3 T: " in out and "n/a (n = 0)" not in out
     assert [f.name for f in img.iterdir()] == ["repro_claim7_compression_medium.png"]

@@ -84,3 +84,30 @@ def test_in_process_point_stopped_by_a_signal_is_interrupted_then_resumed(tmp_pa
     for p in st.points:  # --only: the 600 points were never started
         want = "done" if p.values["cell.shell_modulus"] == 300.0 else "left"
         assert read_status(ws / "points" / p.id).get("state", "left") == want
+
+
+def test_done_points_of_other_code_are_named(tmp_path):
+    """A workspace resumed by a changed simulator keeps its done points (named by their scene) and
+    says which code ran them."""
+    import io
+
+    from warpfilm.study.point import _software
+    from warpfilm.study.run import run_study
+
+    src, ws = tmp_path / "s.toml", tmp_path / "ws"
+    src.write_text('name = "s"\nscene = "colony"\nset = ["run.stop_count=2"]\nseeds = [1]\n\n'
+                   '[[axis]]\nfield = "cell.shell_modulus"\nvalues = [300.0]\n\n'
+                   '[observe]\nquantities = ["count"]\ntimes = "last"\n')
+    run_study(str(src), str(ws), in_process=True, device="cpu", stream=io.StringIO())
+    (pdir,) = (ws / "points").glob("*")
+    st = json.loads((pdir / "status.json").read_text())
+    assert st["state"] == "done" and st["software"] == _software()
+    out = io.StringIO()
+    run_study(str(ws), in_process=True, device="cpu", stream=out)
+    assert "run by other code" not in out.getvalue()
+    st["software"] = "warpfilm 0.0.1 (abc1234)"
+    (pdir / "status.json").write_text(json.dumps(st))
+    out = io.StringIO()
+    run_study(str(ws), in_process=True, device="cpu", stream=out)
+    text = out.getvalue()
+    assert "0 to run" in text and "done points run by other code are kept (1 by warpfilm 0.0.1 (abc1234)" in text

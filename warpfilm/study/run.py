@@ -182,6 +182,7 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
     ndone = sum(r["state"] == "done" for r in states)
     stream.write(f"warpfilm study {st.name}: {len(st.points)} points, {ndone} done, "
                  f"{sum(r['state'] == 'failed' for r in states)} failed, {len(todo)} to run in {ws}\n")
+    _note_other_software(states, stream)
     if running_elsewhere:
         stream.write(f"  note: {len(running_elsewhere)} points look running (fresh heartbeat); if another "
                      f"warpfilm study works on this workspace, stop one of them\n")
@@ -203,6 +204,24 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
     where = f"table {table} (and .csv); figures: warpfilm study-report {ws}" if table else "no table (no pyarrow)"
     stream.write(f"study {st.name}: {res.done} done, {res.failed} failed, {res.left} left; {where}\n")
     return res
+
+
+def _note_other_software(states, stream) -> None:
+    """Say which code ran the done points when it is not this code: a point is named by its scene,
+    not by the code, so a change of the simulator keeps them (on purpose: a study resumes across
+    sessions) — and the user should know which rows a rerun would change."""
+    from .point import _software
+
+    here = _software()
+    other = {}
+    for r in states:
+        sw = r["status"].get("software")
+        if r["state"] == "done" and sw and sw != here:
+            other[sw] = other.get(sw, 0) + 1
+    if other:
+        ran = ", ".join(f"{n} by {sw}" for sw, n in sorted(other.items()))
+        stream.write(f"  note: done points run by other code are kept ({ran}; this is {here}): a point is "
+                     f"named by its scene, not by the code; to rerun one, remove its folder under points/\n")
 
 
 def _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stream, progress_interval,

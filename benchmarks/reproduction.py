@@ -32,7 +32,8 @@ study's workspace elsewhere. Claims and their studies:
                                 G-I in the source's box, 9 h, fast preset)
  6 alignment, stress direction  adhesion-onoff ("Gamma 50"); adhesion-onoff-medium ("Gamma 50", CPU size)
  7 lateral compression          lateral-compression; lateral-compression-medium (CPU size: 60 x 60 x 30 µm
-                                uniform gel, t0 = 6 h, fast preset)
+                                uniform gel, t0 = 6 h, fast preset) and lateral-compression-late-medium
+                                (80 x 80 x 40 µm, t0 = 8 h)
  8 patterned gel                patterned-gel; patterned-gel-medium (CPU size: a 10 µm cylinder, 9 h)
  9 division                     divisions-small (CPU size: g2-small, cells every 5 min; warpfilm.divisions)
 10 contact law                  contact-law; divisions-small (CPU size)
@@ -58,7 +59,9 @@ SIZES = {
     "adhesion-onoff": (("adhesion-onoff", "", "G-II, paper size"),
                        ("adhesion-onoff-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
     "lateral-compression": (("lateral-compression", "", "G-II, paper size, uniform gel"),
-                            ("lateral-compression-medium", "_medium", "G-II, 60 × 60 × 30 µm uniform gel, fast preset")),
+                            ("lateral-compression-medium", "_medium", "G-II, 60 × 60 × 30 µm uniform gel, fast preset"),
+                            ("lateral-compression-late-medium", "_late_medium",
+                             "G-II, 80 × 80 × 40 µm uniform gel, t₀ = 8 h, fast preset")),
     "patterned-gel": (("patterned-gel", "", "G-II, paper size"),
                       ("patterned-gel-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
 }
@@ -75,7 +78,8 @@ CLAIMS = {
     4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff", "adhesion-onoff-medium"], "claim4"),
     5: ("bipolar boundary layer", ["adhesion", "shell-modulus", "adhesion-medium", "shell-modulus-medium"], "claim5"),
     6: ("alignment and principal stress direction", ["adhesion-onoff", "adhesion-onoff-medium"], "claim6"),
-    7: ("lateral compression", ["lateral-compression", "lateral-compression-medium"], "claim7"),
+    7: ("lateral compression", ["lateral-compression", "lateral-compression-medium", "lateral-compression-late-medium"],
+        "claim7"),
     8: ("patterned gel", ["patterned-gel", "patterned-gel-medium"], "claim8"),
     9: ("division configurations", ["divisions-small"], "claim9"),
     10: ("contact law", ["contact-law", "divisions-small"], "claim10"),

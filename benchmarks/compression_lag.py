@@ -5,7 +5,8 @@ The ``lateral-compression`` scene's gel (uniform 1 kPa, on glass, the seed cell 
 60 × 60 × 30 µm³ box, compressed 20 % in x and y from t = 60 s over the scene's 30 min ramp, run
 to 2400 s, for each ``compression.interior`` ("anchors": only the anchors move; "affine": every
 free particle is carried by the strain's increment each step) at the fast preset's step (12 s)
-and at the CPU scenes' block step (1.8 s). Printed at five moments: the anchors' strain, the
+and at the CPU scenes' block step (1.8 s); the cells (the seed) are stepped by the scene's block
+scheme, the gel's update does not depend on the cells' scheme. Printed at five moments: the anchors' strain, the
 **central strain** (slope of u_x against x_ref of the free particles with |x_ref|, |y_ref| ≤ 10 µm,
 the place a biofilm grows), the r.m.s. in-plane deviation of all free particles from the affine
 map, and the most unbonded neighbours any particle's excluded-volume list holds (its row has

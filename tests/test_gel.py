@@ -347,21 +347,27 @@ def test_twenty_percent_compression_does_not_fold(ramp):
     assert out[0.0][0] < 0 or out[0.0][1] > 2 * out[1.0][1], out  # without it: folded
 
 
-def _central_strain(interior, strain=0.2, ramp=600.0, t_end=600.0, box=((-16, -16, 0), (16, 16, 6))):
-    """Mean du_x/dx of the free particles with |x_ref|, |y_ref| ≤ 6 µm after a biaxial ramp of a
-    bare uniform block at the fast preset's step (12 s), and the anchors' strain then."""
+def _block(interior, strain=0.2, ramp=600.0, start=0.0, box=((-16, -16, 0), (16, 16, 6))):
+    """A bare uniform block under a biaxial ramp at the fast preset's step (12 s)."""
     from warpfilm.params import CompressionParams
 
-    p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=ramp, strain=strain, interior=interior),
+    p = wf.Parameters(compression=CompressionParams(start=start, ramp=ramp, strain=strain, interior=interior),
                       gel=wf.GelParams(void_radius=0.0), numerics=wf.NumericsParams(steps_per_doubling=300.0))
     m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box(*box), device="cpu")
     g = Gel.build(m)
-    sim = wf.Simulation(m, capacity=2)
+    return m, g, wf.Simulation(m, capacity=2)
+
+
+def _central_strain(interior, strain=0.2, ramp=600.0, t_end=600.0, start=0.0):
+    """Mean du_x/dx of the free particles with |x_ref|, |y_ref| ≤ 6 µm after ``t_end`` of the
+    ramp, the anchors' strain then, and every particle's position."""
+    m, g, sim = _block(interior, strain, ramp, start)
     sim.step(int(round(t_end / m.dt)))
     sim.check()
     xr, x = g.x_ref.numpy().astype(np.float64), sim.state.gel_x.numpy().astype(np.float64)
     sel = (g.anchor.numpy() == 0) & np.all(np.abs(xr[:, :2]) <= 6.0, axis=1)
-    return float(np.polyfit(xr[sel, 0], (x - xr)[sel, 0], 1)[0]), float(sim.control.anchor_strain.numpy()[0, 0])
+    return (float(np.polyfit(xr[sel, 0], (x - xr)[sel, 0], 1)[0]), float(sim.control.anchor_strain.numpy()[0, 0]),
+            sim.state.gel_x.numpy())
 
 
 def test_compression_carries_the_interior_affinely():
@@ -369,10 +375,44 @@ def test_compression_carries_the_interior_affinely():
     its centre is strained as the anchors are (the gel is quasi-static on the ramp's scale);
     with "anchors" the centre lags far behind — the numerical relaxation needs ~n² steps across
     n spacings (docs/model.md §12, the Decision; benchmarks/compression_lag.py at 60 µm)."""
-    affine, walls = _central_strain("affine")
-    anchors, _ = _central_strain("anchors")
+    affine, walls, _ = _central_strain("affine")
+    anchors, _, _ = _central_strain("anchors")
     assert walls == pytest.approx(-0.2, abs=1e-6)
     assert affine == pytest.approx(walls, abs=0.01), (affine, walls)
     assert anchors > 0.5 * walls, (anchors, walls)  # lags: less than half the anchors' strain
-    # no compression: the increment is zero and nothing is carried (bit for bit with "anchors")
-    assert _central_strain("affine", strain=0.0) == _central_strain("anchors", strain=0.0)
+    # before the ramp starts the increment is zero and nothing is carried: every particle bit for
+    # bit where the anchors-only motion puts it
+    a = _central_strain("affine", t_end=480.0, start=600.0)[2]
+    b = _central_strain("anchors", t_end=480.0, start=600.0)[2]
+    assert np.array_equal(a, b)
+
+
+def test_a_carried_ramp_resumes_bit_for_bit():
+    """Checkpointed half way up a carried ramp and restored into a fresh simulation: the rest of
+    the ramp gives every particle where the uninterrupted run puts it (the increment is a
+    function of the clock, not stored)."""
+    m, _, straight = _block("affine", ramp=480.0, start=120.0)
+    straight.step(50)
+    m2, _, first = _block("affine", ramp=480.0, start=120.0)
+    first.step(22)  # t = 264 s: inside the ramp
+    ck = first.checkpoint()
+    _, _, second = _block("affine", ramp=480.0, start=120.0)
+    second.restore(ck)
+    second.step(28)
+    assert np.array_equal(second.state.gel_x.numpy(), straight.state.gel_x.numpy())
+    assert np.array_equal(second.control.anchor_strain.numpy(), straight.control.anchor_strain.numpy())
+
+
+def test_a_non_finite_gel_force_names_the_step_it_came_in():
+    """A NaN gel position in the fourth step (index 3): the guard of the gel's integrator halts the
+    run and the message names that step (the cells' integrator has already counted it)."""
+    _, _, sim = _block("anchors", strain=0.0)
+    sim.step(3)
+    sim.check()
+    x = sim.state.gel_x.numpy()
+    x[5] = np.nan
+    sim.state.gel_x.assign(x)
+    sim.step(1)
+    with pytest.raises(wf.SimulationError, match="non-finite force on a gel particle") as e:
+        sim.check()
+    assert "run stopped at step 3 (" in str(e.value) and sim.state.steps == 4

@@ -108,13 +108,20 @@ def test_sigkill_at_random_moments_leaves_readable_files(tmp_path):
     rng = np.random.default_rng(5)
     counts = []
     for k in range(4):
-        out = tmp_path / f"k{k}.h5"
-        p = _launch(out, duration)
-        _wait_frames(out, 1, p)
-        # a moment inside the run on any machine: a fraction of its own measured tail
-        time.sleep(float(rng.uniform(0.05, 0.6)) * tail)
-        os.kill(p.pid, signal.SIGKILL)
-        p.wait()
+        frac = float(rng.uniform(0.05, 0.6))
+        for _ in range(4):  # a run that ended before the kill (a machine faster now) is tried sooner
+            out = tmp_path / f"k{k}.h5"
+            out.unlink(missing_ok=True)
+            p = _launch(out, duration)
+            _wait_frames(out, 1, p)
+            # a moment inside the run on any machine: a fraction of its own measured tail
+            time.sleep(frac * tail)
+            ended = p.poll() is not None
+            os.kill(p.pid, signal.SIGKILL)
+            p.wait()
+            if not ended:
+                break
+            frac *= 0.5
         counts.append(_consistent(out))
     assert min(counts) >= 1 and max(counts) < nref  # killed mid-run, each time at a different frame
     out = tmp_path / "k0.h5"

@@ -97,6 +97,19 @@ def test_lateral_compression_moves_the_anchors_by_the_ramp():
     assert np.all(np.isfinite(x)) and np.all(np.isfinite(sim.state.to_numpy()["position"]))
 
 
+def test_a_carried_step_compression_into_cells_is_refused():
+    """With cells in the gel an affine (carried) ramp must take >= 10 steps: a step would move the
+    gel into the biofilm by strain × distance at once; the error names the field and the range,
+    and the anchors-only motion is still allowed."""
+    ov = ["compression.ramp=0.0", "box.lo=[-8.0, -8.0, 0.0]", "box.hi=[8.0, 8.0, 6.0]"]
+    with pytest.raises(ParameterError) as e:
+        build_scene(load_scene("lateral-compression-small", ov), device="cpu")
+    assert "compression.ramp = 0 s is not allowed" in str(e.value) and ">= 10 time steps (18 s" in str(e.value)
+    model, _ = build_scene(load_scene("lateral-compression-small", ov + ['compression.interior="anchors"']),
+                           device="cpu")
+    assert model.params.compression.interior == "anchors"
+
+
 def test_patterned_stiffness_softens_only_the_cylinder():
     ov = ["box.lo=[-12.0, -12.0, 0.0]", "box.hi=[12.0, 12.0, 10.0]", "run.stop_count=4"]
     _, sim = build_scene(load_scene("patterned-gel-small", ov), device="cpu")

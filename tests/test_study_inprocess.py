@@ -86,13 +86,16 @@ def test_in_process_point_stopped_by_a_signal_is_interrupted_then_resumed(tmp_pa
         assert read_status(ws / "points" / p.id).get("state", "left") == want
 
 
-def test_done_points_of_other_code_are_named(tmp_path):
+def test_done_points_of_other_code_are_named(tmp_path, monkeypatch):
     """A workspace resumed by a changed simulator keeps its done points (named by their scene) and
     says which code ran them."""
     import io
 
-    from warpfilm.study.point import _software
+    import warpfilm.study.point as point
     from warpfilm.study.run import run_study
+
+    monkeypatch.setattr(point, "_software", lambda: "warpfilm 9.9 (this)")  # not git's, which edits change
+    _software = point._software
 
     src, ws = tmp_path / "s.toml", tmp_path / "ws"
     src.write_text('name = "s"\nscene = "colony"\nset = ["run.stop_count=2"]\nseeds = [1]\n\n'

@@ -219,7 +219,8 @@ class CompressionParams(_Validated):
                        doc="affine: each step every free gel particle is carried by the strain's increment and the "
                            "network relaxes from there (the gel is quasi-static on the ramp's scale, docs/model.md §12); "
                            "anchors: only the anchors move and the interior follows by the gel's numerical relaxation "
-                           "(~n² steps across n spacings: at Δt = 12 s a 60 µm box's centre sees no strain in 30 min)")
+                           "(~n² steps across n spacings: at Δt = 12 s a 60 µm box's centre sees no strain in 30 min); with "
+                           "cells in the gel an affine ramp must take >= 10 steps (the cells are not carried)")
 
 
 @dataclass(frozen=True)

@@ -159,8 +159,10 @@ class Simulation:
         """Name the step, the agent and the term of a fired guard (the device halted the state)."""
         st, code, slot = self.state, int(err[1]), int(err[2])
         gel_code = code in (ERR_NONFINITE_GEL, ERR_GEL_PAIR_OVERFLOW)
-        # the gel's guards do not record the step; the halted state's counter is that step
-        where = f"step {st.steps if gel_code else int(err[3])} (t ~ {st.time:.6g} s)"
+        # the gel's guards do not record the step: the list build runs before the cells' integrator
+        # (which then leaves the counter at that step), the gel's integrator after it (one on)
+        step = (st.steps - (code == ERR_NONFINITE_GEL)) if gel_code else int(err[3])
+        where = f"step {step} (t ~ {st.time:.6g} s)"
         if gel_code:
             who = f"gel particle {slot}"
             if self.model.nworlds > 1:  # its index in its world's own network

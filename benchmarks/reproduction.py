@@ -791,12 +791,40 @@ def _claim7(ws, out, files, suffix, what):
         if s != 0.0 and ctrl is not None:
             print(f"  {ws.name} strain {s:g} − strain 0, {col} (Welch 95%): "
                   + "; ".join(f"{rel:+g} T: {welch(v, c)}" for rel, v, c in zip(rels, vals, ctrl)))
+    if at:  # every point of a study shares t₀ and T_double (the last strain's)
+        _frames_apart(ws, lambda idx, t0=t0, td=td: (t[np.asarray(idx, dtype=int)] - t0) / td)
     for ax, lab in zip(axs, ("mean τ_eq [Pa]", "⟨|n̂₁·n̂_c|⟩")):
         ax.axvspan(0.0, 0.5, color="0.9", zorder=0)
         ax.set(xlabel="(t − t₀) / T_double", ylabel=lab)
         ax.legend(fontsize=7)
     fig.suptitle(f"claim 7: lateral compression ({what}; ramp shaded), mean ± 95% CI over seeds", fontsize=9)
     save(fig, out, f"repro_claim7_compression{suffix}.png", files)
+
+
+def _frames_apart(ws, rels_of):
+    """Every frame after t₀: how many compressed-minus-control intervals (Welch 95 %) exclude
+    zero, per strain and observable, and where (a scan over all frames, not only the tabulated
+    times: at 95 % about one in twenty excludes zero by chance)."""
+    from warpfilm.study import diff_ci
+
+    for col in ("mean_tau_eq_Pa", "mean_alignment"):
+        y = ws.f(col)
+        ctrl = ws.select(**{"compression.strain": 0.0})
+        for s in ws.values("compression.strain"):
+            if float(s) == 0.0 or not len(ctrl):
+                continue
+            idx = ws.select(**{"compression.strain": float(s)})
+            rel = rels_of(idx)
+            apart = []
+            frames = sorted({round(float(r), 1) for r in rel if r > 0.05})
+            for fr in frames:
+                a = [y[i] for i, r in zip(idx, rel) if abs(r - fr) < 0.05]
+                b = [y[i] for i, r in zip(ctrl, rels_of(ctrl)) if abs(r - fr) < 0.05]
+                d, h = diff_ci(a, b)
+                if np.isfinite(h) and abs(d) > h:
+                    apart.append(f"{fr:+g} T {d:+.3g} ± {h:.2g}")
+            print(f"  {ws.name} strain {float(s):g} − strain 0, {col}: {len(apart)} of {len(frames)} frames after t₀ "
+                  f"exclude zero" + (": " + "; ".join(apart) if apart else ""))
 
 
 def claim8(W, out, files):

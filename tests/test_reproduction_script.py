@@ -179,5 +179,6 @@ def test_the_cpu_size_compression_study_feeds_claim_7(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "lateral-compression-medium strain 0.1 − strain 0, mean_tau_eq_Pa (Welch 95%): -0.1 T: " in out
     assert "lateral-compression-medium strain 0.2 − strain 0, mean_alignment (Welch 95%): -0.1 T: " in out
+    assert "lateral-compression-medium strain 0.2 − strain 0, mean_alignment: " in out and " of 30 frames after t₀" in out
     assert "+3 T: " in out and "n/a (n = 0)" not in out
     assert [f.name for f in img.iterdir()] == ["repro_claim7_compression_medium.png"]

@@ -65,6 +65,7 @@ SIZES = {
     "patterned-gel": (("patterned-gel", "", "G-II, paper size"),
                       ("patterned-gel-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
 }
+STEP_CHECK_7 = "lateral-compression-medium-block"  # claim 7's fast preset against block 1.8 s, one seed
 DIVISION_WINDOW_S = 1200.0  # claim 9: each pair followed 20 min (a third of the doubling time)
 UNSTABLE_DEG = 30.0  # claim 9: the daughters' axis angle that makes a division unstable
 T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the scene does not say
@@ -78,8 +79,8 @@ CLAIMS = {
     4: ("boundary shear stress, adhesion on/off", ["adhesion-onoff", "adhesion-onoff-medium"], "claim4"),
     5: ("bipolar boundary layer", ["adhesion", "shell-modulus", "adhesion-medium", "shell-modulus-medium"], "claim5"),
     6: ("alignment and principal stress direction", ["adhesion-onoff", "adhesion-onoff-medium"], "claim6"),
-    7: ("lateral compression", ["lateral-compression", "lateral-compression-medium", "lateral-compression-late-medium"],
-        "claim7"),
+    7: ("lateral compression", ["lateral-compression", "lateral-compression-medium", "lateral-compression-late-medium",
+                                "lateral-compression-medium-block"], "claim7"),
     8: ("patterned gel", ["patterned-gel", "patterned-gel-medium"], "claim8"),
     9: ("division configurations", ["divisions-small"], "claim9"),
     10: ("contact law", ["contact-law", "divisions-small"], "claim10"),
@@ -761,6 +762,31 @@ def claim7(W, out, files):
     for name, suffix, what in SIZES["lateral-compression"]:
         if name in W:
             _claim7(W[name], out, files, suffix, what)
+    if STEP_CHECK_7 in W and "lateral-compression-medium" in W:
+        _claim7_step_check(W[STEP_CHECK_7], W["lateral-compression-medium"])
+
+
+def _claim7_step_check(blk, fast):
+    """The fast preset against the block 1.8 s step (lateral-compression-medium-block, the seeds
+    it has done): per seed the paired 20 % − 0 % difference (a seed's two runs are one until t₀)
+    of τ_eq and alignment at each tabulated time, mean ± 95 % over those seeds, both steps."""
+    seeds = [float(x) for x in blk.values("seed")]
+    rels = (0.1, 0.2, 0.5, 1.0, 2.0, 3.0)
+    t0 = 6.0  # h: both studies compress at 6 h
+
+    def paired(ws, col, rel):
+        t, y, out = ws.f("time_h"), ws.f(col), []
+        for seed in seeds:
+            v = []
+            for s in (0.0, 0.2):
+                idx = [i for i in ws.select(**{"compression.strain": s, "seed": seed}) if abs(t[i] - t0 - rel) < 0.05]
+                v.append(y[idx[0]] if idx else np.nan)
+            out.append(v[1] - v[0])
+        return out
+
+    for col in ("mean_tau_eq_Pa", "mean_alignment"):
+        parts = [f"{rel:+g} T: block {fmt(paired(blk, col, rel))}, fast {fmt(paired(fast, col, rel))}" for rel in rels]
+        print(f"  step check (seeds {', '.join(f'{x:g}' for x in seeds)}), 20 % − 0 % paired, {col}: " + "; ".join(parts))
 
 
 def _claim7(ws, out, files, suffix, what):

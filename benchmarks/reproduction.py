@@ -65,7 +65,7 @@ SIZES = {
     "patterned-gel": (("patterned-gel", "", "G-II, paper size"),
                       ("patterned-gel-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
 }
-STEP_CHECK_7 = "lateral-compression-medium-block"  # claim 7's fast preset against block 1.8 s, one seed
+STEP_CHECK_7 = "lateral-compression-medium-block"  # claim 7's fast preset against block 1.8 s, paired per seed
 DIVISION_WINDOW_S = 1200.0  # claim 9: each pair followed 20 min (a third of the doubling time)
 UNSTABLE_DEG = 30.0  # claim 9: the daughters' axis angle that makes a division unstable
 T_DOUBLE = 3600.0  # s, the model's doubling time (docs/model.md §13) when the scene does not say
@@ -772,14 +772,14 @@ def _claim7_step_check(blk, fast):
     of τ_eq and alignment at each tabulated time, mean ± 95 % over those seeds, both steps."""
     seeds = [float(x) for x in blk.values("seed")]
     rels = (0.1, 0.2, 0.5, 1.0, 2.0, 3.0)
-    t0 = 6.0  # h: both studies compress at 6 h
 
     def paired(ws, col, rel):
-        t, y, out = ws.f("time_h"), ws.f(col), []
+        t0, td = _compression_times(ws, np.arange(len(ws)))
+        x, y, out = (ws.f("time_h") * 3600.0 - t0) / td, ws.f(col), []
         for seed in seeds:
             v = []
             for s in (0.0, 0.2):
-                idx = [i for i in ws.select(**{"compression.strain": s, "seed": seed}) if abs(t[i] - t0 - rel) < 0.05]
+                idx = [i for i in ws.select(**{"compression.strain": s, "seed": seed}) if abs(x[i] - rel) < 0.05]
                 v.append(y[idx[0]] if idx else np.nan)
             out.append(v[1] - v[0])
         return out
@@ -797,9 +797,7 @@ def _claim7(ws, out, files, suffix, what):
     at = {}  # (strain, column) → [values at each rel]
     for s in ws.values("compression.strain"):
         idx = ws.select(**{"compression.strain": float(s)})
-        data = ws.point_data(ws.tab["run_id"][idx[0]]) if len(idx) else {}
-        t0 = float(data.get("compression", {}).get("start", 36000.0))
-        td = float(data.get("cell", {}).get("doubling_time", T_DOUBLE))
+        t0, td = _compression_times(ws, idx)
         x = lambda i, t0=t0, td=td: (t[i] - t0) / td
         near = idx[(t[idx] >= t0 - 0.2 * td)]
         for ax, col in zip(axs, ("mean_tau_eq_Pa", "mean_alignment")):
@@ -827,6 +825,14 @@ def _claim7(ws, out, files, suffix, what):
     save(fig, out, f"repro_claim7_compression{suffix}.png", files)
 
 
+def _compression_times(ws, idx):
+    """t₀ (``compression.start``) and T_double [s] of the points of rows ``idx`` (the scene's
+    defaults where the point does not set them)."""
+    data = ws.point_data(ws.tab["run_id"][idx[0]]) if len(idx) else {}
+    return (float(data.get("compression", {}).get("start", 36000.0)),
+            float(data.get("cell", {}).get("doubling_time", T_DOUBLE)))
+
+
 def _frames_apart(ws, rels_of):
     """Every frame after t₀: how many compressed-minus-control intervals (Welch 95 %) exclude
     zero, per strain and observable, and where (a scan over all frames, not only the tabulated
@@ -836,6 +842,7 @@ def _frames_apart(ws, rels_of):
     for col in ("mean_tau_eq_Pa", "mean_alignment"):
         y = ws.f(col)
         ctrl = ws.select(**{"compression.strain": 0.0})
+        rel_ctrl = rels_of(ctrl)
         for s in ws.values("compression.strain"):
             if float(s) == 0.0 or not len(ctrl):
                 continue
@@ -845,7 +852,7 @@ def _frames_apart(ws, rels_of):
             frames = sorted({round(float(r), 1) for r in rel if r > 0.05})
             for fr in frames:
                 a = [y[i] for i, r in zip(idx, rel) if abs(r - fr) < 0.05]
-                b = [y[i] for i, r in zip(ctrl, rels_of(ctrl)) if abs(r - fr) < 0.05]
+                b = [y[i] for i, r in zip(ctrl, rel_ctrl) if abs(r - fr) < 0.05]
                 d, h = diff_ci(a, b)
                 if np.isfinite(h) and abs(d) > h:
                     apart.append(f"{fr:+g} T {d:+.3g} ± {h:.2g}")

@@ -143,14 +143,14 @@ def gel_motion_kernels(real):
         vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi)
         xn = x[i] + vn * dt
         fl = anchor[i]
+        xr = x_ref[i]
         de = strain_step[0]
         if de[0] != real(0.0) or de[1] != real(0.0) or de[2] != real(0.0):
-            carried = wp.cw_mul(de, x_ref[i] - centre)
+            carried = wp.cw_mul(de, xr - centre)
             for c in range(3):
                 if ((fl >> c) & 1) == 0:
                     xn[c] = xn[c] + carried[c]
         if fl != 0:
-            xr = x_ref[i]
             target = xr + anchor_disp[0] + wp.cw_mul(anchor_strain[0], xr - centre)
             for c in range(3):
                 if ((fl >> c) & 1) != 0:

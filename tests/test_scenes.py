@@ -108,6 +108,9 @@ def test_a_carried_step_compression_into_cells_is_refused():
     model, _ = build_scene(load_scene("lateral-compression-small", ov + ['compression.interior="anchors"']),
                            device="cpu")
     assert model.params.compression.interior == "anchors"
+    # a gel scene without the compression effect is not held to it (10 steps of 360 s > the default ramp)
+    model, _ = build_scene(load_scene("g2-small", ov[1:] + ["numerics.steps_per_doubling=10.0"]), device="cpu")
+    assert not model.has("lateral_compression") and model.dt == 360.0
 
 
 def test_patterned_stiffness_softens_only_the_cylinder():

@@ -236,18 +236,7 @@ class GelSubstrate:
         b.substrate_adhesion = gp.substrate_adhesion
         return b
 
-    #: fewest steps a carried ramp may take when cells touch the gel (``cell_gel``)
-    MIN_RAMP_STEPS = 10
-
     def __init__(self, model, capacity: int):
-        cp = model.params.compression
-        if (cp.interior == "affine" and cp.strain > 0 and model.has("cell_gel")
-                and cp.ramp < self.MIN_RAMP_STEPS * model.dt):
-            raise ParameterError(
-                f"compression.ramp = {cp.ramp:g} s is not allowed with compression.interior = 'affine' and cells in "
-                f"the gel: expected >= {self.MIN_RAMP_STEPS} time steps ({self.MIN_RAMP_STEPS * model.dt:g} s at "
-                f"dt = {model.dt:g} s) — the carried gel would move into the cells by strain x distance in too few "
-                f"steps; or set compression.interior = 'anchors'")
         self.k = gel_motion_kernels(model.real)
         self.p = self.bind(model.params, model.real)
 

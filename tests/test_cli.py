@@ -223,3 +223,28 @@ def test_run_reports_the_trust_region_hits(tmp_path):
     line = [x for x in tight.splitlines() if "trust region" in x]
     assert line and int(line[0].split(":")[1].split()[0]) > 1000
     assert "trust region" not in summary(0.0)  # off: nothing to report
+
+
+def _subcommands():
+    from warpfilm.cli import build_parser
+
+    ap = build_parser()
+    subs = [a for a in ap._actions if isinstance(a, __import__("argparse")._SubParsersAction)]
+    return sorted(subs[0].choices) if subs else []
+
+
+def test_the_parser_has_subcommands():
+    assert {"run", "resume", "study", "analyze"} <= set(_subcommands())
+
+
+@pytest.mark.parametrize("argv", [[]] + [[name] for name in _subcommands()], ids=lambda a: " ".join(a) or "top")
+def test_help_of_every_subcommand_exits_0(argv, capsys):
+    """`warpfilm --help` and each subcommand's --help print their text and exit 0 (a % in a help string
+    once made the top-level help end in a traceback). New subcommands are covered without editing this."""
+    from warpfilm.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "usage:" in out and len(out) > 40

@@ -301,7 +301,8 @@ def _cmd_study_report(args):
     return 0
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser: every subcommand with its options (tests walk its subparsers)."""
     from . import __version__
 
     ap = _Parser(prog="warpfilm", description="Biofilms growing in hydrogels, on Warp kernels.",
@@ -375,11 +376,15 @@ def main(argv=None) -> int:
     st.set_defaults(func=_cmd_study)
     sl = sub.add_parser("studies", help="list built-in studies")
     sl.set_defaults(func=_cmd_studies)
-    sr = sub.add_parser("study-report", help="figures of each observable against each axis (mean, 95% CI)")
+    sr = sub.add_parser("study-report", help="figures of each observable against each axis (mean, 95%% CI)")
     sr.add_argument("workspace", help="study workspace directory")
     sr.add_argument("-o", "--output", default=None, help="output directory (default WORKSPACE/report)")
     sr.set_defaults(func=_cmd_study_report)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
     import warnings
 
     warnings.showwarning = _show_warning

@@ -311,3 +311,18 @@ def test_frames_record_the_trust_region_count(tmp_path):
         capped = [f.capped for f in run.frames]
     assert capped[0] == 0 and all(b >= a for a, b in zip(capped, capped[1:]))
     assert capped[-1] == stats["capped"] > 0
+
+
+def test_last_frame_carries_the_gel_observables_when_gel_every_does_not_divide_the_frames(tmp_path):
+    """Issue 39: gel_every = 3 with 6 frames (0 … 5; 5 is not a multiple of 3): the run's last
+    frame stores the gel, so the study's gel observable at the run's end is finite (NaN when
+    the last frame went without the gel); the frames between the gel_every-th carry none."""
+    from warpfilm.study.point import observe_run
+
+    ov = ["box.lo=[-9.0, -9.0, 0.0]", "box.hi=[9.0, 9.0, 8.0]", "run.frame_interval=180.0", "run.gel_every=3"]
+    start(load_scene("g2-small", ov), tmp_path / "g.h5", device="cpu", duration=900.0, progress=False)
+    with wf.open_run(tmp_path / "g.h5") as run:
+        assert [f.gel is not None for f in run.frames] == [True, False, False, True, False, True]
+        for times in ("last", [900.0]):
+            (row,) = observe_run(run, ["gel_displacement"], times)
+            assert np.isfinite(row["gel_displacement_um"]), (times, row)

@@ -248,3 +248,29 @@ def test_help_of_every_subcommand_exits_0(argv, capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert "usage:" in out and len(out) > 40
+
+
+def test_run_summary_gives_the_trust_region_clip_rate(tmp_path):
+    """Issue 39: the end-of-run summary gives the trust region's clip rate of the run's stepping
+    (clipped cell-steps, per step, fraction of the cell-steps), from the device counter read at
+    the end; a resume counts its own stepping and names the total since the start."""
+    import re
+
+    out = tmp_path / "c.h5"
+    r = run_cli("run", "colony", "--out", str(out), "--duration", "7200", "--device", "cpu", "--quiet",
+                "--set", "numerics.displacement_cap=1e-5", "--set", "run.frame_interval=3600")
+    assert r.returncode == 0, r.stderr
+    pat = (r"trust region \(numerics.displacement_cap = 1e-05 um\): (\d+) cell-steps clipped in this run's (\d+) steps "
+           r"\(([\d.e+-]+) per step, ([\d.e+-]+)% of ([\d.e+-]+) cell-steps\)")
+    m = re.search(pat, r.stderr)
+    assert m, r.stderr
+    n, steps, per, pct, cs = int(m[1]), int(m[2]), float(m[3]), float(m[4]), float(m[5])
+    assert steps == 20000 and n > 1000
+    assert abs(per - n / steps) <= 0.01 * per and abs(pct - 100 * n / cs) <= 0.01 * pct
+    assert steps <= cs <= 4 * steps  # 1 -> 2-4 cells in two doubling times
+    with wf.open_run(out) as run:
+        assert run.frames[-1].capped == n
+    r = run_cli("resume", str(out), "--duration", "9000", "--device", "cpu", "--quiet")
+    assert r.returncode == 0, r.stderr
+    m = re.search(pat + r"; (\d+) since the run's start", r.stderr)
+    assert m and int(m[2]) == 5000 and int(m[6]) == n + int(m[1]), r.stderr

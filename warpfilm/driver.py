@@ -26,6 +26,8 @@ import math
 import sys
 import time
 
+import numpy as np
+
 __all__ = ["drive", "end_step"]
 
 
@@ -44,8 +46,12 @@ def drive(sim, writers, settings, end_steps, *, progress: bool = False, stream=s
     ``frame_interval`` [s] shared by the worlds, ``stop_count``); ``end_steps``: the absolute
     step each world ends at. Returns one dict of counters per world: ``steps`` (stepped in this
     call), ``step`` and ``time`` [s] where it stopped, ``wall_s`` (until then), ``cells``, ``stopped`` (by stop_count),
-    ``wall_limited``, ``capped`` (its trust-region count), and the loop's ``batch_wall_s`` and
-    ``cell_steps_per_s`` (all worlds' cell-steps over the loop's wall time)."""
+    ``wall_limited``, ``capped`` (its trust-region count since the run's start, resumes included),
+    ``capped_here`` (that count's increase in this call), ``cell_steps`` (its cell-steps in this call,
+    the trapezoid of its live count over each stretch between host checks), and the loop's
+    ``batch_wall_s`` and ``cell_steps_per_s`` (all worlds' cell-steps over the loop's wall time).
+    The trust-region counter (``State.capped``, counted on the device by the integrator) is read
+    once at the start and once at the end: no host sync per step."""
     nw = sim.model.nworlds
     if not (len(writers) == len(settings) == len(end_steps) == nw):
         raise ValueError(f"drive: {nw} worlds need {nw} writers, settings and end steps "
@@ -62,6 +68,7 @@ def drive(sim, writers, settings, end_steps, *, progress: bool = False, stream=s
     retired_counts: dict = {}
     t0 = time.perf_counter()
     sim.check()
+    capped0 = sim.state.capped.numpy().astype(np.int64)
 
     def frame(w, final=False):
         wr = writers[w]
@@ -87,13 +94,14 @@ def drive(sim, writers, settings, end_steps, *, progress: bool = False, stream=s
         elif sim.state.steps >= end[w]:
             finish(w, "duration")
     cell_steps = 0.0
+    world_cell_steps = np.zeros(nw)
     last_print = 0.0
     while any(active):
         step = sim.state.steps
         chunk = min(ci - sim.since_check, *(end[w] - step for w in range(nw) if active[w]))
         if per_frame:
             chunk = min(chunk, per_frame - step % per_frame)
-        before = float(sim.counts.sum())
+        before = sim.counts.astype(np.float64)
         sim.step(chunk)
         step += chunk
         at_frame = per_frame is not None and step % per_frame == 0
@@ -101,7 +109,8 @@ def drive(sim, writers, settings, end_steps, *, progress: bool = False, stream=s
         if (at_frame or ending) and sim.since_check != 0:
             sim.check()
         checked = sim.since_check == 0
-        cell_steps += chunk * 0.5 * (before + float(sim.counts.sum()))
+        world_cell_steps += chunk * 0.5 * (before + sim.counts)
+        cell_steps += chunk * 0.5 * float(before.sum() + sim.counts.sum())
         done = []
         for w in range(nw):
             if not active[w]:
@@ -143,6 +152,8 @@ def drive(sim, writers, settings, end_steps, *, progress: bool = False, stream=s
     capped = sim.state.capped.numpy()
     for w in range(nw):
         stats[w]["capped"] = int(capped[w])
+        stats[w]["capped_here"] = int(capped[w]) - int(capped0[w])
+        stats[w]["cell_steps"] = float(world_cell_steps[w])
         stats[w]["batch_wall_s"] = wall
         stats[w]["cell_steps_per_s"] = cell_steps / wall if wall > 0 else float("nan")
     return stats

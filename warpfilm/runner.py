@@ -237,11 +237,27 @@ def _report(stream, sim, stats, out, writer, t0, device=None, world: int = 0):
     stream.write(f"{who}done: {stats['cells']} cells at t = {stats['time'] / 3600:.3f} h after {stats['steps']} steps; "
                  f"{stats['wall_s']:.1f} s stepping ({stats['cell_steps_per_s']:.3g} cell-steps/s"
                  f"{' of the batch' if who else ''}), {total:.1f} s in all; {writer.nframes} frames in {out}\n")
-    capped = stats.get("capped", 0)
-    if capped:  # an accuracy hint: these cell-steps moved less than their solve asked for
-        steps = max(stats["steps"], 1)
-        stream.write(f"  {who}trust region (numerics.displacement_cap): {capped} cell-steps limited since the run "
-                     f"started (about {capped / steps:.3g} per step)\n")
+    line = trust_region_line(sim.model, stats)
+    if line:
+        stream.write(f"  {who}{line}\n")
+
+
+def trust_region_line(model, stats: dict) -> str:
+    """The trust region's clip rate of a run's stepping (``drive``'s counters ``capped_here``,
+    ``steps``, ``cell_steps``): clipped cell-steps in all, per step and as a fraction of the
+    cell-steps; '' when ``numerics.displacement_cap`` is off (nothing can be clipped)."""
+    cap = float(model.displacement_cap)  # 0 with explicit stiffness: the cap is the implicit step's
+    if not cap > 0:
+        return ""
+    n = int(stats.get("capped_here", stats.get("capped", 0)))
+    steps = max(int(stats.get("steps", 0)), 1)
+    cs = float(stats.get("cell_steps") or 0.0)
+    frac = f", {100.0 * n / cs:.3g}% of {cs:.4g} cell-steps" if cs > 0 else ""
+    total = int(stats.get("capped", n))
+    since = f"; {total} since the run's start" if total != n else ""
+    # an accuracy hint: these cell-steps moved less than their solve asked for
+    return (f"trust region (numerics.displacement_cap = {cap:g} um): {n} cell-steps clipped in this run's "
+            f"{int(stats.get('steps', 0))} steps ({n / steps:.3g} per step{frac}){since}")
 
 
 def exit_status(stats: dict) -> int:

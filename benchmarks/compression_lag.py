@@ -7,8 +7,8 @@ to 2400 s, for each ``compression.interior`` ("anchors": only the anchors move; 
 free particle is carried by the strain's increment each step) at the fast preset's step (12 s)
 and at the CPU scenes' block step (1.8 s); the cells (the seed) are stepped by the scene's block
 scheme, the gel's update does not depend on the cells' scheme. Printed at five moments: the anchors' strain, the
-**central strain** (slope of u_x against x_ref of the free particles with |x_ref|, |y_ref| ≤ 10 µm,
-the place a biofilm grows), the r.m.s. in-plane deviation of all free particles from the affine
+**central strain** (``warpfilm.strainfit.central_strain``: slope of u_x against x_ref of the free
+particles with |x_ref|, |y_ref| ≤ 10 µm about the gel's centre, the place a biofilm grows), the r.m.s. in-plane deviation of all free particles from the affine
 map, and the most unbonded neighbours any particle's excluded-volume list holds (its row has
 ``warpfilm.terms.gel.pair_slots`` = 48; the run halts when one would overflow).
 
@@ -25,6 +25,7 @@ import numpy as np
 from warpfilm.runner import build_scene
 from warpfilm.scene import load_scene
 from warpfilm.simulation import SimulationError
+from warpfilm.strainfit import central_strain
 
 ROOT = Path(__file__).resolve().parent.parent
 START, RAMP, STRAIN = 60.0, 1800.0, 0.2
@@ -40,7 +41,6 @@ def measure(interior: str, steps_per_doubling: float, half: float):
     xr = g.x_ref.numpy().astype(np.float64)
     free = g.anchor.numpy() == 0
     centre = np.asarray(g.centre, dtype=np.float64)
-    inner = free & np.all(np.abs(xr[:, :2] - centre[:2]) <= 10.0, axis=1)
     ex = next(t.exclusion for t in sim.solver.terms if getattr(t, "exclusion", None) is not None)
     rows, done, t0, stopped = [], 0, time.perf_counter(), None
     for t in MOMENTS:
@@ -58,7 +58,7 @@ def measure(interior: str, steps_per_doubling: float, half: float):
         eps = float(sim.control.anchor_strain.numpy()[0, 0])
         dev = (u - eps * np.where(np.arange(3) < 2, xr - centre, 0.0))[free, :2]
         rows.append({"t_s": float(sim.state.clock.numpy()[0]), "anchor_strain": eps,
-                     "central_strain": float(np.polyfit(xr[inner, 0], u[inner, 0], 1)[0]),
+                     "central_strain": central_strain(xr, x, free, centre, half_width=10.0),
                      "rms_dev_um": float(np.sqrt(np.mean(np.sum(dev * dev, axis=1)))),
                      "max_row": int(ex.pl.pair_n.numpy().max())})
     return {"interior": interior, "dt_s": model.dt, "particles": int(g.count), "rows": rows,

@@ -364,10 +364,10 @@ def _central_strain(interior, strain=0.2, ramp=600.0, t_end=600.0, start=0.0):
     m, g, sim = _block(interior, strain, ramp, start)
     sim.step(int(round(t_end / m.dt)))
     sim.check()
-    xr, x = g.x_ref.numpy().astype(np.float64), sim.state.gel_x.numpy().astype(np.float64)
-    sel = (g.anchor.numpy() == 0) & np.all(np.abs(xr[:, :2]) <= 6.0, axis=1)
-    return (float(np.polyfit(xr[sel, 0], (x - xr)[sel, 0], 1)[0]), float(sim.control.anchor_strain.numpy()[0, 0]),
-            sim.state.gel_x.numpy())
+    from warpfilm.strainfit import central_strain
+
+    eps = central_strain(g.x_ref.numpy(), sim.state.gel_x.numpy(), g.anchor.numpy() == 0, half_width=6.0)
+    return eps, float(sim.control.anchor_strain.numpy()[0, 0]), sim.state.gel_x.numpy()
 
 
 def test_compression_carries_the_interior_affinely():

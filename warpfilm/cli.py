@@ -301,6 +301,12 @@ def _cmd_study_report(args):
     return 0
 
 
+def _cmd_reproduce(args):
+    from .reproduce.cli import cmd
+
+    return cmd(args, check_device=_device)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser: every subcommand with its options (tests walk its subparsers)."""
     from . import __version__
@@ -380,6 +386,12 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("workspace", help="study workspace directory")
     sr.add_argument("-o", "--output", default=None, help="output directory (default WORKSPACE/report)")
     sr.set_defaults(func=_cmd_study_report)
+    rp = sub.add_parser("reproduce", help="the source's claims: their studies into one resumable workspace, packed "
+                        "small, reported per claim (docs/reproduction.md)")
+    from .reproduce.cli import add_arguments
+
+    add_arguments(rp)
+    rp.set_defaults(func=_cmd_reproduce)
     return ap
 
 

@@ -114,3 +114,92 @@ def test_done_points_of_other_code_are_named(tmp_path, monkeypatch):
     run_study(str(ws), in_process=True, device="cpu", stream=out)
     text = out.getvalue()
     assert "0 to run" in text and "done points run by other code are kept (1 by warpfilm 0.0.1 (abc1234)" in text
+
+
+def _one_point_study(tmp_path):
+    src = tmp_path / "s.toml"
+    src.write_text('name = "s"\nscene = "colony"\nset = ["run.stop_count=2"]\nseeds = [1]\n\n'
+                   '[[axis]]\nfield = "cell.shell_modulus"\nvalues = [300.0]\n\n'
+                   '[observe]\nquantities = ["count"]\ntimes = "last"\n')
+    return src
+
+
+def test_a_changed_default_is_a_new_point_and_the_old_one_is_stale(tmp_path, monkeypatch):
+    """Issue 39: a point is named by its resolved scene (defaults filled in). When a default that
+    the scene does not set changes (here numerics.displacement_cap 0.05 -> 0.04 um), the point
+    gets a new id; the old directory is reported stale (with the field that changed), kept with
+    its run file and marked, and the study runs the point again under its new id."""
+    import copy
+    import io
+
+    from warpfilm.params import Parameters
+    from warpfilm.study import read_table
+    from warpfilm.study.run import run_study
+    from warpfilm.study.workspace import format_status, open_workspace
+
+    src, ws = _one_point_study(tmp_path), tmp_path / "ws"
+    run_study(str(src), str(ws), in_process=True, device="cpu", stream=io.StringIO())
+    (old,) = (ws / "points").glob("*")
+    p0 = load_study(src).points[0]
+    assert old.name == p0.id and json.loads((old / "resolved.json").read_text())["id"] == p0.id
+
+    orig = Parameters.from_dict.__func__
+
+    def from_dict(cls, d):  # the same scene, a changed default of a field it does not set
+        d = copy.deepcopy(d)
+        d.setdefault("numerics", {}).setdefault("displacement_cap", 0.04)
+        return orig(cls, d)
+
+    monkeypatch.setattr(Parameters, "from_dict", classmethod(from_dict))
+    _, st = open_workspace(ws)
+    p1 = st.points[0]
+    assert p1.data_id == p0.data_id and p1.id != p0.id  # same scene as written, a new point
+    text = format_status(ws, st)
+    assert "left" in text and f"{old.name}  stale (done) -> {p1.id}" in text, text
+    assert "numerics.displacement_cap: 0.05 -> 0.04" in text, text
+    out = io.StringIO()
+    res = run_study(str(ws), in_process=True, device="cpu", stream=out)
+    assert (res.submitted, res.done) == (1, 1), out.getvalue()
+    assert "1 old points no longer match" in out.getvalue() and old.name in out.getvalue()
+    assert (old / "run.h5").is_file() and read_status(old)["state"] == "done"  # kept, not deleted
+    assert json.loads((old / "stale.json").read_text())["replaced_by"] == p1.id
+    assert read_status(ws / "points" / p1.id)["state"] == "done"
+    tab, _ = read_table(ws)
+    assert set(tab["run_id"]) == {p1.id}
+
+
+def test_an_older_workspace_is_matched_once_by_recomputing(tmp_path):
+    """A workspace from before issue 39 named its points by the scene as written (data_id) and has
+    no resolved.json: its done point is read as done (the table and --status find it by
+    recomputing its resolved scene from its run file), the next study renames it to its id
+    without running it, and an old directory that cannot be matched is reported stale, kept."""
+    import io
+
+    from warpfilm.study import read_table
+    from warpfilm.study.run import run_study
+    from warpfilm.study.table import table_rows
+    from warpfilm.study.workspace import open_workspace, stale_points, status_table
+
+    src, ws = _one_point_study(tmp_path), tmp_path / "ws"
+    run_study(str(src), str(ws), in_process=True, device="cpu", stream=io.StringIO())
+    p = load_study(src).points[0]
+    legacy = ws / "points" / p.data_id
+    assert p.data_id != p.id
+    (ws / "points" / p.id).rename(legacy)
+    (legacy / "resolved.json").unlink()
+    orphan = ws / "points" / "0123456789ab"
+    orphan.mkdir()
+    (orphan / "status.json").write_text(json.dumps({"state": "done", "id": orphan.name}))
+    _, st = open_workspace(ws)
+    (row,) = status_table(ws, st)
+    assert row["state"] == "done" and row["dir"] == legacy
+    assert [r["status"] for r in table_rows(ws, st)] == ["done"]
+    assert [s["dir"] for s in stale_points(ws, st)] == [orphan]
+    out = io.StringIO()
+    res = run_study(str(ws), in_process=True, device="cpu", stream=out)
+    assert res.submitted == 0 and res.done == 1, out.getvalue()
+    assert not legacy.exists() and (ws / "points" / p.id / "run.h5").is_file()
+    assert json.loads((ws / "points" / p.id / "resolved.json").read_text())["id"] == p.id
+    assert orphan.is_dir() and (orphan / "stale.json").is_file() and "no record of its resolved scene" in out.getvalue()
+    tab, _ = read_table(ws)
+    assert set(tab["run_id"]) == {p.id}

@@ -4,12 +4,14 @@ A *study file* (TOML) names a base scene, overrides, axes (lists, linear or log 
 their product or a zip), replicas (seeds, written to ``dynamics.seed``), and which
 observables to collect when. ``load_study`` validates it and expands it into *points*: one
 complete scene (a dict, as a scene file would hold it) per axis combination × replica,
-each named by a hash of that dict. ``run_study`` runs the points that are not done on a Dask
+each named by a hash of its resolved scene (every field that reaches the simulation, defaults
+filled in: ``spec.point_id``), so a changed default is a new point and the old one is stale
+(kept, named by ``warpfilm study``; ``workspace``). ``run_study`` runs the points that are not done on a Dask
 cluster (a ``LocalCluster`` by default, any scheduler with ``scheduler=``) into a workspace:
 
     DIR/study.toml            the study as given          DIR/study.json   where it came from
-    DIR/points/<hash>/        one per point: scene.toml (the scene as run), run.h5,
-                              status.json, observables.json, log.txt
+    DIR/points/<hash>/        one per point: scene.toml (the scene as run), resolved.json,
+                              run.h5, status.json, observables.json, log.txt
     DIR/results.parquet       the tidy table (one row per point × time), also results.csv
 
 Only small results travel: the run file stays where the worker wrote it. Re-running skips

@@ -14,6 +14,7 @@ import numpy as np
 
 from .spec import HEARTBEAT_S, MIN_CELLS_BIPOLAR, OBSERVABLES, STALE_S, scene_toml
 from .status import _write_json, read_status
+from .workspace import write_resolved
 
 
 def _frames_at(frames, times, settings):
@@ -127,6 +128,7 @@ def run_point(pdir, data: dict, quantities, times, device=None) -> dict:
     t0 = time.perf_counter()
     try:
         (pdir / "scene.toml").write_text(scene_toml(data))
+        write_resolved(pdir, data)
         with open(pdir / "log.txt", "a") as log, _Heartbeat(pdir, status):
             log.write(f"--- attempt {status['attempt']} on {status['host']} pid {status['pid']} device {dev} "
                       f"{time.strftime('%Y-%m-%d %H:%M:%S')}\n")
@@ -196,6 +198,7 @@ def run_points(pdirs, datas, quantities, times, device=None) -> list:
                 _write_json(pdir / "status.json", status)
                 statuses.append(status)
                 (pdir / "scene.toml").write_text(scene_toml(data))
+                write_resolved(pdir, data)
                 scenes.append(scene_from_dict(copy.deepcopy(data), scene_toml(data)))
             log_path = pdirs[todo[0]] / "log.txt"
             with open(log_path, "a") as log, _Heartbeats([pdirs[k] for k in todo], statuses):
@@ -307,7 +310,7 @@ def _break_foreign_lock(out: Path, old: dict, log):
 
 def _software() -> str:
     """warpfilm's version and, in a git checkout, its commit (+dirty): points are named by
-    their scene, not by the code, so the status says which code ran them."""
+    their resolved scene, not by the code, so the status says which code ran them."""
     import subprocess
 
     from .. import __version__

@@ -14,7 +14,7 @@ from .point import run_point, run_points
 from .spec import Point
 from .status import _write_json, effective_state, read_status
 from .table import write_table
-from .workspace import open_workspace, prepare_workspace, status_table
+from .workspace import migrate, open_workspace, prepare_workspace, status_table
 
 
 def gpu_count() -> int:
@@ -172,6 +172,7 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
         ws, st = open_workspace(study_src)
     else:
         ws, st = prepare_workspace(study_src, out)
+    migrate(ws, st, stream)  # an older workspace's points renamed to their ids; stale ones marked and named
     states = status_table(ws, st)
     todo = [r["point"] for r in states if r["state"] in ("left", "interrupted", "running")
             or (retry_failed and r["state"] == "failed")]
@@ -207,8 +208,8 @@ def run_study(study_src, out=None, *, workers=None, scheduler=None, client=None,
 
 
 def _note_other_software(states, stream) -> None:
-    """Say which code ran the done points when it is not this code: a point is named by its scene,
-    not by the code, so a change of the simulator keeps them (on purpose: a study resumes across
+    """Say which code ran the done points when it is not this code: a point is named by its resolved
+    scene, not by the code, so a change of the simulator that changes no default keeps them (on purpose: a study resumes across
     sessions) — and the user should know which rows a rerun would change."""
     from .point import _software
 
@@ -221,7 +222,8 @@ def _note_other_software(states, stream) -> None:
     if other:
         ran = ", ".join(f"{n} by {sw}" for sw, n in sorted(other.items()))
         stream.write(f"  note: done points run by other code are kept ({ran}; this is {here}): a point is "
-                     f"named by its scene, not by the code; to rerun one, remove its folder under points/\n")
+                     f"named by its resolved scene (every parameter, defaults included), not by the code; to "
+                     f"rerun one, remove its folder under points/\n")
 
 
 def _submit(ws, st, todo, workers, scheduler, client, device, runs_per_gpu, stream, progress_interval,

@@ -1,5 +1,6 @@
-"""Study files: validation and expansion into points (one complete scene each, named by
-its hash); the scene of a point written back as a scene file."""
+"""Study files: validation and expansion into points (one complete scene each, named by the
+hash of its resolved scene, defaults filled in: ``point_id``); the scene of a point written
+back as a scene file."""
 from __future__ import annotations
 
 import copy
@@ -79,6 +80,7 @@ class Point:
     seed: int
     values: dict  # axis field → value
     data: dict  # the complete scene, as a scene file would hold it
+    data_id: str = ""  # the hash of ``data`` as written (the id of older workspaces, ``data_id``)
 
 
 @dataclass
@@ -175,10 +177,60 @@ def _set_field(data: dict, key: str, value):
     d[parts[-1]] = copy.deepcopy(value)
 
 
-def point_id(data: dict) -> str:
-    """Hash (12 hex digits) of a complete scene: the name of its workspace directory."""
+def data_id(data: dict) -> str:
+    """Hash (12 hex digits) of a scene *as written* (the dict a scene file holds, without its
+    defaults): the name a point's directory had before issue 39 (``point_id``), kept to find
+    and migrate the points of older workspaces."""
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=float)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (tuple, set, frozenset)):
+        return list(v)
+    return float(v)
+
+
+def canonical_json(obj) -> str:
+    """``obj`` as canonical JSON: sorted keys, no spaces, arrays as lists, floats as ``repr``
+    (shortest round trip), so equal content always gives the same text."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_jsonable)
+
+
+def resolved_scene(data: dict) -> dict:
+    """Every field of a scene that reaches the simulation, its defaults filled in: the
+    parameters (``Parameters.to_dict``: every field of every section), the effects (sorted),
+    the box, the seed cells (positions, directors, lengths, …) and the run's cadence
+    (``Scene.settings``: duration, frame_interval, stop_count, checkpoint_every, gel_every).
+    Left out: the scene's name and description and ``run.capacity`` (a first allocation,
+    grown as needed). Raises ``ParameterError`` for an invalid scene."""
+    from ..scene import scene_from_dict
+
+    sc = scene_from_dict(copy.deepcopy(data))
+    return json.loads(canonical_json({
+        "parameters": sc.params.to_dict(), "effects": sorted(sc.effects),
+        "box": {"lo": list(sc.box.lo), "hi": list(sc.box.hi)},
+        "seeds": {k: np.asarray(v).tolist() for k, v in sorted(sc.seeds.items())},
+        "run": sc.settings()}))
+
+
+def content_id(resolved: dict) -> str:
+    """Hash (12 hex digits) of a resolved scene (``resolved_scene``), as canonical JSON."""
+    return hashlib.sha256(canonical_json(resolved).encode()).hexdigest()[:12]
+
+
+def point_id(data: dict) -> str:
+    """A point's id, the name of its workspace directory: the hash of its *resolved* scene
+    (``content_id(resolved_scene(data))``), so a scene whose defaults changed is a new point.
+    An invalid scene (it fails when run, recording its error) is named by ``data_id``."""
+    try:
+        return content_id(resolved_scene(data))
+    except ParameterError:
+        return data_id(data)
 
 
 def load_study(name_or_path, base_dir=None) -> Study:
@@ -351,10 +403,11 @@ def load_study(name_or_path, base_dir=None) -> Study:
             _set_field(data, "dynamics.seed", seed)
             pid = point_id(data)
             if pid in seen:
-                raise ParameterError(f"{_where(src)}: points {seen[pid]} and {(k, r)} are the same scene "
-                                     f"(repeated axis values?)")
+                raise ParameterError(f"{_where(src)}: points {seen[pid]} and {(k, r)} are the same scene once "
+                                     f"its defaults are filled in (repeated axis values, or a value equal to "
+                                     f"the default?)")
             seen[pid] = (k, r)
-            st.points.append(Point(pid, k, r, seed, values, data))
+            st.points.append(Point(pid, k, r, seed, values, data, data_id(data)))
     return st
 
 

@@ -13,9 +13,12 @@ from .status import effective_state, read_status
 
 def table_rows(ws: Path, st: Study) -> list:
     """One row per point × time (one row per failed or unfinished point, its observables NaN)."""
+    from .workspace import locate
+
     rows = []
+    where = locate(ws, st)  # an older workspace's directories too (named by the scene as written)
     for p in st.points:
-        pdir = ws / "points" / p.id
+        pdir = where[p.id]
         s = read_status(pdir)
         state = effective_state(s)
         head = {"study": st.name, "point": p.index, "run_id": p.id, "replica": p.replica, "seed": p.seed,

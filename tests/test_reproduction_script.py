@@ -1,4 +1,5 @@
-"""benchmarks/reproduction.py (docs/reproduction.md's figures): without any workspace it says
+"""benchmarks/reproduction.py (docs/reproduction.md's figures; a wrapper over
+warpfilm.reproduce.figures): without any workspace it says
 what to run for every claim and exits 0; with a (synthetic) workspace it draws that claim's
 figure from the study table. No simulation runs here."""
 import importlib.util
@@ -25,7 +26,10 @@ def test_without_workspaces_it_names_what_to_run_and_exits_0(tmp_path, monkeypat
     for claim, (_, names, _) in repro.CLAIMS.items():
         assert f"claim {claim} (" in out
         for n in names:
-            assert f"no workspace studies/{n}: run `warpfilm study {n} --out studies/{n}`" in out
+            if n.startswith("repro-"):  # the reproduce command's paper-size studies
+                assert f"no workspace studies/{n}: run `warpfilm reproduce --claims {claim}` (study {n})" in out
+            else:
+                assert f"no workspace studies/{n}: run `warpfilm study {n} --out studies/{n}`" in out
     assert "0 figure(s) written" in out
     assert list(tmp_path.iterdir()) == []  # nothing written
 

@@ -208,6 +208,9 @@ def _same(a, b) -> bool:
         return str(a) == str(b)
 
 
+_TEXT_COLUMNS = {"study", "run_id", "variant", "status", "error", "device"}  # never numbers (a run id may be digits)
+
+
 def _num(v):
     """A CSV cell as a number where it is one (``nan`` too), else the text."""
     try:
@@ -224,7 +227,7 @@ def load_table_csv(name, path):
     from warpfilm.study import builtin_studies, load_study
 
     with open(path, newline="") as fh:
-        rows = [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        rows = [{k: (v if k in _TEXT_COLUMNS else _num(v)) for k, v in r.items()} for r in csv.DictReader(fh)]
     spec = load_study(name).points if name in builtin_studies() else []
     total = len(spec) or len({r["run_id"] for r in rows})
     return Workspace(name, Path(path).parent, rows, {}, total, spec=spec, source=str(path))
@@ -1132,7 +1135,9 @@ def load_claim_workspaces(c: int, where: dict, loaded: dict, tables: dict | None
         if n not in loaded:
             loaded[n] = load_workspace(n, where[n], (tables or {}).get(n))
         ws = loaded[n]
-        if ws is None:
+        if ws is None and n.startswith("repro-"):
+            print(f"  no workspace {where[n]}: run `warpfilm reproduce --claims {c}` (study {n})")
+        elif ws is None:
             print(f"  no workspace {where[n]}: run `warpfilm study {n} --out {where[n]}`")
         elif ws.n_done == 0:
             print(f"  {where[n]}: no finished point yet (0 of {ws.total}): `warpfilm study {where[n]}` resumes it")

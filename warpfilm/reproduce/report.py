@@ -43,7 +43,8 @@ def study_table(ws, name: str, spec, columns) -> str:
     settings = {}
     for p in spec.points:
         settings.setdefault(p.index, (p.values, []))[1].append(p.seed)
-    cols = _columns(ws, columns) if ws is not None else [c for c in columns if not c.endswith("*")]
+    cols = _columns(ws, columns) if ws is not None else [c[:-1] + "deg" if c.endswith("*") else c for c in columns]
+    cols = [c for c in cols if c in spec.columns]  # the study's own observables only
     head = [a if a != "variant" else next((x.label for x in spec.axes if x.field == "variant"), "variant")
             for a in axes] + ["seeds done"] + cols
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -115,7 +116,8 @@ def write_report(sources: dict, out, claims=None, sizes=SIZES, tables=None, stre
                     continue
                 tab, when = study_table(ws if have else None, name, spec, cl.columns)
                 ndone = ws.n_done if ws is not None else 0
-                doc += [f"**`{name}`** ({size} size; {ndone} of {len(spec.points)} runs done, at {when}; from {src}). "
+                at = f", at {when}" if have else ""
+                doc += [f"**`{name}`** ({size} size; {ndone} of {len(spec.points)} runs done{at}; from {src}). "
                         f"{spec.description}", "", tab, ""]
         # the claim's studies of every size for its figures (and any older study of the claim)
         buf = io.StringIO()

@@ -116,7 +116,13 @@ def _cmd_run(args):
     device = _device(args.device)
     scene = load_scene(args.scene, args.set)
     settings = scene.settings(args.duration)
+    if args.calibrate and not args.check:
+        raise ParameterError("--calibrate goes with --check (warpfilm run SCENE --check --calibrate)")
     if args.check:
+        if args.calibrate:
+            from .calibration import calibrate
+
+            calibrate(device or "cpu")
         return _check_scene(scene, device, settings)
     try:
         stats = start(scene, args.out, device=device, duration=args.duration, overwrite=args.overwrite,
@@ -182,7 +188,9 @@ def _check_scene(scene, device, settings):
         print(f"  {kind:5s} {format_duration(e['total_s']):>10s}   ({e['what']}: build/start-up "
               f"{format_duration(e['build_s'])}, {e['step_s'] * 1e3:.3g} ms per step)")
     here = [d.alias for d in wp.get_devices()]
-    print(f"  estimates from measured rates in {RATES_SOURCE}; devices here: {', '.join(here)}")
+    if any(est[k]["source"] == "reference" for k in ("cpu", "cuda")):
+        print(f"  reference rates (another machine's): {RATES_SOURCE}")
+    print(f"  devices here: {', '.join(here)}")
     return 0
 
 
@@ -325,6 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.add_argument("--check", action="store_true", help="validate the scene and print its size, run nothing")
+    r.add_argument("--calibrate", action="store_true",
+                   help="with --check: first measure this machine's stepping rates for the wall-time estimate "
+                        "(a few small runs, ~30 s on a 2-core CPU; cached per machine and commit)")
     r.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
                    help="stop after this much stepping wall time at a checkpoint (continue with resume; exit 75)")
     r.add_argument("--progress-every", type=float, default=None, metavar="SECONDS",

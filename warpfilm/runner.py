@@ -7,13 +7,16 @@ one ordinary run file per world.
 
 A run holds the writer lock ``RUN.h5.lock`` (``lock.WriterLock``) of each of its files from
 before the scene is built until the file is closed, so a second ``run``/``resume`` on a file that a live process writes
-is refused. ``estimate_wall`` gives a scene's expected wall time per device from the measured
-rates of ``benchmarks/RESULTS.md``; a scene whose CPU estimate exceeds ``CPU_CONFIRM_S`` runs on
+is refused. ``estimate_wall`` gives a scene's expected wall time per device from this machine's
+calibrated rates (``warpfilm.calibration``) where there are any, else from the measured rates of
+``benchmarks/RESULTS.md`` (another machine's, labelled so); a fresh run's summary prints it beside
+the time the run took. A scene whose CPU estimate exceeds ``CPU_CONFIRM_S`` runs on
 a machine without a GPU only with an explicit ``device="cpu"``.
 """
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
@@ -76,6 +79,8 @@ RATES = {
         "startup_per_particle": 50.6 / 6262334,
     },
 }
+#: the label of an estimate from ``RATES``: another machine's rates
+REFERENCE_NOTE = " — not this machine (measure it: warpfilm run SCENE --check --calibrate)"
 RATES_SOURCE = ("benchmarks/RESULTS.md (CPU: 2-core Xeon, Warp CPU device, one thread; GPU: one NVIDIA H100, "
                 "full-size G-II 11.3 ms/step); frames, checkpoints and first-use kernel compilation not included")
 
@@ -101,11 +106,50 @@ def _loglog(table, x):
     return float(math.exp(ys[k] + s * (lx - xs[k])))
 
 
-def estimate_wall(scene, settings: dict | None = None) -> dict:
-    """Expected wall time of ``scene`` per device kind, from the measured rates in ``RATES``
-    (benchmarks/RESULTS.md). The colony grows as n₀·2^(t/t_double) up to ``stop_count``; the
-    gel particle count is ``gel.estimate_particles``. Returns {"steps", "particles", "cells_end",
-    "cpu": {...}, "cuda": {...}} with per device "build_s", "step_s" (mean), "total_s"."""
+@functools.lru_cache(maxsize=None)
+def _cuda_here() -> bool:
+    try:
+        import warp as wp
+
+        return bool(wp.is_cuda_available())
+    except Exception:  # noqa: BLE001 (no driver)
+        return False
+
+
+def measured_rates(kind: str):
+    """This machine's calibrated rates for ``kind`` ("cpu" or "cuda": cuda:0), cached by
+    ``warpfilm.calibration`` for this host, CPU, device and commit; None when there are none."""
+    from . import calibration
+
+    if kind == "cuda" and not _cuda_here():
+        return None
+    return calibration.load("cpu" if kind == "cpu" else "cuda:0")
+
+
+def _calibrated(rates, n, m, graded, scheme, ref_build):
+    """(build_s, step_s, what) from a calibration (``warpfilm.calibration``): a step costs the
+    scene's per-step overhead (with a gel: the gel scenes') + n·t_cell + m·t_particle."""
+    from .calibration import machine_label
+
+    c, g = rates["cells"], rates["gel"]
+    step = (g["t_step"] if m else c["t_step"]) + n * c["t_cell"] + m * g["t_particle"]
+    step_s = float(np.mean(step))
+    if scheme == "global":
+        step_s += RATES["cpu"]["global_step_overhead"]  # not calibrated: the reference machine's
+    build = g["build_scale"] * (RATES["cpu"]["build_graded_per_particle"] * m if graded else ref_build) if m else 0.0
+    what = f"measured on this machine ({machine_label(rates['identity'])}, {rates['measured']})"
+    return build, step_s, what
+
+
+def estimate_wall(scene, settings: dict | None = None, rates="auto") -> dict:
+    """Expected wall time of ``scene`` per device kind: from this machine's calibrated rates
+    (``warpfilm.calibration``, ``warpfilm run --check --calibrate``) where there are any, else from
+    the reference machines' measured rates in ``RATES`` (benchmarks/RESULTS.md), labelled so.
+    ``rates``: "auto" (the cache), or {"cpu": calibration or None, "cuda": ...}. The colony grows
+    as n₀·2^(t/t_double) up to ``stop_count``; the gel particle count is
+    ``gel.estimate_particles``. Returns {"steps", "particles", "cells_end", "cpu": {...},
+    "cuda": {...}} with per device "build_s", "step_s" (mean), "total_s", "what" (where the
+    rates come from) and "source" ("this machine" or "reference")."""
     from .gel import estimate_particles
     from .model import stability_estimate
 
@@ -127,14 +171,20 @@ def estimate_wall(scene, settings: dict | None = None) -> dict:
     if stop:
         n = np.minimum(n, stop)
     out = {"steps": steps, "particles": m, "cells_end": float(n[-1]), "dt": dt}
+    graded = "gel" in scene.effects and params.gel.grading == "on"
+    here = {k: measured_rates(k) for k in ("cpu", "cuda")} if rates == "auto" else dict(rates or {})
     c = RATES["cpu"]
     cpu_step = np.mean(n / c["cell_rate"] + m / c["gel_rate"])
     if params.numerics.scheme == "global" and "growth" in scene.effects:
         cpu_step += c["global_step_overhead"]
-    graded = "gel" in scene.effects and params.gel.grading == "on"
     cpu_build = (c["build_graded_per_particle"] * m if graded else _loglog(c["build"], m)) if m else 0.0
+    cpu_what, src = c["what"] + REFERENCE_NOTE, "reference"
+    if here.get("cpu"):
+        cpu_build, cpu_step, cpu_what = _calibrated(here["cpu"], n, m, graded, params.numerics.scheme,
+                                                    _loglog(c["build"], m) if m else 0.0)
+        src = "this machine"
     out["cpu"] = {"build_s": cpu_build, "step_s": float(cpu_step), "total_s": cpu_build + steps * float(cpu_step),
-                  "what": c["what"]}
+                  "what": cpu_what, "source": src}
     g = RATES["cuda"]
     cells = np.array([_loglog(g["cells"], max(v, g["cells"][0][0])) for v in n])
     gel = max(g["gel_floor"], m / g["gel_rate"]) if m else 0.0
@@ -144,7 +194,15 @@ def estimate_wall(scene, settings: dict | None = None) -> dict:
     gpu_build = g["startup_per_particle"] * m * (c["build_graded_per_particle"] / uniform_per_particle if graded else 1.0)
     gwhat = g["what"] + ("; the global scheme's solve not measured on a GPU, not counted"
                          if params.numerics.scheme == "global" else "")
-    out["cuda"] = {"build_s": gpu_build, "step_s": gpu_step, "total_s": gpu_build + steps * gpu_step, "what": gwhat}
+    src = "reference"
+    if here.get("cuda"):
+        gpu_build, gpu_step, gwhat = _calibrated(here["cuda"], n, m, graded, "block",
+                                                 _loglog(c["build"], m) if m else 0.0)
+        src = "this machine"
+    else:
+        gwhat += REFERENCE_NOTE
+    out["cuda"] = {"build_s": gpu_build, "step_s": gpu_step, "total_s": gpu_build + steps * gpu_step, "what": gwhat,
+                   "source": src}
     return out
 
 
@@ -225,7 +283,27 @@ def _resume_hint(out, device):
     return f"warpfilm resume {out}" + (f" --device {device}" if device else "")
 
 
-def _report(stream, sim, stats, out, writer, t0, device=None, world: int = 0):
+def _device_kind(dev) -> str:
+    return "cpu" if str(dev).startswith("cpu") else "cuda"
+
+
+def _estimate(scene, settings, dev):
+    """The estimate printed beside a run's measured time (``estimate_wall`` for its device),
+    or None where the scene cannot be estimated."""
+    try:
+        return estimate_wall(scene, settings)[_device_kind(dev)]
+    except Exception:  # noqa: BLE001 (an estimate never stops a run)
+        return None
+
+
+def estimate_line(est: dict, took: float) -> str:
+    """"estimated X (its source), took Y (ratio)" for the end of a run."""
+    return (f"wall time: estimated {est['total_s']:.1f} s ({format_duration(est['total_s'])}; from "
+            f"{'this machine' if est.get('source') == 'this machine' else 'another machine'}'s rates: "
+            f"{est['what']}), took {took:.1f} s ({took / max(est['total_s'], 1e-9):.2f}x the estimate)")
+
+
+def _report(stream, sim, stats, out, writer, t0, device=None, world: int = 0, est=None):
     total = time.perf_counter() - t0
     who = f"world {world}: " if sim.model.nworlds > 1 else ""
     if stats.get("wall_limited"):
@@ -240,6 +318,8 @@ def _report(stream, sim, stats, out, writer, t0, device=None, world: int = 0):
     line = trust_region_line(sim.model, stats)
     if line:
         stream.write(f"  {who}{line}\n")
+    if est is not None:
+        stream.write(f"  {who}{estimate_line(est, total)}\n")
 
 
 def trust_region_line(model, stats: dict) -> str:
@@ -361,6 +441,7 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
     for o in outs:
         check_output_path(o)
     dev = pick_device(device, scenes[0], settings[0])
+    est = None if many else _estimate(scenes[0], settings[0], dev)
     with _locked(outs, stream):
         for o in outs:
             if not overwrite and o.exists():
@@ -378,7 +459,7 @@ def start(scene, out, device=None, duration=None, overwrite=False, progress=True
             ends = [end_step(st["duration"], model.dt) for st in settings]
             stats = _go(sim, writers, settings, ends, progress, pstream, wall_limit)
         for w, st in enumerate(stats):
-            _report(stream, sim, st, outs[w], writers[w], t0, device, w)
+            _report(stream, sim, st, outs[w], writers[w], t0, device, w, est)
     return stats if many else stats[0]
 
 

@@ -90,9 +90,9 @@ def test_contact_angle_of_hemisphere_and_flat_cap():
         p[:, 2] += 0.8
         return as_frame({"position": p, "director": np.tile([1.0, 0, 0], (len(p), 1)), "length": np.zeros(len(p))})
 
-    assert Shape().compute(cap(20.0, 20.0)).contact_angle == pytest.approx(90.0, abs=3.0)
+    assert Shape().compute(cap(20.0, 20.0)).contact_angle_cap == pytest.approx(90.0, abs=3.0)
     expect = math.degrees(2 * math.atan(8.0 / 20.0))  # 43.6°
-    assert Shape().compute(cap(20.0, 8.0)).contact_angle == pytest.approx(expect, abs=3.0)
+    assert Shape().compute(cap(20.0, 8.0)).contact_angle_cap == pytest.approx(expect, abs=3.0)
     sh = Shape().compute(cap(20.0, 8.0))
     assert sh.radius == pytest.approx(20.8, abs=0.5) and sh.height == pytest.approx(9.6, abs=0.3)
 

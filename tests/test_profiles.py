@@ -147,12 +147,13 @@ def test_stress_anisotropy_known_tensors():
     sig = [np.diag([-1.0, -1.0, -3.0]), np.diag([-1.0, -1.0, -3.0]), np.diag([-1.0, -2.0, -3.0]),
            np.diag([2.0, 0.0, -1.0]), -5.0 * np.eye(3)]
     dirs = [[0, 0, 1.0], [1.0, 0, 0], [1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]]
-    sa = StressAnisotropy().compute(_stress_frame(sig, dirs))
+    sa = StressAnisotropy(which="magnitude").compute(_stress_frame(sig, dirs))
     np.testing.assert_allclose(sa.anisotropy, [0.5, 0.5, 0.5, 1.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(np.abs(sa.direction[:4]), [[0, 0, 1], [0, 0, 1], [0, 0, 1], [1, 0, 0]], atol=1e-12)
     np.testing.assert_allclose(sa.alignment[:4], [1.0, 0.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(sa.principal[0], [-1.0, -1.0, -3.0])
-    first = StressAnisotropy(which="first").compute(_stress_frame(sig, dirs))
+    first = StressAnisotropy().compute(_stress_frame(sig, dirs))  # the default since issue 37: n̂₁
+    assert first.which == "first"
     np.testing.assert_allclose(np.abs(first.direction[2]), [1, 0, 0], atol=1e-12)
     assert first.alignment[2] == pytest.approx(1.0)
     with pytest.raises(ValueError):
@@ -165,11 +166,11 @@ def test_bottom_layer_vertical_fraction():
     is not counted. Without a substrate there is no bottom layer (NaN)."""
     zc, xc = np.diag([-1.0, -1.0, -3.0]), np.diag([-3.0, -1.0, -1.0])
     fr = _stress_frame([zc, zc, zc, xc, zc], [[1.0, 0, 0]] * 5, z=[0.8, 0.8, 0.9, 0.8, 3.0])
-    sa = StressAnisotropy().compute(fr)
+    sa = StressAnisotropy(which="magnitude").compute(fr)
     np.testing.assert_array_equal(sa.bottom, [True, True, True, True, False])
     assert sa.bottom_count == 4
     assert sa.bottom_vertical_fraction == pytest.approx(0.75)
-    assert math.isnan(StressAnisotropy(on_substrate=False).compute(fr).bottom_vertical_fraction)
+    assert math.isnan(StressAnisotropy(which="magnitude", on_substrate=False).compute(fr).bottom_vertical_fraction)
 
 
 def test_alignment_series_directors_rotating_from_x_to_y():
@@ -184,13 +185,13 @@ def test_alignment_series_directors_rotating_from_x_to_y():
         d = np.tile([math.cos(th), math.sin(th), 0.0], (n, 1))
         frames.append(as_frame({"position": np.c_[np.arange(n, dtype=float), np.zeros((n, 2))], "director": d,
                                 "stress": sig}, time=360.0 * k))
-    t, alpha, tau = alignment_series(SimpleNamespace(frames=frames), t0=720.0)
+    t, alpha, tau = alignment_series(SimpleNamespace(frames=frames), t0=720.0, which="magnitude")  # n̂₁ is degenerate here
     ks = np.arange(2, 11)
     np.testing.assert_allclose(t, 360.0 * ks)
     np.testing.assert_allclose(alpha, np.abs(np.cos(ks * math.pi / 20)), atol=1e-12)
     assert np.all(np.diff(alpha) < 0)
     np.testing.assert_allclose(tau, 2.0 * (ks + 1), rtol=1e-12)
-    t2, a2, _ = alignment_series(frames, t0=0.0)  # a plain sequence of frames works too
+    t2, a2, _ = alignment_series(frames, t0=0.0, which="magnitude")  # a plain sequence of frames works too
     assert len(t2) == 11 and a2[0] == pytest.approx(1.0)
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["as_frame", "StressInvariants", "Nematic", "Interface", "BipolarOrder", "Shape", "Fields", "TimeSeries",
-           "q_tensor"]
+           "q_tensor", "SB_RANDOM", "bipolar_layer", "contact_angle_tangent"]
 
 
 @dataclass
@@ -82,7 +82,9 @@ def _axis_coords(pos, on_substrate: bool):
 
 class StressInvariants(_Result):
     """Per-cell invariants of the virial stress σ (n,3,3) [Pa] (docs/model.md §10): pressure
-    p = −tr σ/3, τ_eq = √(3/2 s:s) (von Mises, s the deviator), principal stresses
+    p = −tr σ/3; with J₂ = ½ s:s (s the deviator) **tau_vm = √(3J₂)** (von Mises equivalent
+    stress; ``tau_eq`` is this one, the project's τ_eq) and **tau_J2 = √J₂** (the equivalent
+    shear stress of the J₂ convention, tau_vm/√3); principal stresses
     σ₁ ≥ σ₂ ≥ σ₃ of the symmetric part with directions n̂₁ (first, most tensile) and n̂₃,
     anisotropy α_σ = (σ₁ − σ₃)/(|σ₁| + |σ₃|) ∈ [0, 1], alignment |n̂₁ · n̂_c|."""
 
@@ -96,6 +98,7 @@ class StressInvariants(_Result):
         w, v = np.linalg.eigh(s)
         self._p = -tr / 3.0
         self._tau = np.sqrt(1.5 * np.einsum("nij,nij->n", dev, dev))
+        self._tau_j2 = np.sqrt(0.5 * np.einsum("nij,nij->n", dev, dev))
         self._principal = w[:, ::-1]
         self._n1 = v[:, :, 2]
         self._n3 = v[:, :, 0]
@@ -112,8 +115,18 @@ class StressInvariants(_Result):
 
     @_computed_property
     def tau_eq(self):
-        """(n,) Pa"""
+        """(n,) τ_eq = tau_vm = √(3J₂) [Pa]"""
         return _ro(self._tau)
+
+    @_computed_property
+    def tau_vm(self):
+        """(n,) √(3J₂) [Pa], the von Mises equivalent stress (= ``tau_eq``)"""
+        return _ro(self._tau)
+
+    @_computed_property
+    def tau_J2(self):
+        """(n,) √J₂ [Pa] (= tau_vm / √3)"""
+        return _ro(self._tau_j2)
 
     @_computed_property
     def principal(self):
@@ -368,53 +381,133 @@ class Interface(_Result):
         return _ro(self._outer)
 
 
-class BipolarOrder(_Result):
-    """Bipolar order S_b (docs/model.md §11): for each cell, n̂ and its position r (from the
-    interface centre) are projected onto the local tangent plane (normal from ``Interface``),
-    s_b = ½(3|n̂′·r̂′| − 1) with unit projections; S_b is the mean over the outer layers. Where
-    r′ vanishes (a near-spherical interface, |r′| < ``degenerate`` |r|), r̂′ is the meridian
-    direction of the biofilm axis (the fitted long axis, or ẑ when the axes differ by < 5%).
-    Boundary layer: inside self-similar ellipsoids at 0.2 µm steps of the long axis, the
-    running S_b of the cells between the interface and the inner ellipsoid; the layer is where
-    it stays ≥ ``threshold`` (0.4); its thickness is the difference of the two long axes [µm]."""
+#: ⟨s_b⟩ of random directors by the source's formula: with n̂′ and r̂′ unit vectors in the
+#: tangent plane the in-plane angle φ is uniform, ⟨½(3|cos φ| − 1)⟩ = ½(6/π − 1)
+SB_RANDOM = 0.5 * (6.0 / math.pi - 1.0)
 
-    def __init__(self, interface: Interface | None = None, threshold: float = 0.4, step: float = 0.2,
-                 degenerate: float = 0.05, min_cells: int = 10):
-        self.interface = interface or Interface()
+
+class BipolarLayer(tuple):
+    """(thickness [µm], ends: bool) — see ``bipolar_layer``."""
+
+    def __new__(cls, thickness, ends):
+        return super().__new__(cls, (float(thickness), bool(ends)))
+
+    thickness = property(lambda self: self[0])
+    ends = property(lambda self: self[1])
+
+
+def bipolar_layer(edges, mean, count, threshold: float, min_count: int = 5) -> BipolarLayer:
+    """The bipolar layer from per-shell S_b (shells k between ``edges[k]`` and ``edges[k+1]`` of
+    depth from the interface): from the interface inwards, shells with fewer than ``min_count``
+    cells skipped, the layer is the run of shells with S_b ≥ ``threshold``; thickness = the inner
+    edge of its last shell (0 when the first populated shell is below), ``ends`` = a populated
+    shell below the threshold was found (False: the layer runs through the biofilm, thickness =
+    the deepest populated shell's inner edge). NaN, False without a populated shell."""
+    edges, mean, count = (np.asarray(v) for v in (edges, mean, count))
+    full = np.flatnonzero(count >= min_count)
+    if not len(full):
+        return BipolarLayer(float("nan"), False)
+    below = full[mean[full] < threshold]
+    if len(below):
+        prev = full[full < below[0]]
+        return BipolarLayer(float(edges[prev[-1] + 1]) if len(prev) else 0.0, True)
+    return BipolarLayer(float(edges[full[-1] + 1]), False)
+
+
+class BipolarOrder(_Result):
+    """Bipolar order S_b (docs/model.md §11; docs/analysis.md, "Bipolar order").
+
+    Per cell s_b = ½(3|n̂′·r̂′| − 1) (the source's formula): n̂ and r (from the interface's
+    centre) projected on the tangent plane of the interface's local normal; where r′ vanishes
+    (|r′| < ``degenerate``·|r|; None: 0.25 with a ``LocalInterface``, 0.05 with an ellipsoid)
+    r̂′ is the meridian of the shape's symmetry axis (on a body of revolution r′ lies along
+    that meridian wherever it does not vanish, so the two agree there).
+
+    With a ``warpfilm.interface.LocalInterface`` (the default): the normal of the reconstructed
+    surface at each cell's foot point, the axis ``symmetry_axis``; ``order`` = mean s_b over
+    the three outer cell layers (depth < 3 cell diameters); per 0.2 µm (``step``) shell of
+    depth the profile ``shell_edges``, ``shell_mean``, ``shell_count``; the boundary layer
+    (``boundary_layer``) = the outer run of shells with S_b ≥ SB_RANDOM + ``margin`` (0.455 +
+    0.1: random directors are not "bipolar"), ``boundary_layer_ends`` whether a shell below was
+    found; beside it the source's threshold 0.4 on the same shells
+    (``boundary_layer_source``) and as a running mean from the interface
+    (``boundary_layer_running``, the rule of docs/model.md §11).
+
+    With an ellipsoid ``warpfilm.analysis.Interface`` (the definition before issue 37, kept for
+    comparison): its self-similar normals, the meridian of its long axis (ẑ when round), outer
+    = (1 − λ)·a < 6R, and the boundary layer = the running S_b over self-similar ellipsoids at
+    0.2 µm steps of the long axis ≥ ``threshold`` (all four boundary results are that one)."""
+
+    def __init__(self, interface=None, threshold: float = 0.4, step: float = 0.2,
+                 degenerate: float | None = None, min_cells: int = 10, margin: float = 0.1, min_count: int = 10):
+        if interface is None:
+            from .interface import LocalInterface
+
+            interface = LocalInterface()
+        self.interface = interface
         self.threshold, self.step, self.degenerate, self.min_cells = threshold, step, degenerate, min_cells
+        self.margin, self.min_count = margin, min_count
 
     def compute(self, frame):
+        from .interface import LocalInterface, bipolar_per_cell
+
         it = self.interface.compute(frame)
         c = frame.cells
         pos, d = np.asarray(c["position"], dtype=np.float64), np.asarray(c["director"], dtype=np.float64)
-        nrm = it.normal
-        r = pos - it.centre
-        tp = lambda v: v - np.einsum("ni,ni->n", v, nrm)[:, None] * nrm  # noqa: E731
-        rp = tp(r)
-        ax = it.rotation[:, 0] if it.axes[0] > 1.05 * it.axes[2] else np.array([0.0, 0.0, 1.0])
-        meridian = tp(np.broadcast_to(ax, r.shape) * np.sign(r @ ax + 1e-300)[:, None])
-        small = np.linalg.norm(rp, axis=1) < self.degenerate * np.linalg.norm(r, axis=1)
-        rp[small] = meridian[small]
-        npr = tp(d)
-        un = npr / np.maximum(np.linalg.norm(npr, axis=1), 1e-12)[:, None]
-        ur = rp / np.maximum(np.linalg.norm(rp, axis=1), 1e-12)[:, None]
-        sb = 0.5 * (3.0 * np.abs(np.einsum("ni,ni->n", un, ur)) - 1.0)
+        local = isinstance(it, LocalInterface)
+        if local:
+            axis = np.asarray(it.symmetry_axis)
+        else:
+            axis = it.rotation[:, 0] if it.axes[0] > 1.05 * it.axes[2] else np.array([0.0, 0.0, 1.0])
+        # the meridian of the axis where r′ is short: 0.25 |r| with a reconstructed surface (its normals
+        # are a few degrees off on a sphere, where r′ is noise), 0.05 with the ellipsoid's exact normals
+        dg = self.degenerate if self.degenerate is not None else (0.25 if local else 0.05)
+        sb, _ = bipolar_per_cell(pos, d, np.asarray(it.centre), it.normal, axis, dg)
         self._sb = sb
-        outer = it.outer
+        outer = np.asarray(it.outer)
         self._Sb = float(sb[outer].mean()) if outer.any() else float("nan")
-        # boundary layer over self-similar ellipsoids
-        a = it.axes[0]
-        depth_axis = (1.0 - it.level) * a
-        thick = 0.0
-        k = 1
-        while k * self.step < a:
-            inside = depth_axis <= k * self.step
-            if inside.sum() >= self.min_cells:
-                if sb[inside].mean() < self.threshold:
-                    break
-                thick = k * self.step
-            k += 1
-        self._thick = thick
+        if local:
+            depth = np.maximum(np.asarray(it.depth), 0.0)
+            k = np.floor(depth / self.step).astype(int)
+            nb = int(k.max()) + 1
+            cnt = np.bincount(k, minlength=nb)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.bincount(k, weights=sb, minlength=nb) / cnt
+            edges = self.step * np.arange(nb + 1)
+            self._edges, self._mean, self._count = edges, mean, cnt
+            lay = bipolar_layer(edges, mean, cnt, SB_RANDOM + self.margin, self.min_count)
+            self._thick, self._ends = lay.thickness, lay.ends
+            self._thick_src = bipolar_layer(edges, mean, cnt, self.threshold, self.min_count).thickness
+            cum_n, cum_s = np.cumsum(cnt), np.cumsum(np.nan_to_num(mean) * cnt)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                run = cum_s / cum_n
+            ok = cum_n >= self.min_cells
+            run_edges_mean = np.where(ok, run, np.nan)
+            bad = np.flatnonzero(ok & (run < self.threshold))
+            goods = np.flatnonzero(ok)
+            if not len(goods):
+                self._thick_run = float("nan")
+            elif len(bad):
+                prev = goods[goods < bad[0]]
+                self._thick_run = float(edges[prev[-1] + 1]) if len(prev) else 0.0
+            else:
+                self._thick_run = float(edges[goods[-1] + 1])
+            self._running = run_edges_mean
+        else:
+            a = it.axes[0]
+            depth_axis = (1.0 - it.level) * a
+            thick = 0.0
+            k = 1
+            while k * self.step < a:
+                inside = depth_axis <= k * self.step
+                if inside.sum() >= self.min_cells:
+                    if sb[inside].mean() < self.threshold:
+                        break
+                    thick = k * self.step
+                k += 1
+            self._thick = self._thick_src = self._thick_run = thick
+            self._ends = bool(thick < a - self.step)
+            self._edges = self._mean = self._count = self._running = None
         self._done = True
         return self
 
@@ -430,17 +523,116 @@ class BipolarOrder(_Result):
 
     @_computed_property
     def boundary_layer(self):
-        """thickness [µm]"""
+        """thickness [µm]: S_b ≥ 0.455 + margin per shell (local interface; the ellipsoid's
+        running rule with an ``Interface``)"""
         return self._thick
+
+    @_computed_property
+    def boundary_layer_ends(self):
+        """True when a shell below the criterion was found (False: the layer fills the biofilm)"""
+        return self._ends
+
+    @_computed_property
+    def boundary_layer_source(self):
+        """thickness [µm] by the source's 0.4 per shell"""
+        return self._thick_src
+
+    @_computed_property
+    def boundary_layer_running(self):
+        """thickness [µm] by the running S_b ≥ 0.4 from the interface (docs/model.md §11)"""
+        return self._thick_run
+
+    @_computed_property
+    def shell_edges(self):
+        """(k+1,) depth edges [µm] of the S_b shells (None with an ellipsoid ``Interface``)"""
+        return None if self._edges is None else _ro(self._edges)
+
+    @_computed_property
+    def shell_mean(self):
+        """(k,) S_b per shell, NaN if empty"""
+        return None if self._mean is None else _ro(self._mean)
+
+    @_computed_property
+    def shell_count(self):
+        """(k,) cells per shell"""
+        return None if self._count is None else _ro(self._count)
+
+    @_computed_property
+    def running_mean(self):
+        """(k,) running S_b of the cells from the interface to each shell's inner edge"""
+        return None if self._running is None else _ro(self._running)
+
+
+def _circle_tangent_angle(z, rho):
+    """Contact angle [deg] at z = 0 of the circle fitted (algebraically) to the profile points
+    (ρ, z): the angle inside the biofilm between the glass and the circle's tangent where its
+    outer branch meets z = 0 (90° + for an overhang). NaN if the circle does not reach z = 0."""
+    A = np.c_[2.0 * rho, 2.0 * z, np.ones(len(z))]
+    sol, *_ = np.linalg.lstsq(A, rho * rho + z * z, rcond=None)
+    rc, zc = sol[0], sol[1]
+    r2 = sol[2] + rc * rc + zc * zc
+    if not r2 > zc * zc:
+        return float("nan")
+    r0 = rc + math.sqrt(r2 - zc * zc)
+    return math.degrees(math.atan2(1.0, -zc / (r0 - rc)))
+
+
+def contact_angle_tangent(pos, director, length, radius, n_sectors: int = 12, dz: float = 0.25,
+                          window: float = 1.0, max_window: float = math.inf):
+    """The source's contact angle: the tangent of the biofilm's cross-section at the contact
+    line [deg]. Per azimuthal sector (``n_sectors`` about the x–y centre of mass; each a
+    cross-section) the outer envelope ρ(z) of the cells' bodies (each rod as balls of radius R
+    along its axis, spaced ≤ 0.2 µm) in z steps of ``dz`` [µm] over z ∈ [2R̄, 2R̄ + w], w =
+    ``window``·(H − 2R̄) within [1, ``max_window``] µm (above the bottom cells' rounding, H the
+    top; the default 1: the whole profile); a circle fitted to it (the goniometer's circle fit
+    of a drop profile), its tangent at z = 0 → θ. Returns (median over sectors, the per-sector
+    angles); NaN with fewer than 3 sectors of ≥ 4 profile points. A local window (0.5, the
+    lower half) is exact on a smooth cap but unstable on a ragged colony (docs/analysis.md)."""
+    pos, d = np.asarray(pos, dtype=np.float64), np.asarray(director, dtype=np.float64)
+    L, R = np.asarray(length, dtype=np.float64), np.asarray(radius, dtype=np.float64)
+    if len(pos) == 0:
+        return float("nan"), np.zeros(0)
+    cx, cy = pos[:, 0].mean(), pos[:, 1].mean()
+    ns = np.maximum(np.ceil(L / 0.2).astype(int) + 1, 1)
+    cell = np.repeat(np.arange(len(pos)), ns)
+    k = np.arange(len(cell)) - np.repeat(np.cumsum(ns) - ns, ns)
+    frac = np.where(ns[cell] > 1, k / np.maximum(ns[cell] - 1, 1), 0.5) - 0.5
+    p = pos[cell] + (frac * L[cell])[:, None] * d[cell]
+    r = R[cell]
+    rho = np.hypot(p[:, 0] - cx, p[:, 1] - cy)
+    phi = np.arctan2(p[:, 1] - cy, p[:, 0] - cx)
+    sec = np.clip(((phi + math.pi) / (2 * math.pi) * n_sectors).astype(int), 0, n_sectors - 1)
+    H = float(np.max(p[:, 2] + r))
+    zl = 2.0 * float(np.mean(R))
+    w = min(max(window * (H - zl), 1.0), max_window)
+    zs = np.arange(zl, zl + w + 1e-9, dz)
+    angles = []
+    for s in range(n_sectors):
+        m = sec == s
+        if not m.any():
+            continue
+        dzm = zs[:, None] - p[m, 2][None]
+        rr = r[m][None]
+        ext = np.where(np.abs(dzm) < rr, rho[m][None] + np.sqrt(np.maximum(rr * rr - dzm * dzm, 0.0)), -np.inf)
+        env = ext.max(1)
+        ok = np.isfinite(env)
+        if ok.sum() >= 4:
+            angles.append(_circle_tangent_angle(zs[ok], env[ok]))
+    angles = np.array(angles)
+    good = angles[np.isfinite(angles)]
+    return (float(np.median(good)) if len(good) >= 3 else float("nan")), angles
 
 
 class Shape(_Result):
     """Cell count; radius (largest horizontal distance of a cell tip from the biofilm axis)
     and height (highest tip above the glass, or the vertical extent without substrate) [µm];
-    aspect ratio height/radius; contact angle at the substrate θ = 2 atan(h/r_b) of the
-    spherical cap through the cell centres (h = max z − min z of centres, r_b = largest
-    horizontal distance of a centre in the lowest cell layer) [deg]; fraction of vertical
-    cells (|n_z| > ``vertical``)."""
+    aspect ratio height/radius; fraction of vertical cells (|n_z| > ``vertical``); the contact
+    angle at the substrate [deg] by three named estimators:
+    ``contact_angle`` = ``contact_angle_tangent`` (the default, the source's: the tangent of the
+    cross-section at the contact line, ``contact_angle_tangent()``); ``contact_angle_cap`` =
+    2 atan(h/r_b) of the spherical cap through the cell centres (h = max z − min z of centres,
+    r_b = largest horizontal distance of a centre in the lowest layer; the default before
+    issue 37); ``contact_angle_tips`` = 2 atan(height/radius) of the cap through the tips."""
 
     def __init__(self, vertical: float = 0.8, on_substrate: bool = True):
         self.vertical, self.on_substrate = vertical, on_substrate
@@ -461,7 +653,13 @@ class Shape(_Result):
         h = zc.max() - zc.min()
         low = zc < zc.min() + float(np.mean(R))
         rb = float(r[low].max()) if low.any() else 0.0
-        self._angle = math.degrees(2.0 * math.atan2(h, rb)) if self.on_substrate and rb > 0 else float("nan")
+        nan = float("nan")
+        self._angle_cap = math.degrees(2.0 * math.atan2(h, rb)) if self.on_substrate and rb > 0 else nan
+        self._angle_tips = math.degrees(2.0 * math.atan2(self._height, self._radius)) if self.on_substrate else nan
+        if self.on_substrate:
+            self._angle_tan, self._angle_sectors = contact_angle_tangent(pos, d, L, R)
+        else:
+            self._angle_tan, self._angle_sectors = nan, np.zeros(0)
         self._vfrac = float(np.mean(np.abs(d[:, 2]) > self.vertical))
         self._done = True
         return self
@@ -486,8 +684,28 @@ class Shape(_Result):
 
     @_computed_property
     def contact_angle(self):
-        """deg"""
-        return self._angle
+        """deg, the cross-section's tangent at the contact line (= ``contact_angle_tangent``)"""
+        return self._angle_tan
+
+    @_computed_property
+    def contact_angle_tangent(self):
+        """deg, median over the azimuthal cross-sections"""
+        return self._angle_tan
+
+    @_computed_property
+    def contact_angle_sectors(self):
+        """per-sector tangent angles [deg]"""
+        return _ro(self._angle_sectors)
+
+    @_computed_property
+    def contact_angle_cap(self):
+        """deg, 2 atan(h/r_b) of the cap through the cell centres"""
+        return self._angle_cap
+
+    @_computed_property
+    def contact_angle_tips(self):
+        """deg, 2 atan(height/radius) of the cap through the tips"""
+        return self._angle_tips
 
     @_computed_property
     def vertical_fraction(self):
@@ -536,22 +754,35 @@ class Fields(_Result):
 #: a few cells gives an arbitrary contact angle. ``TimeSeries.small_n`` flags frames below it
 #: (S_b and its boundary layer are not computed below 20 cells at all).
 MIN_CELLS = {"S": 20, "S_b": 20, "boundary_layer_um": 20, "aspect_ratio": 20, "contact_angle_deg": 20,
-             "vertical_fraction": 20}
+             "vertical_fraction": 20, "contact_angle_cap_deg": 20, "contact_angle_tips_deg": 20}
 
 
 class TimeSeries:
     """Scalars of every frame of a run: time [h], count, S, S_b, boundary layer [µm], radius,
     height, aspect ratio, contact angle [deg], vertical fraction, and for stress runs the mean
     pressure and τ_eq [Pa] and the mean alignment |n̂₁·n̂_c| over all cells. ``small_n`` (n,)
-    bool marks frames with fewer cells than ``MIN_CELLS`` for the shape and order quantities."""
+    bool marks frames with fewer cells than ``MIN_CELLS`` for the shape and order quantities.
+
+    Definitions (issue 37, docs/analysis.md): S_b and ``boundary_layer_um`` by the local
+    interface (``BipolarOrder`` with ``LocalInterface``: three cell layers by depth, per-shell
+    S_b ≥ 0.455 + 0.1), ``boundary_layer_source_um`` the same shells at the source's 0.4,
+    ``boundary_layer_ends`` (1: the layer ends inside the biofilm); ``S_b_ellipsoid`` and
+    ``boundary_layer_ellipsoid_um`` the definitions before (one fitted ellipsoid, running S_b).
+    ``contact_angle_deg`` the cross-section's tangent; ``contact_angle_cap_deg`` and
+    ``contact_angle_tips_deg`` the other estimators. ``mean_tau_eq_Pa`` = mean √(3J₂) (von
+    Mises), ``mean_tau_J2_Pa`` = mean √J₂; ``mean_alignment`` = ⟨|n̂₁·n̂_c|⟩ (first principal)."""
 
     COLUMNS = ("time_h", "count", "S", "S_b", "boundary_layer_um", "radius_um", "height_um", "aspect_ratio",
-               "contact_angle_deg", "vertical_fraction", "mean_pressure_Pa", "mean_tau_eq_Pa", "mean_alignment")
+               "contact_angle_deg", "vertical_fraction", "mean_pressure_Pa", "mean_tau_eq_Pa", "mean_alignment",
+               "boundary_layer_source_um", "boundary_layer_ends", "S_b_ellipsoid", "boundary_layer_ellipsoid_um",
+               "contact_angle_cap_deg", "contact_angle_tips_deg", "mean_tau_J2_Pa")
 
     def __init__(self, on_substrate: bool = True):
         self.on_substrate = on_substrate
 
     def compute(self, run):
+        from .interface import LocalInterface
+
         rows = []
         for fr in run.frames:
             c = fr.cells
@@ -562,14 +793,18 @@ class TimeSeries:
                 sh = Shape(on_substrate=self.on_substrate).compute(fr)
                 row.update(S=Nematic(on_substrate=self.on_substrate).compute(fr).order, radius_um=sh.radius,
                            height_um=sh.height, aspect_ratio=sh.aspect_ratio, contact_angle_deg=sh.contact_angle,
-                           vertical_fraction=sh.vertical_fraction)
+                           vertical_fraction=sh.vertical_fraction, contact_angle_cap_deg=sh.contact_angle_cap,
+                           contact_angle_tips_deg=sh.contact_angle_tips)
             if n >= 20:
-                b = BipolarOrder(Interface(on_substrate=self.on_substrate)).compute(fr)
-                row.update(S_b=b.order, boundary_layer_um=b.boundary_layer)
+                b = BipolarOrder(LocalInterface(on_substrate=self.on_substrate)).compute(fr)
+                row.update(S_b=b.order, boundary_layer_um=b.boundary_layer,
+                           boundary_layer_source_um=b.boundary_layer_source, boundary_layer_ends=float(b.boundary_layer_ends))
+                e = BipolarOrder(Interface(on_substrate=self.on_substrate)).compute(fr)
+                row.update(S_b_ellipsoid=e.order, boundary_layer_ellipsoid_um=e.boundary_layer)
             if "stress" in c and n:
                 si = StressInvariants().compute(fr)
                 row.update(mean_pressure_Pa=float(si.pressure.mean()), mean_tau_eq_Pa=float(si.tau_eq.mean()),
-                           mean_alignment=float(si.alignment.mean()))
+                           mean_alignment=float(si.alignment.mean()), mean_tau_J2_Pa=float(si.tau_J2.mean()))
             rows.append(row)
         self._data = {k: np.array([r[k] for r in rows], dtype=np.float64) for k in self.COLUMNS}
         self._small = self._data["count"] < min(MIN_CELLS.values())

@@ -260,9 +260,47 @@ def _cmd_analyze(args):
     from .report import analyze
 
     _output_folder(args.output, "-o")
+    if args.profile == "shells":
+        return _analyze_shells(args)
     with _open(args.run) as run:
         files = analyze(run, args.output)
     print(f"wrote {len(files)} files to {args.output}: " + ", ".join(f.name for f in files))
+    return 0
+
+
+def _analyze_shells(args):
+    """``analyze RUN --profile shells``: every shell of one frame (docs/analysis.md, "Shells")
+    to DIR/shells_<frame>.json and the per-cell table DIR/cells_<frame>.csv; --json prints the JSON."""
+    import csv
+    import json
+    from pathlib import Path
+
+    from .profiles import shell_report
+
+    with _open(args.run) as run:
+        frames = run.frames
+        if not frames:
+            raise SystemExit(f"warpfilm: error: {args.run}: holds no complete frame yet")
+        if not -len(frames) <= args.frame < len(frames):
+            raise SystemExit(f"warpfilm: error: --frame {args.frame}: the run has frames 0..{len(frames) - 1}")
+        fr = frames[args.frame]
+        k = args.frame % len(frames)
+        rep, cells = shell_report(fr, on_substrate="substrate" in run.effects)
+    rep["run"], rep["frame"] = str(args.run), k
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"shells_{k}.json").write_text(json.dumps(rep, indent=1))
+    if cells:
+        with open(out / f"cells_{k}.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            names = list(cells)
+            w.writerow(names)
+            for i in range(len(cells["index"])):
+                w.writerow([f"{cells[n][i]:.6g}" if isinstance(cells[n][i], float) else cells[n][i] for n in names])
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        print(f"wrote {out / f'shells_{k}.json'}" + (f" and {out / f'cells_{k}.csv'}" if cells else ""))
     return 0
 
 
@@ -368,6 +406,12 @@ def build_parser() -> argparse.ArgumentParser:
     a = sub.add_parser("analyze", help="time series, profiles, r-z maps and figures of a run")
     a.add_argument("run", help="run file (HDF5)")
     a.add_argument("-o", "--output", default="analysis", help="output directory (default ./analysis)")
+    a.add_argument("--profile", choices=["shells"], default=None,
+                   help="shells: every shell's stress (tensor and per-cell invariants, tau_vm = sqrt(3 J2), tau_J2 = "
+                        "sqrt(J2), with/without glass cells), S_b and the boundary layer of one frame, to "
+                        "DIR/shells_K.json and the per-cell table DIR/cells_K.csv (docs/analysis.md)")
+    a.add_argument("--frame", type=int, default=-1, help="with --profile: the frame index (default -1, the last)")
+    a.add_argument("--json", action="store_true", help="with --profile: print the JSON to stdout")
     a.set_defaults(func=_cmd_analyze)
     s = sub.add_parser("scenes", help="list built-in scenes (--show NAME prints one as a template)")
     s.add_argument("--show", metavar="NAME", default=None, help="print scene NAME (built-in or file) as TOML")

@@ -298,9 +298,9 @@ def _estimate(scene, settings, dev):
 
 def estimate_line(est: dict, took: float) -> str:
     """"estimated X (its source), took Y (ratio)" for the end of a run."""
-    return (f"wall time: estimated {est['total_s']:.1f} s ({format_duration(est['total_s'])}; from "
-            f"{'this machine' if est.get('source') == 'this machine' else 'another machine'}'s rates: "
-            f"{est['what']}), took {took:.1f} s ({took / max(est['total_s'], 1e-9):.2f}x the estimate)")
+    whose = "this machine's rates" if est.get("source") == "this machine" else "another machine's rates"
+    return (f"wall time: estimated {est['total_s']:.1f} s from {whose} ({est['what']}), took {took:.1f} s "
+            f"({took / max(est['total_s'], 1e-9):.2f}x the estimate)")
 
 
 def _report(stream, sim, stats, out, writer, t0, device=None, world: int = 0, est=None):

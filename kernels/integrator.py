@@ -5,8 +5,8 @@ docs/model.md eqs. (13)–(14) (ambient drag), (15)–(16) (substrate friction, 
 ``IntegratorParams``) takes the per-cell 6×6 solve of the block scheme or the coupled solve's
 q⁺ (``implicit``), with the trust region and the guards; ``drag_virial`` is the ambient drag's
 part of the virial; ``noise_forces`` (binding ``NoiseParams``) the random forces and moments.
-``rng_for`` (module level) is the RNG keyed on (seed, stream, cell id) that the noise and the
-growth-rate draws (``population``) share.
+``rng_for`` (module level) is the RNG keyed on (seed, stream, step, cell id) that the noise and
+the growth-rate draws (``population``) share.
 """
 
 import functools
@@ -17,15 +17,34 @@ import warp as wp
 from .geometry import geometry
 from .guards import ERR_DISPLACEMENT, ERR_NONFINITE_FORCE, ERR_NONFINITE_STATE
 
-_GOLDEN = wp.constant(wp.uint32(0x9E3779B9))
+_C1 = wp.constant(wp.uint32(0xCC9E2D51))
+_C2 = wp.constant(wp.uint32(0x1B873593))
+_C3 = wp.constant(wp.uint32(0xE6546B64))
 _MUR1 = wp.constant(wp.uint32(0x85EBCA6B))
 _MUR2 = wp.constant(wp.uint32(0xC2B2AE35))
+_KEY0 = wp.constant(wp.uint32(0x5BD1E995))  # the hash's initial value (any constant)
+_TWO32 = wp.constant(wp.int64(4294967296))
+
+#: the key's streams (docs/model.md §8): the per-step noise and the growth-rate draws
+STREAM_NOISE = 0
+STREAM_GROWTH = 1
 
 
 @wp.func
-def mix32(a: wp.uint32, b: wp.uint32) -> wp.uint32:
-    """A 32-bit hash combining two words (murmur3 finaliser style)."""
-    h = a ^ (b + _GOLDEN + (a << wp.uint32(6)) + (a >> wp.uint32(2)))
+def absorb32(h: wp.uint32, k: wp.uint32) -> wp.uint32:
+    """One word into a running hash (MurmurHash3's block step): k is scrambled by multiply and
+    rotate before it meets h, so no word enters the key additively."""
+    k = k * _C1
+    k = (k << wp.uint32(15)) | (k >> wp.uint32(17))
+    k = k * _C2
+    h = h ^ k
+    h = (h << wp.uint32(13)) | (h >> wp.uint32(19))
+    return h * wp.uint32(5) + _C3
+
+
+@wp.func
+def fmix32(h: wp.uint32) -> wp.uint32:
+    """MurmurHash3's finaliser: every input bit reaches every output bit."""
     h = h ^ (h >> wp.uint32(16))
     h = h * _MUR1
     h = h ^ (h >> wp.uint32(13))
@@ -35,10 +54,23 @@ def mix32(a: wp.uint32, b: wp.uint32) -> wp.uint32:
 
 
 @wp.func
-def rng_for(seed: int, stream: int, cell_id: int) -> wp.uint32:
-    """RNG state keyed on (seed, stream, persistent cell id): independent of array order."""
-    h = mix32(mix32(wp.uint32(seed), wp.uint32(stream)), wp.uint32(cell_id))
-    return wp.rand_init(wp.int32(h))
+def rng_key(seed: int, stream: int, step: wp.int64, cell_id: int) -> wp.uint32:
+    """The 32-bit key of one draw: MurmurHash3 of the words (seed, stream, step's low and high
+    halves, persistent cell id), each absorbed in turn. No word is added to another before it is
+    hashed, so seeds, steps and ids have no arithmetic relation in the key (docs/model.md §8)."""
+    h = absorb32(_KEY0, wp.uint32(seed))
+    h = absorb32(h, wp.uint32(stream))
+    h = absorb32(h, wp.uint32(step % _TWO32))
+    h = absorb32(h, wp.uint32(step / _TWO32))
+    h = absorb32(h, wp.uint32(cell_id))
+    return fmix32(h ^ wp.uint32(20))
+
+
+@wp.func
+def rng_for(seed: int, stream: int, step: wp.int64, cell_id: int) -> wp.uint32:
+    """RNG state keyed on (seed, stream, step, persistent cell id): independent of array order
+    and of the other draws' keys."""
+    return wp.rand_init(wp.int32(rng_key(seed, stream, step, cell_id)))
 
 
 @functools.cache
@@ -79,7 +111,7 @@ def integrator_kernels(real):
         p = params[w]
         amp_f = p.force
         amp_m = p.moment
-        st = rng_for(p.seed, wp.int32(step[0] % wp.int64(2147483647)), cell_id[i])
+        st = rng_for(p.seed, STREAM_NOISE, step[0], cell_id[i])
         df = vec(real(wp.randn(st)), real(wp.randn(st)), real(wp.randn(st)))
         dm = vec(real(wp.randn(st)), real(wp.randn(st)), real(wp.randn(st)))
         ni = n[i]

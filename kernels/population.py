@@ -1,7 +1,7 @@
 """The cell population: growth, division and the growth rates (docs/model.md §2), and the sort
 keys and ranges of warpfilm's cell lists.
 
-``draw_growth_rate`` draws γ from the keyed RNG (``integrator.rng_for``, stream −1);
+``draw_growth_rate`` draws γ from the keyed RNG (``integrator.rng_for``, stream ``STREAM_GROWTH``, step 0);
 ``init_growth_rates`` gives the seed cells theirs; ``grow`` lengthens every live cell and flags
 those at the division length; ``divide`` (per world, by prefix-scan compaction) and
 ``finish_division`` (one thread per world) make the daughters. ``cell_list_keys`` and
@@ -14,7 +14,7 @@ import functools
 import warp as wp
 
 from .geometry import geometry
-from .integrator import rng_for
+from .integrator import STREAM_GROWTH, rng_for
 
 
 @functools.cache
@@ -26,7 +26,7 @@ def population_kernels(real):
     @wp.func
     def draw_growth_rate(seed: int, cell_id: int, gamma0: real, cv: real) -> real:
         """γ ~ N(γ₀, cv·γ₀) truncated below at 0.05 γ₀ by rejection (docs/model.md §2)."""
-        st = rng_for(seed, -1, cell_id)
+        st = rng_for(seed, STREAM_GROWTH, wp.int64(0), cell_id)
         gam = gamma0
         if cv > real(0.0):
             gam = real(-1.0)

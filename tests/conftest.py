@@ -2,6 +2,11 @@ import os
 
 # tests run on Warp's CPU device; a per-process kernel cache keeps parallel runs apart
 os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.path.expanduser("~"), ".cache", "warpfilm-tests-warp"))
+# the wall-time calibration cache (warpfilm.calibration) of the user is not the tests': a calibration
+# made on this machine would change what the estimate tests see
+import tempfile  # noqa: E402
+
+os.environ["WARPFILM_CACHE_DIR"] = tempfile.mkdtemp(prefix="warpfilm-tests-cache-")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

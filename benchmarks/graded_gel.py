@@ -145,7 +145,10 @@ def cmd_modulus(a):
                                                           "reference": ref["case"] + " (graded_modulus.json)"})
 
 
-def cavity_run(p, box, a, b, u0, steps, snaps, exact, fine_radius=None):
+def cavity_run(p, box, a, b, u0, steps, snaps, exact, fine_radius=None, wall_force=False):
+    """(shell mids, {step: u(r)}, particles); with ``wall_force`` also the wall's radial force
+    [pN] after the last step, the radius beyond which an active region (``gel.active_region``)
+    holds the gel (inf without one) and its active particles (benchmarks/gel_active.py)."""
     half = 0.5 * box
     c = np.array([half, half, half])
     model = wf.Model(p.replace(gel=p.gel.replace(void_radius=a)), effects=["gel"],
@@ -185,7 +188,16 @@ def cavity_run(p, box, a, b, u0, steps, snaps, exact, fine_radius=None):
         sim.step(t - done)
         done = t
         out[t] = profile()
-    return mid, out, gel.count
+    if not wall_force:
+        return mid, out, gel.count
+    sim.solver.eval_forces(sim.state)
+    f = sim.solver.acc.gel_f.numpy().astype(np.float64)
+    force = float(-np.sum(np.sum(f[wall] * (d[wall] / r[wall, None]), axis=1)))
+    held, n_act = np.inf, gel.count
+    if gel.active_region is not None:
+        n_act = gel.active_counts()[0]
+        held = float((gel.active.numpy()[2] + 1) * gel.shell_width)
+    return mid, out, gel.count, force, held, n_act
 
 
 def cmd_cavity(a):
@@ -278,7 +290,7 @@ def cmd_steptime(a):
     1/8 box, 100 × 100 × 60 µm, whose per-particle cost is the full box's: the uniform full box
     is 6.3·10⁶ particles, a ~20 min build here): each built once, then stepped in turn
     ``--repeat`` times (alternated in one process; wall and this process's CPU time)."""
-    box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]", 'gel.grading="off"']
+    box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]", 'gel.grading="off"', 'gel.active_region="off"']
     built = [_built(['gel.grading="on"'], "graded, paper size"), _built(box8, "uniform, 1/8 of the paper-size box")]
     rows = []
     for k in range(a.repeat):

@@ -280,6 +280,7 @@ def cell_gel_kernels(real):
         n: wp.array(dtype=vec),
         length: wp.array(dtype=real),
         xg: wp.array(dtype=vec),
+        active: wp.array(dtype=wp.int32),
         # Out:
         fg: wp.array(dtype=vec),
         jacg: wp.array(dtype=mat),
@@ -290,8 +291,11 @@ def cell_gel_kernels(real):
         the forces ``cell_gel_pair`` gives the cells' side for the same pairs, bit for bit,
         and Δt·max(k, k_floor) êêᵀ — no atomics, one order: the same every launch and device.
         Particle j of world w (the particles are the worlds' in turn) meets only world w's
-        cells: its world's grid of the cells' list, its world's live slots."""
+        cells: its world's grid of the cells' list, its world's live slots. Only particles that
+        step (j < ``active[0]``, ``GelNetwork.active``) gather: held gel feels nothing."""
         j = wp.tid()
+        if j >= active[0]:
+            return
         xj = xg[j]
         wld = particle_world(j, xg.shape[0], count.shape[0])
         key0 = g.cl_world_offset(wld, cgrid.dims)

@@ -45,7 +45,9 @@ def gel_exclusion_kernels(real):
         ``inv_width`` [1/µm] and ``dims`` (cell width r_ex + skin), per particle ``key`` its
         cell, per cell ``count``, ``start`` (exclusive scan of count) and ``fill``, and
         ``order`` the particles by cell; ``worlds`` B: the cells are B grids of ``dims``, a
-        particle's key offset by its world's first (``geometry.cl_world_offset``)."""
+        particle's key offset by its world's first (``geometry.cl_world_offset``); ``active`` the
+        active region's device counts (``GelNetwork.active``): only active particles move (are
+        checked), the list is built over the halo (i < ``active[1]``)."""
 
         skin: real
         pair_j: wp.array2d(dtype=wp.int32)
@@ -60,6 +62,7 @@ def gel_exclusion_kernels(real):
         fill: wp.array(dtype=wp.int32)
         order: wp.array(dtype=wp.int32)
         worlds: int
+        active: wp.array(dtype=wp.int32)
 
     @wp.func
     def exclusion_pair(r: vec, d2: real, reach: real, k: real):
@@ -175,6 +178,8 @@ def gel_exclusion_kernels(real):
     def pairs_check(pl: GelPairList, x: wp.array(dtype=vec)):
         """Raise ``rebuild[0]`` when |x − x_build| > skin/2 for this particle."""
         i = wp.tid()
+        if i >= pl.active[0]:  # held particles do not move
+            return
         d = x[i] - pl.x_build[i]
         h = real(0.5) * pl.skin
         if wp.dot(d, d) > h * h:
@@ -193,7 +198,7 @@ def gel_exclusion_kernels(real):
     def pairs_count(pl: GelPairList, x: wp.array(dtype=vec)):
         """Gated: each particle's cell (``key``, in its world's grid) and the per-cell counts."""
         i = wp.tid()
-        if pl.rebuild[0] == 0:
+        if pl.rebuild[0] == 0 or i >= pl.active[1]:
             return
         wld = particle_world(i, x.shape[0], pl.worlds)
         c = g.cl_world_offset(wld, pl.dims) + g.cl_point(x[i], pl.inv_width, pl.dims)
@@ -204,7 +209,7 @@ def gel_exclusion_kernels(real):
     def pairs_fill(pl: GelPairList):
         """Gated: the particles by cell (``order``; within a cell in any order)."""
         i = wp.tid()
-        if pl.rebuild[0] == 0:
+        if pl.rebuild[0] == 0 or i >= pl.active[1]:
             return
         c = pl.key[i]
         pl.order[pl.start[c] + wp.atomic_add(pl.fill, c, 1)] = i
@@ -225,9 +230,11 @@ def gel_exclusion_kernels(real):
         r_ex + skin, sorted by index, and x_build[i] = x[i]. More than the row holds: the run
         halts on the guard ``ERR_GEL_PAIR_OVERFLOW`` (error[2] the particle). A retired world
         keeps its list. In a graded network only fine particles (s = 1) have pairs (docs/model.md
-        §5 Decision: the far field's small strains bring no unbonded particles together)."""
+        §5 Decision: the far field's small strains bring no unbonded particles together). With an
+        active region the list holds the halo's particles (i < ``net.active[1]``), the pairs
+        among them."""
         i = wp.tid()
-        if pl.rebuild[0] == 0 or live[net_world(net, i)] == 0:
+        if pl.rebuild[0] == 0 or live[net_world(net, i)] == 0 or i >= net.active[1]:
             return
         graded = net.hscale.shape[0] > 0
         xi = x[i]
@@ -331,13 +338,19 @@ def gel_exclusion_kernels(real):
         energy: wp.array(dtype=real),
     ):
         """The excluded volume (``exclusion_walk``'s law) from the Verlet list: adds into
-        ``f``, ``jac`` (Δt·k_ex êêᵀ), ``energy`` (may be empty); a retired world is skipped."""
+        ``f``, ``jac`` (Δt·k_ex êêᵀ), ``energy`` (may be empty); a retired world is skipped, a
+        held particle of the active region adds only its energy halves (when asked for)."""
         i = wp.tid()
         if live[net_world(net, i)] == 0:
             return
+        held = i >= net.active[0]
+        if held:
+            if energy.shape[0] == 0 or i >= net.active[1]:
+                return
         fi, ji, ei, wi = exclusion_list_sum(net, p, pl, i, x[i], x, stiff_dt)
-        f[i] = f[i] + fi
-        jac[i] = jac[i] + ji
+        if not held:
+            f[i] = f[i] + fi
+            jac[i] = jac[i] + ji
         if energy.shape[0] > 0:
             energy[i] = energy[i] + ei
 

@@ -91,13 +91,20 @@ def gel_force_kernels(real):
         """Pair springs E₂ = Σ k/2 (ξ − ξ₀)² (docs/model.md §5), k = k_unit·harmonic mean of the two
         particles' modulus factors [pN/µm]. Gather: each particle sums its own bonds (adds to
         ``f``; own stiffness Δt·k êêᵀ added to ``jac``); energy (may be empty) gets half. A
-        retired world (``live`` = 0) is skipped."""
+        retired world (``live`` = 0) is skipped; so is a held particle of the active region
+        (i ≥ ``net.active[0]``), which adds only its energy halves when it shares a bond with an
+        active one (i < ``active[1]``) and the energy is asked for."""
         i = wp.tid()
         if live[net_world(net, i)] == 0:
             return
+        held = i >= net.active[0]
+        if held:
+            if energy.shape[0] == 0 or i >= net.active[1]:
+                return
         fi, ji, ei = bond_row(net, stiff_dt, x, i)
-        f[i] = f[i] + fi
-        jac[i] = jac[i] + ji
+        if not held:
+            f[i] = f[i] + fi
+            jac[i] = jac[i] + ji
         if energy.shape[0] > 0:
             energy[i] = energy[i] + ei
 
@@ -132,12 +139,25 @@ def gel_force_kernels(real):
         """Angle springs at each vertex i (docs/model.md §5, ``angle_term``), k_ζ = k_angle·y_i
         [pN·µm/rad²], rest cosines ``ang_c0``. Atomics on the end particles. Their own
         stiffness is not put in the implicit blocks: k_ζ/ℓ² is ~1% of the pair springs',
-        covered by the particles' numerical mass (docs/numerics.md §Gel). A retired world is skipped."""
+        covered by the particles' numerical mass (docs/numerics.md §Gel). A retired world is skipped.
+        Active region (``net.active``): forces go only to active particles (index < ``active[0]``);
+        a held vertex runs when it is bonded to an active particle (i < ``active[1]``: its
+        angles' forces on their active ends, and their energy)."""
         i = wp.tid()
         if live[net_world(net, i)] == 0:
             return
-        xi = x[i]
+        na = net.active[0]
+        if i >= net.active[1]:
+            return
         bond_j = net.bond_j
+        if i >= na and energy.shape[0] == 0:  # a held vertex: only for the angles' active ends
+            near = int(0)
+            for b in range(net.bond_n[i]):
+                if bond_j[i, b] < na:
+                    near = 1
+            if near == 0:
+                return
+        xi = x[i]
         ka = net.k_angle[net_world(net, i)] * angle_scale(net, i)
         ei = real(0.0)
         fi_sum = vec(real(0.0), real(0.0), real(0.0))
@@ -147,10 +167,13 @@ def gel_force_kernels(real):
             k = bond_j[i, code % ANG_PACK]
             e, fj, fk = angle_term(x[j] - xi, x[k] - xi, net.ang_c0[i, a], ka)
             ei += e
-            wp.atomic_add(f, j, fj)
-            wp.atomic_add(f, k, fk)
+            if j < na:
+                wp.atomic_add(f, j, fj)
+            if k < na:
+                wp.atomic_add(f, k, fk)
             fi_sum -= fj + fk
-        wp.atomic_add(f, i, fi_sum)
+        if i < na:
+            wp.atomic_add(f, i, fi_sum)
         if energy.shape[0] > 0:
             wp.atomic_add(energy, i, ei)
 
@@ -163,7 +186,9 @@ def gel_force_kernels(real):
         and ``energy`` per particle and no atomics: the same forces as the scattered
         ``angle_forces`` to round-off, in one summation order on every device and launch.
         Energy: the bonds' and pairs' halves and the angles at vertex i. A retired world
-        (``live`` = 0) is skipped."""
+        (``live`` = 0) is skipped; a held particle of the active region (i ≥ ``net.active[0]``)
+        adds only its energy, when asked for and it shares a term with an active one
+        (i < ``active[1]``)."""
 
         def network(
             # Model:
@@ -183,6 +208,10 @@ def gel_force_kernels(real):
             i = wp.tid()
             if live[net_world(net, i)] == 0:  # a retired world
                 return
+            held = i >= net.active[0]
+            if held:  # a held particle of the active region: its energy only
+                if energy.shape[0] == 0 or i >= net.active[1]:
+                    return
             xi = x[i]
             bond_j = net.bond_j
             fi, ji, ei = bond_row(net, stiff_dt, x, i)
@@ -205,8 +234,9 @@ def gel_force_kernels(real):
                 fi += fx
                 ji += jx
                 ei += ex
-            f[i] = f[i] + fi
-            jac[i] = jac[i] + ji
+            if not held:
+                f[i] = f[i] + fi
+                jac[i] = jac[i] + ji
             if energy.shape[0] > 0:
                 energy[i] = energy[i] + ei
 

@@ -53,6 +53,7 @@ def gel_motion_kernels(real):
         p: GelSubstrateParams,
         stiff_dt: real,
         hscale: wp.array(dtype=real),
+        active: wp.array(dtype=wp.int32),
         # State in:
         live: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
@@ -63,10 +64,16 @@ def gel_motion_kernels(real):
     ):
         """Gel particle on the plane z = 0: E = E₁R_gel^½δ^{5/2} − Σ₁πR_gel δ for δ = R_gel − z > 0
         (docs/model.md §6, last paragraph); in a graded network (``hscale`` not empty) × s², the
-        particle's area over a fine one's; a retired world (``live`` = 0) is skipped."""
+        particle's area over a fine one's; a retired world (``live`` = 0) is skipped; a held
+        particle of the active region (``active``, ``GelNetwork.active``) adds only its energy
+        (halo particles, when asked for)."""
         i = wp.tid()
         if live[particle_world(i, x.shape[0], live.shape[0])] == 0:
             return
+        held = i >= active[0]
+        if held:
+            if energy.shape[0] == 0 or i >= active[1]:
+                return
         r_gel = p.particle_radius
         e1 = p.substrate_modulus
         sigma1 = p.substrate_adhesion
@@ -81,9 +88,10 @@ def gel_motion_kernels(real):
                 area = hscale[i] * hscale[i]
                 fz = fz * area
                 kz = kz * area
-            f[i] = f[i] + vec(real(0.0), real(0.0), fz)
-            ez = vec(real(0.0), real(0.0), real(1.0))
-            jac[i] = jac[i] + wp.outer(ez, ez) * (kz * stiff_dt)
+            if not held:
+                f[i] = f[i] + vec(real(0.0), real(0.0), fz)
+                ez = vec(real(0.0), real(0.0), real(1.0))
+                jac[i] = jac[i] + wp.outer(ez, ez) * (kz * stiff_dt)
             if energy.shape[0] > 0:
                 energy[i] = energy[i] + area * (e1 * sq * d * d * sd - sigma1 * real(math.pi) * r_gel * d)
 
@@ -98,6 +106,7 @@ def gel_motion_kernels(real):
         anchor: wp.array(dtype=wp.int32),
         x_ref: wp.array(dtype=vec),
         centre: vec,
+        active: wp.array(dtype=wp.int32),
         # Control:
         anchor_disp: wp.array(dtype=vec),
         anchor_strain: wp.array(dtype=vec),
@@ -122,8 +131,22 @@ def gel_motion_kernels(real):
         step when the compression carries the interior (docs/model.md §12). ``mass`` [pN·s²/µm] and
         ``drag`` [pN·s/µm]: one per world (particle i in world i // (m/B)), in a graded network
         (``hscale`` not empty) × s³, the particle's volume over a fine one's. Clears f, jac. A halted
-        run or a retired world (``live`` = 0) carries its particles over unchanged."""
+        run or a retired world (``live`` = 0) carries its particles over unchanged. Only the active
+        region's particles (i < ``active[0]``, ``GelNetwork.active``) step; the held ones keep
+        their (built) positions and zero velocity in both buffers, untouched, their accumulators
+        cleared in the halo (i < ``active[1]``). Multi-rate (``gel.step_every`` = n > 1, ``active[3]``):
+        the gel steps only at every n-th step, one sweep of nΔt with mass × n², drag and own
+        stiffness × n (the n = 1 iteration in the displacement per sweep); between, the region's
+        particles (i < ``active[4]``) are carried over."""
         i = wp.tid()
+        if i >= active[0]:
+            if i < active[4]:  # between the gel steps of gel.step_every > 1: carried over
+                x_out[i] = x[i]
+                v_out[i] = v[i]
+            if i < active[1]:
+                f[i] = vec(real(0.0), real(0.0), real(0.0))
+                jac[i] = mat()
+            return
         if error[0] > 0 or live[particle_world(i, x.shape[0], live.shape[0])] == 0:
             x_out[i] = x[i]
             v_out[i] = v[i]
@@ -140,8 +163,11 @@ def gel_motion_kernels(real):
             drag_w = drag_w * vol
         a = wp.identity(n=3, dtype=real) * (mass_w / dt + drag_w) + jac[i]
         fi = f[i]
-        vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi)
-        xn = x[i] + vn * dt
+        # a sweep of n = active[3] steps (gel.step_every): mass n², drag n, own stiffness n, step nΔt
+        # — the same iteration in the displacement per sweep; n = 1 is the plain step, bit for bit
+        kn = real(active[3])
+        vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi / kn)
+        xn = x[i] + vn * (dt * kn)
         fl = anchor[i]
         xr = x_ref[i]
         de = strain_step[0]

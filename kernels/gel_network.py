@@ -48,7 +48,12 @@ def gel_network_kernels(real):
         ``bond_n`` (m,), ``ang_ab``/``ang_c0`` (m, 24) packed bond-slot pairs and rest cosines,
         ``ang_n`` (m,), ``ymod`` (m,) local modulus / Y, ``hscale`` (m,) the local spacing over the
         fine spacing s = h/a₀ of a graded network (docs/model.md §5; empty for a uniform one:
-        only the ``*_graded`` kernels read it)."""
+        only the ``*_graded`` kernels read it), ``active`` (4,) the device counts of the active
+        region (``kernels.gel_active``): particles i < ``active[0]`` are integrated and feel
+        forces; i < ``active[1]`` (the halo) hold every particle that shares a bond, an angle or
+        an excluded-volume pair with one of them (they enter the excluded volume's list, and
+        their energy halves are summed when the energy is asked for); ``active[2]`` the
+        outermost active shell; without an active region ``active[0]`` = ``active[1]`` = m."""
 
         k_unit: wp.array(dtype=real)
         k_angle: wp.array(dtype=real)
@@ -60,6 +65,7 @@ def gel_network_kernels(real):
         ang_n: wp.array(dtype=wp.int32)
         ymod: wp.array(dtype=real)
         hscale: wp.array(dtype=real)
+        active: wp.array(dtype=wp.int32)
 
     @wp.struct
     class AngleIncidence:

@@ -25,7 +25,8 @@ import time
 import numpy as np
 import warp as wp
 
-from .grading import FineRegion
+from .grading import FineRegion, seed_ball
+from .kernels.gel_active import gel_active_kernels
 from .kernels.gel_network import gel_network_kernels
 from .params import ParameterError
 from .terms.gel import gel_equilibrium_overlap, pair_slots
@@ -37,16 +38,38 @@ BOND_SLOTS = 32
 ANGLE_SLOTS = 24
 #: the network arrays fixed at build time (stored in run files so that a resumed run uses them)
 NETWORK_ARRAYS = ("bond_j", "bond_l0", "bond_n", "ang_ab", "ang_c0", "ang_n")
+#: the active region's shell width (``gel.active_region``), in fine spacings: the particles are
+#: ordered by shells of this width about the centre (Morton order inside each), and the active
+#: region grows by whole shells
+ACTIVE_SHELL = 4.0
 
 
-def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
-    """Permutation sorting points along a Z-order (Morton) curve of cells of size ``cell``."""
+def morton_codes(x: np.ndarray, cell: float) -> np.ndarray:
+    """Z-order (Morton) codes of points in cells of size ``cell``."""
     q = np.floor((x - x.min(axis=0)) / cell).astype(np.uint64)
     code = np.zeros(x.shape[0], dtype=np.uint64)
     for bit in range(21):
         for a in range(3):
             code |= ((q[:, a] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + a)
-    return np.argsort(code, kind="stable")
+    return code
+
+
+def shell_index(x: np.ndarray, centre, width: float) -> np.ndarray:
+    """The active region's shell of each point: floor(|x − centre| / width)."""
+    r = np.linalg.norm(np.asarray(x, dtype=np.float64) - np.asarray(centre, dtype=np.float64), axis=1)
+    return np.floor(r / width).astype(np.int64)
+
+
+def shell_order(x: np.ndarray, centre, width: float, cell: float) -> np.ndarray:
+    """Permutation sorting points by shell about ``centre`` (``shell_index``), each shell along
+    a Morton curve of cells of size ``cell``: the active region is a prefix of the arrays, and
+    memory order follows space inside a shell."""
+    return np.lexsort((morton_codes(x, cell), shell_index(x, centre, width)))
+
+
+def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
+    """Permutation sorting points along a Z-order (Morton) curve of cells of size ``cell``."""
+    return np.argsort(morton_codes(x, cell), kind="stable")
 
 
 def estimate_particles(model, region: FineRegion | None = None) -> float:
@@ -122,6 +145,7 @@ class Gel:
                 getattr(self, name).assign(np.asarray(network[name]))
         self._calibrate()
         self.nworlds, self.world_size, self.world_counts, self.world_gels = 1, m, (m,), (self,)
+        self._setup_active(model)
         self._install([self])
         model.gel = self
         model.world_gels = self.world_gels
@@ -133,7 +157,7 @@ class Gel:
         net = self.k.GelNetwork()
         net.k_unit = wp.array([g.k_unit for g in gels], dtype=real, device=dev)
         net.k_angle = wp.array([g.k_angle for g in gels], dtype=real, device=dev)
-        for name in NETWORK_ARRAYS + ("ymod", "hscale"):
+        for name in NETWORK_ARRAYS + ("ymod", "hscale", "active"):
             setattr(net, name, getattr(self, name))
         self.net = net
         self.world_mass = wp.array([g.mass for g in gels], dtype=real, device=dev)
@@ -164,6 +188,9 @@ class Gel:
         gels = list(gels)
         if len(gels) != model.nworlds:
             raise ValueError(f"Gel.concatenate: {len(gels)} networks for a model of {model.nworlds} worlds")
+        if any(g.active_region is not None for g in gels):
+            raise ParameterError("gel.active_region = 'on' is not allowed in a batch of worlds: expected 'off' "
+                                 "(run the scene alone)")
         self = cls.__new__(cls)
         g0 = gels[0]
         gp = model.params.gel
@@ -213,6 +240,7 @@ class Gel:
         self.hscale = wp.array(hs.astype(npr), dtype=real, device=dev)
         for name in NETWORK_ARRAYS:
             setattr(self, name, wp.array(rows[name], dtype=getattr(g0, name).dtype, device=dev))
+        self._setup_active(model)
         self._install(gels)
         for w, g in enumerate(gels):  # the worlds' networks: views of the batch's arrays (stored once)
             g._as_world_view(self, slice(w * ng, w * ng + g.count))
@@ -230,6 +258,7 @@ class Gel:
         for name in ("x_ref", "anchor", "ymod") + NETWORK_ARRAYS + (("hscale",) if self.graded else ()):
             if name != "bond_j":
                 setattr(self, name, getattr(batch, name)[sl])
+        self.active = batch.active
         self.bond_j = bond_j
         self.net = self.world_mass = self.world_drag = self._incidence = None
 
@@ -239,8 +268,10 @@ class Gel:
         """Amorphous packing filling the model's box, minus the seed void (on the device).
         ``progress``: a text stream for a progress line (large gels take minutes on a CPU).
         With ``gel.grading = "on"`` a graded network (docs/model.md §5 Decision): the spacing
-        field of ``warpfilm.grading`` about the first seed centre with fine region radius
-        ``fine_radius`` [µm] (``grading.fine_radius`` of the scene; required then)."""
+        field of ``warpfilm.grading`` about the seeds' ball (``warpfilm.grading.seed_ball``) with
+        fine region radius ``fine_radius`` [µm] (``grading.fine_radius`` of the scene; required
+        then). With ``gel.active_region = "on"`` the particles are ordered by shells about that
+        centre (``shell_order``), else along a Morton curve."""
         gp = model.params.gel
         box = model.box
         dev, vec, real = model.device, model.vec, model.real
@@ -263,7 +294,7 @@ class Gel:
                 raise ParameterError("gel.grading = 'on': the builder needs the fine region's radius "
                                      "(warpfilm.grading.fine_radius of the scene)")
             c = np.atleast_2d(np.asarray(void_centres, dtype=np.float64)).reshape(-1, 3)
-            region = FineRegion.of(model.params, c[0] if c.shape[0] else 0.5 * (lo + hi), fine_radius)
+            region = FineRegion.of(model.params, seed_ball(c)[0] if c.shape[0] else 0.5 * (lo + hi), fine_radius)
             # the number density ρ₀ = 2/a³ is that of spacing ρ₀^(-1/3) = gp.spacing: sample at it
             pts = region.sample(lo, hi, rng)
             m = pts.shape[0]
@@ -310,7 +341,10 @@ class Gel:
         for c in np.atleast_2d(np.asarray(void_centres, dtype=np.float64)).reshape(-1, 3):
             keep &= np.linalg.norm(x - c, axis=1) >= gp.void_radius
         x = x[keep]
-        x = x[morton_order(x, spacing)]  # memory order follows space: coalesced gathers
+        if gp.active_region == "on":  # by shells about the centre: the active region is a prefix
+            x = x[shell_order(x, region.centre, ACTIVE_SHELL * spacing, spacing)]
+        else:
+            x = x[morton_order(x, spacing)]  # memory order follows space: coalesced gathers
         anchor = np.zeros(x.shape[0], dtype=np.int32)
         w = gp.anchor_width if region is None else gp.anchor_width * region.scale(x)  # ∝ the local spacing
         near = ((x[:, 0] < box.lo[0] + w) | (x[:, 0] > box.hi[0] - w) | (x[:, 1] < box.lo[1] + w)
@@ -393,6 +427,96 @@ class Gel:
         crit = 2.0 * math.pi * (1.0 + gp.mass_factor) * dt * d_ref / max(n_box, 1.0)
         self.drag = max(gp.drag, gp.damping * crit)
 
+    def _setup_active(self, model):
+        """The active region (``gel.active_region``, docs/model.md §5 Decision): its device counts
+        ``active`` (8,) int32 (``GelNetwork.active``, ``kernels.gel_active``), its radius ``active_radius`` (1,) vec
+        (R_act [µm] in component 0: the run's adaptive state, checkpointed) and, when on, the
+        binding ``active_region`` (``kernels.gel_active.ActiveRegion``) with its shell tables
+        made from the reference positions and the network (the same on a resume). Off: the
+        counts are m (every particle steps) and nothing is launched."""
+        dev, m = model.device, self.count
+        gp = model.params.gel
+        self.active_region = None
+        self.active_radius = wp.zeros(1, dtype=model.vec, device=dev)
+        if gp.active_region != "on" or self.nworlds > 1:
+            self.active = wp.array([m, m, 0, 1, m, m, 0, 0], dtype=wp.int32, device=dev)
+            return
+        if not self.graded:
+            raise ParameterError("gel.active_region = 'on' needs gel.grading = 'on'")
+        width = ACTIVE_SHELL * gp.spacing
+        x = self.x_ref.numpy().astype(np.float64)
+        shell = shell_index(x, self.region.centre, width)
+        if np.any(np.diff(shell) < 0):
+            raise ParameterError("gel.active_region = 'on': the network's particles are not ordered by shells about "
+                                 "the fine region's centre (a network built with gel.active_region = 'off')")
+        nshell = int(shell.max()) + 1 if m else 1
+        start = np.searchsorted(shell, np.arange(nshell + 1), side="left").astype(np.int64)
+        # the halo: every particle sharing a bond (an angle's vertex and ends are bonded) or an
+        # excluded-volume pair (within r_ex + skin < one shell) with the active shells 0..s
+        bn, bj = self.bond_n.numpy(), self.bond_j.numpy()
+        mask = np.arange(bj.shape[1])[None, :] < bn[:, None]
+        partner = np.where(mask, bj, -1).max(axis=1) if m else np.zeros(0, np.int64)
+        partner = np.maximum.accumulate(np.maximum(partner, np.arange(m))) if m else partner
+        last = start[1:] - 1
+        bond_halo = np.where(last >= 0, partner[np.maximum(last, 0)] + 1, 0)
+        halo = np.maximum(bond_halo, start[np.minimum(np.arange(nshell) + 2, nshell)])
+        halo = np.maximum.accumulate(np.minimum(halo, m))
+        cp = model.params.cell
+        k = gel_active_kernels(model.real)
+        a = k.ActiveRegion()
+        a.centre = model.vec(*self.region.centre)
+        a.factor = gp.active_factor
+        a.reach = cp.radius + gp.particle_radius + 2.0 * gp.spacing
+        a.floor = gp.void_radius
+        a.shell_width = width
+        a.shell_start = wp.array(start.astype(np.int32), dtype=wp.int32, device=dev)
+        a.halo_end = wp.array(halo.astype(np.int32), dtype=wp.int32, device=dev)
+        self.active = a.counts = wp.array([0, 0, 0, gp.step_every, 0, 0, 0, 0], dtype=wp.int32, device=dev)
+        a.extent = wp.zeros(1, dtype=model.real, device=dev)
+        self.active_region = a
+        self.shell_start, self.halo_end, self.shell_width = start, halo, width
+
+    def active_ops(self, model, state, rebuild=None) -> list:
+        """Recorded operations bringing the active region's counts up to date for the cells of
+        ``state`` (``kernels.gel_active``; none when off). ``rebuild``: the excluded volume's
+        rebuild flag, raised when the halo grows."""
+        if self.active_region is None:
+            return []
+        from .terms.base import launch
+
+        k = gel_active_kernels(model.real)
+        rb = rebuild if rebuild is not None else wp.empty(0, dtype=wp.int32, device=model.device)
+        return [launch(model, k.active_extent, state.slots, [self.active_region, state.count, state.x, state.n,
+                                                             state.length]),
+                launch(model, k.active_update, 1, [self.active_region, model.params.gel.step_every, state.step,
+                                                   self.active_radius, rb])]
+
+    def active_counts(self) -> tuple:
+        """(active particles, halo end, R_act [µm]) of the region — a host read."""
+        c = self.active.numpy()
+        return int(c[4]), int(c[5]), float(self.active_radius.numpy()[0][0])
+
+    def check_active(self, x: np.ndarray, n: np.ndarray, length: np.ndarray) -> str | None:
+        """Cells only ever meet active gel: None, or a message naming the farthest cell tip when
+        it is within the cell–gel reach (R + R_gel) of the active region's edge R_act (the device
+        keeps R_act ≥ factor × (tip + reach + 2 spacings), so this holds by construction; the
+        check guards it)."""
+        if self.active_region is None or x.shape[0] == 0:
+            return None
+        p = self.model.params
+        r_act = float(self.active_radius.numpy()[0][0])
+        if r_act <= 0.0:  # no step yet
+            return None
+        c = np.asarray(self.region.centre)
+        half = 0.5 * np.asarray(length, dtype=np.float64)[:, None] * np.asarray(n, dtype=np.float64)
+        d = np.maximum(np.linalg.norm(x + half - c, axis=1), np.linalg.norm(x - half - c, axis=1))
+        d += p.cell.radius + p.gel.particle_radius
+        i = int(np.argmax(d))
+        if d[i] <= r_act:
+            return None
+        return (f"cell slot {i} reaches {d[i]:.2f} um from the active region's centre, beyond its radius "
+                f"R_act = {r_act:.2f} um (gel.active_factor = {p.gel.active_factor:g}): it would meet held gel")
+
     def angle_incidence(self):
         """The angles as their end particles see them (``kernels.gel_network.AngleIncidence``, CSR,
         rows sorted): built on the device at the first call, then kept (the gathered layout of
@@ -440,6 +564,9 @@ class Gel:
         text = (f"gel: {self.count} particles, spacing {self.spacing:.3f} um, {self.mean_bonds:.1f} bonds and "
                 f"{self.mean_angles:.1f} angles per particle, k_r = {self.k_unit:.4g} pN/um for Y = "
                 f"{self.model.params.gel.modulus:g} Pa, {self.memory_bytes_per_particle():.0f} B/particle")
+        if self.active_region is not None:
+            text += (f"; active region: factor {self.model.params.gel.active_factor:g} x the biofilm's extent, "
+                     f"{len(self.shell_start) - 1} shells of {self.shell_width:.2f} um")
         if self.graded:
             r = self.region
             hs = self.hscale.numpy()

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FineRegion", "expected_cells", "fine_radius"]
+__all__ = ["FineRegion", "expected_cells", "fine_radius", "seed_ball"]
 
 #: packing fraction of a grown biofilm (cells per volume), for sizing the fine region
 PACKING_FRACTION = 0.65
@@ -48,11 +48,23 @@ def expected_cells(params, effects, n_seed: int, settings: dict) -> float:
     return float(min(n, stop)) if stop else float(n)
 
 
-def fine_radius(params, effects, n_seed: int, settings: dict) -> float:
+def seed_ball(positions) -> tuple:
+    """The ball about the seed cells' centres ``positions`` (k, 3) [µm]: (centre, radius), the
+    centre the middle of their bounding box and the radius the farthest centre's distance from it
+    (one seed: itself, 0). The graded network's fine region and the active region grow about it."""
+    x = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if x.shape[0] == 0:
+        raise ValueError("seed_ball: no seed positions")
+    c = 0.5 * (x.min(axis=0) + x.max(axis=0))
+    return c, float(np.linalg.norm(x - c, axis=1).max())
+
+
+def fine_radius(params, effects, n_seed: int, settings: dict, seed_radius: float = 0.0) -> float:
     """R_f [µm]: ``gel.fine_radius``, or for 0 the expected biofilm's radius (``expected_cells``
     cells of mean length (L₀ + L_max)/2 at ``PACKING_FRACTION``; on glass a lens
     ``SPREAD_ON_GLASS`` × the hemisphere of that volume, embedded ``SPREAD_EMBEDDED`` × the ball)
-    plus a margin: the void, one dividing cell, the cell–gel reach and three fine spacings."""
+    plus a margin: the void, one dividing cell, the cell–gel reach and three fine spacings, plus
+    ``seed_radius``, the seeds' ball about the region's centre (``seed_ball``; several seeds)."""
     gp, c = params.gel, params.cell
     if gp.fine_radius > 0:
         return float(gp.fine_radius)
@@ -65,7 +77,7 @@ def fine_radius(params, effects, n_seed: int, settings: dict) -> float:
     else:
         r = SPREAD_EMBEDDED * (3.0 * vol / (4.0 * math.pi)) ** (1.0 / 3.0)
     margin = c.division_length + 2.0 * (c.radius + gp.particle_radius) + 3.0 * gp.spacing
-    return float(max(r, gp.void_radius) + margin)
+    return float(max(r, gp.void_radius) + margin + float(seed_radius))
 
 
 @dataclass(frozen=True)

@@ -121,9 +121,10 @@ def cell_fields(model) -> dict:
     return {**CELL_FIELDS, **(STRESS_FIELDS if model.has("stress") else {})}
 
 
-#: gel checkpoint arrays: "gel_" + name ← State.gel_x, gel_v; Control.anchor_disp, anchor_strain
+#: gel checkpoint arrays: "gel_" + name ← State.gel_x, gel_v; Control.anchor_disp, anchor_strain;
+#: Gel.active_radius (the active region's R_act; run files before 2026-12-25 lack it)
 CK_GEL = {"x": (3,), "v": (3,)}
-CK_GEL_ONE = ("anchor_disp", "anchor_strain")
+CK_GEL_ONE = ("anchor_disp", "anchor_strain", "active_radius")
 
 
 def _h5():
@@ -317,7 +318,8 @@ class RunWriter:
         g["clock"][...] = ck["clock"]
         if self.has_gel:
             for name in (*CK_GEL, *CK_GEL_ONE):
-                g["gel_" + name][...] = ck["gel_" + name]
+                if "gel_" + name in g:  # a file written before a field was added lacks it
+                    g["gel_" + name][...] = ck["gel_" + name]
         self.f.flush()
         cks["frame"][s] = self.nframes
         cks["step"][s] = ints[2]

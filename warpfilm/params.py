@@ -184,8 +184,31 @@ class GelParams(_Validated):
                               doc="grading: spacing ratio of neighbouring particle layers outside the fine region "
                                   "(dh/dr = ratio - 1)")
     max_spacing: float = _p(8.0, "", 1.0, 32.0, doc="grading: largest spacing, as a multiple of the fine spacing")
+    active_region: str = _p("off", "", choices=("off", "on"),
+                            doc="on (needs gel.grading = 'on'): only the gel particles within R_act of the fine "
+                                "region's centre are integrated, R_act = gel.active_factor x the biofilm's extent, "
+                                "growing with it (never shrinking); the rest is held at its built positions, a rigid "
+                                "outer wall (docs/model.md §5 Decision); off: every particle every step")
+    active_factor: float = _p(4.0, "", 1.0, 100.0,
+                              doc="active_region: R_act / the biofilm's extent (its farthest cell tip + the cell-gel "
+                                  "reach + 2 spacings, at least gel.void_radius); 4 holds a pressurised cavity's "
+                                  "displacement to -2.9 % of the unbounded gel's")
+    step_every: int = _p(1, "", 1, 1000,
+                         doc="active_region: the gel takes one relaxation sweep every n-th step, of n time steps "
+                             "(the same sweep as n = 1, the cells meeting the held gel in between; docs/model.md §5 "
+                             "Decision); 1 = every step")
 
     def _check(self):
+        if self.active_region == "on" and self.grading != "on":
+            raise ParameterError(
+                f"gel.active_region = {self.active_region!r} is not allowed with gel.grading = {self.grading!r}: "
+                f"expected gel.grading = 'on' (the active region grows about the graded network's fine region centre)"
+            )
+        if self.step_every > 1 and self.active_region != "on":
+            raise ParameterError(
+                f"gel.step_every = {self.step_every!r} is not allowed with gel.active_region = "
+                f"{self.active_region!r}: expected 1, or gel.active_region = 'on'"
+            )
         if self.exclusion_range > self.bond_cutoff:
             raise ParameterError(
                 f"gel.exclusion_range = {self.exclusion_range!r} is not allowed: must not exceed gel.bond_cutoff = "

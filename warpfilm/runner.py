@@ -30,7 +30,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .driver import drive, end_step
-from .grading import FineRegion, fine_radius
+from .grading import FineRegion, fine_radius, seed_ball
 from .io import RunWriter, open_run, prepare_resume
 from .lock import WriterLock
 from .model import Model
@@ -381,11 +381,11 @@ def build(scenes, device=None, gel_networks=None, progress=None):
 
 def scene_region(scene):
     """The graded gel's spacing field of ``scene`` (``warpfilm.grading.FineRegion`` about its
-    first seed cell), or None for a uniform gel."""
+    seed cells' ball, ``warpfilm.grading.seed_ball``), or None for a uniform gel."""
     r = scene_fine_radius([scene])
     if r is None:
         return None
-    return FineRegion.of(scene.params, np.asarray(scene.seeds["position"]).reshape(-1, 3)[0], r)
+    return FineRegion.of(scene.params, seed_ball(scene.seeds["position"])[0], r)
 
 
 def scene_fine_radius(scenes) -> float | None:
@@ -395,7 +395,7 @@ def scene_fine_radius(scenes) -> float | None:
     if scenes[0].params.gel.grading != "on":
         return None
     return max(fine_radius(s.params, s.effects, np.asarray(s.seeds["position"]).reshape(-1, 3).shape[0],
-                           s.settings()) for s in scenes)
+                           s.settings(), seed_radius=seed_ball(s.seeds["position"])[1]) for s in scenes)
 
 
 def build_scene(scene, device=None, gel_network: dict | None = None, progress=None):

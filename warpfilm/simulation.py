@@ -117,6 +117,11 @@ class Simulation:
         counts = st.counts()
         if self.gel is not None and self.gel.graded:
             self._check_fine_region(st, counts)
+            if self.gel.active_region is not None:  # cells only ever meet active gel (gel.active_region)
+                k = int(counts[0])
+                msg = self.gel.check_active(st.x.numpy()[:k], st.n.numpy()[:k], st.length.numpy()[:k])
+                if msg is not None:
+                    raise FineRegionExceeded(f"run stopped at step {st.steps} (t ~ {st.time:.6g} s): {msg}")
         count = int(counts.sum())
         most = int(counts.max())
         overflow = int(st.overflow.numpy()[0])
@@ -320,6 +325,7 @@ class Simulation:
             ck["gel_v"] = st.gel_v.numpy()[gs]
             for name in ("anchor_disp", "anchor_strain"):
                 ck["gel_" + name] = getattr(self.control, name).numpy()
+            ck["gel_active_radius"] = self.gel.active_radius.numpy()  # the active region's R_act
         return ck
 
     def restore(self, cks) -> None:
@@ -365,6 +371,8 @@ class Simulation:
                     getattr(st, "gel_" + name).assign(a)
             for name in ("anchor_disp", "anchor_strain"):
                 getattr(self.control, name).assign(ck["gel_" + name])
+            if "gel_active_radius" in ck:  # older run files: none (no active region)
+                self.gel.active_radius.assign(ck["gel_active_radius"])
         wp.synchronize_device(self.model.device)
         self.check()
 

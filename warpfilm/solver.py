@@ -180,7 +180,8 @@ class Solver:
             gl = m.gel
             if gl is not None:
                 prog.append(launch(m, gel_motion_kernels(m.real).gel_integrate, gl.count,
-                                   [gl.world_mass, gl.world_drag, gl.hscale, dt, gl.anchor, gl.x_ref, gl.centre, control.anchor_disp,
+                                   [gl.world_mass, gl.world_drag, gl.hscale, dt, gl.anchor, gl.x_ref, gl.centre, gl.active,
+                                    control.anchor_disp,
                                     control.anchor_strain, control.strain_step, state_in.live, state_in.gel_x, state_in.gel_v],
                                    [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error]))
             if not m.updaters_first:

@@ -97,6 +97,7 @@ class GelExclusion:
         dims = gel_cell_dims(model, width)
         pl.inv_width, pl.dims = 1.0 / width, wp.vec3i(*dims)
         pl.worlds = model.nworlds
+        pl.active = model.gel.active
         self.ncell = int(np.prod(dims)) * model.nworlds  # one grid per world
         pl.key = wp.zeros(m, dtype=wp.int32, device=dev)
         pl.count = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
@@ -194,6 +195,13 @@ class GelNetwork:
         pass
 
     def ops(self, model, state, acc, dt: float = 0.0):
+        """The step's operations: the active region's counts first (``Gel.active_ops``; none
+        when ``gel.active_region`` is off), then the springs and the excluded volume."""
+        gl = model.gel
+        active = gl.active_ops(model, state, None if self.exclusion is None else self.exclusion.pl.rebuild)
+        return active + self._force_ops(model, state, acc, dt)
+
+    def _force_ops(self, model, state, acc, dt: float = 0.0):
         gl = model.gel
         if self.layout == "gather":
             ops = self.exclusion.list_ops(model, state) if self.exclusion is not None else []
@@ -245,7 +253,7 @@ class GelSubstrate:
 
     def ops(self, model, state, acc, dt: float = 0.0):
         return [launch(model, self.k.gel_substrate, model.gel.count,
-                       [self.p, model.stiff_factor * dt, model.gel.hscale, state.live, state.gel_x],
+                       [self.p, model.stiff_factor * dt, model.gel.hscale, model.gel.active, state.live, state.gel_x],
                        [acc.gel_f, acc.gel_jac, acc.gel_energy])]
 
 
@@ -336,7 +344,8 @@ class CellGel:
             launch(model, self.k.cell_gel_clear, cc.ncell, [self.flag]),
             launch(model, self.k.cell_gel_mark, state.slots, [self.p, cc.grid, state.count, state.x, self.flag]),
             launch(model, self.k.cell_gel_particles, model.gel.count,
-                   [self.p, cc.grid, self.flag, sdt, state.count, state.x, state.n, state.length, state.gel_x],
+                   [self.p, cc.grid, self.flag, sdt, state.count, state.x, state.n, state.length, state.gel_x,
+                    model.gel.active],
                    [acc.gel_f, acc.gel_jac]),
         ]
 
@@ -404,6 +413,9 @@ class LateralCompression:
                 f"the gel: expected >= {self.MIN_RAMP_STEPS} time steps ({self.MIN_RAMP_STEPS * model.dt:g} s at "
                 f"dt = {model.dt:g} s) — the carried gel would move into the cells by strain x distance in too few "
                 f"steps; or set compression.interior = 'anchors'")
+        if model.params.gel.step_every > 1:
+            raise ParameterError(f"gel.step_every = {model.params.gel.step_every} is not allowed with "
+                                 f"lateral_compression: expected 1 (the carried strain moves the gel every step)")
         self.k = gel_motion_kernels(model.real)
         self.p = self.bind(model.params, model.real)
 

@@ -29,6 +29,11 @@
 #                                             # this process for at most S s; the workspace, run files cut to
 #                                             # cells and frames, comes back as $OUT/ws_STUDY.tgz (benchmarks/pack_workspace.py)
 #   bash benchmarks/gpu_session.sh unpack     # unpack the carried .dev/part_* (also those copied to /tmp/parts)
+#   bash benchmarks/gpu_session.sh paper BASE [S]  # issue 36: the paper-size G-II 12 h as one run on this checkout and
+#                                             # on the baseline copy BASE (each <= S s, default 300), stepping and total
+#                                             # time; a step profile (one cell) of each; the new run's 12 h state, cut to
+#                                             # its checkpoint, comes back in <= 15 MiB parts (g2late.h5.part_*) for the
+#                                             # CPU's late-colony ms/step (benchmarks/gel_active.py --late)
 #   bash benchmarks/gpu_session.sh lammps     # LAMMPS on all CPU cores (OpenMP) vs warpfilm on the GPU,
 #                                             # same network, 1e5 and 1e6 particles (LAMMPS_SIZES, _STEPS)
 #   bash benchmarks/gpu_session.sh worlds BASE  # issue 15 (~6-8 min): B = 1 step time of this checkout
@@ -44,6 +49,7 @@
 set -u
 OUT=${OUT:-gpu_out}
 mkdir -p "$OUT" /tmp/res
+OUT=$(cd "$OUT" && pwd)  # absolute: some steps run from /tmp
 export PYTHONUNBUFFERED=1
 log() { echo "=== $(date +%T) $*"; }
 keep() { cp -f benchmarks/results/*.json /tmp/res/ 2>/dev/null; tar czf "$OUT/res.tgz" -C /tmp res; }
@@ -224,6 +230,33 @@ repro() {  # $1 = study, $2 = seconds at most, rest = --only selectors: its poin
   grep "^  \[" "$OUT/repro_$study.log" | tail -12
   $py benchmarks/pack_workspace.py "/tmp/ws/$study" "$OUT/ws_$study.tgz"
 }
+paper() {  # $1 = baseline folder, $2 = seconds at most per run: issue 36's paper-size G-II on the GPU
+  local secs=${2:-300} scene=${PAPER_SCENE:-g2}  # PAPER_SCENE=g2-small rehearses it on the CPU in a minute
+  pkg new . >/dev/null || return 1
+  local base=1; pkg base "${1:-.dev/baseline}" >/dev/null || base=
+  log "step profile (one cell), new"
+  with new timeout 120 $py benchmarks/step_profile.py "$scene" --device "$SPEED_DEVICE" --repeat 20 2>&1 | tail -45 | tee "$OUT/paper_profile_new.txt"
+  log "paper-size G-II 12 h, new, one run (<= $secs s)"
+  local t0; t0=$(date +%s%N)
+  (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2new.h5 --overwrite \
+    --wall-limit "$secs" --progress-every 20) 2>&1 | tr '\r' '\n' > "$OUT/paper_new.log"
+  echo "total $(( ($(date +%s%N) - t0) / 1000000 )) ms (process start to exit)" | tee -a "$OUT/paper_new.log"
+  grep -v "^  \[" "$OUT/paper_new.log" | tail -14
+  if [ -n "$base" ]; then
+    log "paper-size G-II 12 h, baseline, one run (<= $secs s)"
+    t0=$(date +%s%N)
+    (cd /tmp && with base $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2base.h5 --overwrite \
+      --wall-limit "$secs" --progress-every 20) 2>&1 | tr '\r' '\n' > "$OUT/paper_base.log"
+    echo "total $(( ($(date +%s%N) - t0) / 1000000 )) ms (process start to exit)" | tee -a "$OUT/paper_base.log"
+    grep -v "^  \[" "$OUT/paper_base.log" | tail -6
+    log "step profile (one cell), baseline"
+    with base timeout 120 $py benchmarks/step_profile.py "$scene" --device "$SPEED_DEVICE" --repeat 20 2>&1 | tail -45 > "$OUT/paper_profile_base.txt"
+    tail -4 "$OUT/paper_profile_base.txt"
+  fi
+  log "the new run's last state, cut to its checkpoint"
+  with new $py benchmarks/checkpoint_only.py /tmp/g2new.h5 /tmp/g2late.h5 && (cd /tmp && split -b 15M -d g2late.h5 "$OUT/g2late.h5.part_") && ls -la "$OUT"
+  tar czf "$OUT/paper_logs.tgz" -C "$OUT" $(cd "$OUT" && ls paper_*.log paper_*.txt 2>/dev/null) && rm -f "$OUT"/paper_*.log "$OUT"/paper_profile_*.txt
+}
 unpack() {  # the carried parts of shared/tools/pack-for-device.sh (copied to /tmp/parts by earlier calls)
   mkdir -p /tmp/parts; cp -f .dev/part_* /tmp/parts/ 2>/dev/null
   ls -la /tmp/parts
@@ -255,6 +288,7 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     speedg2resume) speedg2 resume "${2:-480}" ;;
     lammps) lammpsrun ;;
     repro) shift; repro "$@" ;;
+    paper) paper "${2:-.dev/baseline}" "${3:-300}" ;;
     worlds) worlds "${2:-.dev/preworlds}" ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;

@@ -111,13 +111,13 @@ def analyze(run, outdir) -> list[Path]:
         fig, ax = plt.subplots(figsize=(5, 3.6))
         rc = 0.5 * (edges[1:] + edges[:-1])
         ax.plot(rc, prof_p, "o-", label="pressure p")
-        ax.plot(rc, prof_t, "s-", label="τ_eq")
+        ax.plot(rc, prof_t, "s-", label="τ_vm = √(3J₂)")
         ax.set(xlabel="r [µm]", ylabel="stress [Pa]", title=f"radial profiles, t = {last.time / 3600:.1f} h")
         ax.legend()
         out.append(_save(fig, outdir / "radial_stress.png"))
     names = [("S", "S", "viridis", (0, 1))]
     if stress:
-        names += [("pressure_Pa", "p [Pa]", "magma", None), ("tau_eq_Pa", "τ_eq [Pa]", "magma", None),
+        names += [("pressure_Pa", "p [Pa]", "magma", None), ("tau_eq_Pa", "τ_vm = √(3J₂) [Pa]", "magma", None),
                   ("alignment", "|n̂₁·n̂_c|", "coolwarm", (0, 1))]
     names += [("density_per_um3", "density [1/µm³]", "cividis", None)]
     fig, axs = plt.subplots(1, len(names), figsize=(3.3 * len(names), 3.4), squeeze=False)
@@ -148,7 +148,7 @@ def analyze(run, outdir) -> list[Path]:
         x = (ts["time_h"] * 3600.0 - t0) / td
         fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
         ax[0].plot(x, ts["mean_tau_eq_Pa"], "o-")
-        ax[0].set(xlabel="(t − t₀) / T_double", ylabel="mean τ_eq [Pa]", title="equivalent shear stress")
+        ax[0].set(xlabel="(t − t₀) / T_double", ylabel="mean τ_vm = √(3J₂) [Pa]", title="von Mises equivalent stress")
         ax[1].plot(x, ts["mean_alignment"], "o-")
         ax[1].set(xlabel="(t − t₀) / T_double", ylabel="mean |n̂₁·n̂_c|", title="stress–director alignment")
         for a in ax:

@@ -36,7 +36,8 @@ def _frames_at(frames, times, settings):
 
 def observe_run(run, quantities, times) -> list:
     """Rows {time_h, frame_time_h, <columns>} of a run file's frames at the study's times."""
-    from ..analysis import BipolarOrder, Interface, Nematic, Shape, StressInvariants
+    from ..analysis import BipolarOrder, Nematic, Shape, StressInvariants
+    from ..interface import LocalInterface
     from ..observables import GelDisplacement, OnGlass
 
     scene = run.scene
@@ -69,7 +70,7 @@ def observe_run(run, quantities, times) -> list:
                 if "on_glass_fraction" in want:
                     row["on_glass_fraction"] = OnGlass().compute(fr).fraction
                 if want & {"S_b", "boundary_layer"} and n >= MIN_CELLS_BIPOLAR:
-                    b = BipolarOrder(Interface(on_substrate=on_sub)).compute(fr)
+                    b = BipolarOrder(LocalInterface(on_substrate=on_sub)).compute(fr)  # docs/analysis.md: the local interface
                     row["S_b"], row["boundary_layer_um"] = float(b.order), float(b.boundary_layer)
                 if want & {"pressure", "tau_eq", "alignment"} and "stress" in c:
                     si = StressInvariants().compute(fr)

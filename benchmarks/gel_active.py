@@ -99,16 +99,19 @@ def cmd_project(a):
     from warpfilm.scene import load_scene
 
     rows = []
+    sc = load_scene("g2", ['gel.active_region="on"'])
+    t0 = time.perf_counter()
+    model, sim = build([sc], device="cpu")
+    print(f"built g2 in {time.perf_counter() - t0:.0f} s: {sim.gel.count} particles")
+    g = sim.gel
+    sim.step(2)
     for every in a.every:
-        sc = load_scene("g2", ['gel.active_region="on"', f"gel.step_every={every}"])
-        t0 = time.perf_counter()
-        model, sim = build([sc], device="cpu")
-        print(f"built g2 in {time.perf_counter() - t0:.0f} s: {sim.gel.count} particles; step_every {every}")
-        g = sim.gel
-        sim.step(2)
+        c = g.active.numpy()
+        c[3] = every  # gel.step_every, as the device reads it (the same as building with it)
+        g.active.assign(c)
         for r_act in a.radii:
             rv = g.active_radius.numpy()
-            rv[0][0] = max(rv[0][0], r_act)
+            rv[0][0] = r_act  # the device keeps the larger of it and what the one cell needs
             g.active_radius.assign(rv)
             sim.step(every)  # the counts follow
             sim.check()
@@ -121,7 +124,6 @@ def cmd_project(a):
             n, h, r = g.active_counts()
             rows.append({"every": every, "r_act": r, "active": n, "halo": h, "ms_per_step": ms})
             print(f"  every {every}: R_act {r:6.1f} um  active {n:7d}  halo {h:7d}  {ms:8.1f} ms/step")
-        del sim, model
     # projection: R_act(t) = factor × max(void, lens(t) + reach) → n_act(t) from the shell table
     sc = load_scene("g2")
     p = sc.params
@@ -181,13 +183,15 @@ def cmd_cavity(a):
     print(f"wall force: full {f_full:.4g} pN, active {f_act:.4g} pN: ratio {f_act / f_full:.4f} (Lamé, rigid shell "
           f"at {r_wall:.2f} against b: {lame:.4f}); the same pressure displaces the wall by {f_full / f_act - 1:+.2%}")
     rows = []
-    print(f"{'r [um]':>7s} {'full':>9s} {'active':>9s} {'Lamé(R)':>9s} {'act err':>8s}")
+    print(f"{'r [um]':>7s} {'full':>9s} {'active':>9s} {'Lamé(R)':>9s} {'act/Lamé':>9s} {'act/full':>9s}")
     for k, r in enumerate(mid):
         if r > 0.85 * r_wall:
             break
         e = prof_act[k] / ex_b(r) - 1
-        rows.append({"r": r, "full": prof_full[k], "active": prof_act[k], "lame_rigid_shell": ex_b(r), "err": e})
-        print(f"{r:7.1f} {prof_full[k]:9.5f} {prof_act[k]:9.5f} {ex_b(r):9.5f} {100 * e:+7.1f}%")
+        ef = prof_act[k] / prof_full[k] - 1
+        rows.append({"r": r, "full": prof_full[k], "active": prof_act[k], "lame_rigid_shell": ex_b(r), "err": e,
+                     "active_over_full": ef})
+        print(f"{r:7.1f} {prof_full[k]:9.5f} {prof_act[k]:9.5f} {ex_b(r):9.5f} {100 * e:+8.1f}% {100 * ef:+8.1f}%")
     _record("cavity" + (f"_{a.tag}" if a.tag else ""),
             {"box": box, "a": rad, "u0": u0, "b": b, "factor": a.factor, "held_beyond": r_wall, "steps": a.steps,
              "wall_force": {"full": f_full, "active": f_act, "ratio": f_act / f_full, "lame_ratio": lame},
@@ -205,7 +209,7 @@ def main(argv=None):
     pj = sub.add_parser("project")
     pj.add_argument("--every", type=int, nargs="*", default=[1])
     pj.add_argument("--radii", type=float, nargs="*", default=[20.0, 30.0, 40.0, 55.0, 80.0, 200.0])
-    pj.add_argument("--steps", type=int, default=20)
+    pj.add_argument("--steps", type=int, default=40)
     c = sub.add_parser("cavity")
     c.add_argument("--box", type=float, default=40.0)
     c.add_argument("--radius", type=float, default=2.0)

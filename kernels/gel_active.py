@@ -67,7 +67,6 @@ def gel_active_kernels(real):
     @wp.kernel
     def active_update(
         a: ActiveRegion,
-        every: wp.int32,
         # State in: the step being taken
         step: wp.array(dtype=wp.int64),
         # R_act in component 0 (in and out; ``Gel.active_radius``):
@@ -75,14 +74,14 @@ def gel_active_kernels(real):
         # The excluded volume's rebuild flag (may be empty):
         rebuild: wp.array(dtype=wp.int32),
     ):
-        """On a gel step (step ≡ 0 mod ``every``, ``gel.step_every``): R_act = max(R_act, factor ×
+        """On a gel step (step ≡ 0 mod n = ``counts[3]``, ``gel.step_every``): R_act = max(R_act, factor ×
         max(floor, extent + reach)), the region's counts (``counts[4]``, ``[5]``: the shells up to
         the one holding R_act and their halo) and the step's (``counts[0]``, ``[1]``: the same);
         between gel steps the step's counts are 0 (no gel kernel works; ``gel_integrate`` carries
         the region over). Clears ``extent``. One thread."""
         ext = wp.max(a.floor, a.extent[0] + a.reach)
         a.extent[0] = real(0.0)
-        if step[0] % wp.int64(every) != wp.int64(0):
+        if step[0] % wp.int64(a.counts[3]) != wp.int64(0):
             a.counts[0] = 0
             a.counts[1] = 0
             return

@@ -488,8 +488,7 @@ class Gel:
         rb = rebuild if rebuild is not None else wp.empty(0, dtype=wp.int32, device=model.device)
         return [launch(model, k.active_extent, state.slots, [self.active_region, state.count, state.x, state.n,
                                                              state.length]),
-                launch(model, k.active_update, 1, [self.active_region, model.params.gel.step_every, state.step,
-                                                   self.active_radius, rb])]
+                launch(model, k.active_update, 1, [self.active_region, state.step, self.active_radius, rb])]
 
     def active_counts(self) -> tuple:
         """(active particles, halo end, R_act [µm]) of the region — a host read."""

@@ -101,7 +101,8 @@ def test_resume_skips_done_points_and_the_wall_limit_stops_cleanly(tmp_path, tin
     assert "4 runs, 4 done, 0 to run" in format_plan(plan)
 
 
-def test_a_point_cut_at_the_wall_limit_is_interrupted_and_resumed(tmp_path, tiny):
+@pytest.mark.parametrize("limit", [0.05, 4.0])  # the limit during the scene's build, and during stepping
+def test_a_point_cut_at_the_wall_limit_is_interrupted_and_resumed(tmp_path, tiny, limit):
     """--start-late starts a point whose estimate exceeds the time left; the limit stops it at a
     checkpoint (SIGTERM to this process) and the next call finishes it from there."""
     ws = tmp_path / "ws"
@@ -110,7 +111,7 @@ def test_a_point_cut_at_the_wall_limit_is_interrupted_and_resumed(tmp_path, tiny
     f = tmp_path / "long.toml"
     f.write_text(long.replace('name = "tiny"', 'name = "long"'))
     t0 = time.time()
-    r = run_plan(ws, [2], "medium", device="cpu", wall_limit=4.0, start_late=True, studies=[(str(f), [2])])
+    r = run_plan(ws, [2], "medium", device="cpu", wall_limit=limit, start_late=True, studies=[(str(f), [2])])
     assert r.interrupted == 1 and r.left == 1 and r.stopped == "wall limit"
     assert time.time() - t0 < 120
     st = json.loads(next(ws.glob("points/*/status.json")).read_text())

@@ -187,13 +187,19 @@ def format_plan(plan: Plan, wall_limit=None) -> str:
 
 
 class _Deadline:
-    """SIGTERM to this process at the wall limit (the running point stops at a checkpoint), and
-    SIGTERM/SIGINT between points turned into a flag (``stopped``)."""
+    """The wall limit and SIGTERM/SIGINT as a clean stop. Between points a signal sets a flag
+    (``stopped``: no further point is started). While a point runs, the stop is handed to the run
+    as one SIGTERM once the run's own handler (``runner.clean_stop``, installed after the model is
+    built) is in place — a signal that came during the build would otherwise be lost — and the
+    run stops at its next host check with a checkpoint. At the wall limit the same happens."""
 
     def __init__(self, wall_limit, stream):
         self.t0 = time.monotonic()
         self.limit = None if wall_limit is None else float(wall_limit)
         self.stream, self.signum, self.timer, self.old = stream, None, None, {}
+        self.running = False  # a point is running (set around run_point)
+        self._handed = False  # the stop has been handed to the running point
+        self._lock = threading.Lock()
 
     def left(self) -> float:
         return math.inf if self.limit is None else self.limit - (time.monotonic() - self.t0)
@@ -205,12 +211,32 @@ class _Deadline:
     def _handler(self, signum, frame):
         self.signum = signum
         self.stream.write(f"warpfilm reproduce: {signal.Signals(signum).name}: no further point is started\n")
+        if self.running:
+            threading.Thread(target=self._hand_over, daemon=True).start()
 
     def _fire(self):
         self.stream.write(f"warpfilm reproduce: the wall limit of {self.limit:g} s is reached: the running point "
                           "stops at a checkpoint\n")
         self.stream.flush()
-        os.kill(os.getpid(), signal.SIGTERM)
+        self._hand_over()
+
+    def _hand_over(self):
+        """One SIGTERM to this process once a running point's own handler is installed."""
+        while True:
+            with self._lock:
+                if not self.running or self._handed:
+                    return
+                if signal.getsignal(signal.SIGTERM) != self._handler:  # a bound method: == not is
+                    self._handed = True
+                    os.kill(os.getpid(), signal.SIGTERM)
+                    return
+            time.sleep(0.2)
+
+    def point(self, running: bool):
+        with self._lock:
+            self.running = running
+            if running:
+                self._handed = False
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
@@ -290,7 +316,13 @@ def run_plan(ws, claims, size, device=None, wall_limit=None, start_late=False, s
                 break
             stream.write(f"  [{k + 1}/{len(todo)}] {name}: {p.id} ({_label(p)}), ≈ {_fmt_s(est)}\n")
             stream.flush()
-            r = run_point(ws / "points" / p.id, p.data, st.quantities, st.times, dev)
+            dl.point(True)
+            if dl.left() <= 0 or dl.signum is not None:  # the limit came between the check and here
+                threading.Thread(target=dl._hand_over, daemon=True).start()
+            try:
+                r = run_point(ws / "points" / p.id, p.data, st.quantities, st.times, dev)
+            finally:
+                dl.point(False)
             if r["state"] == "done":
                 res.done += 1
                 res.walls.setdefault(name, []).append(float(r.get("wall_s") or 0.0))

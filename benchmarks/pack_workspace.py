@@ -1,65 +1,30 @@
-"""A study workspace as one small tarball: every point's status, observables, scene and log,
-and its run file cut to the cells and frames (no gel network, gel frames or checkpoints — the
-reproduction figures read only the cells of the frames). For bringing a study's results back
-from a machine whose run files are too large to move (a GPU machine's paper-size gels).
+"""A study workspace (``warpfilm study --out WS``) or a reproduce workspace as small tarballs: a
+thin wrapper over ``warpfilm.reproduce.pack`` (``warpfilm reproduce --pack``): each finished
+point's status, observables, scene and log, its run file cut to the cells of the frames the
+claims read (and the gel near the biofilm where they need it), in files of at most 15 MiB.
 
-    python benchmarks/pack_workspace.py WORKSPACE OUT.tgz
+    python benchmarks/pack_workspace.py WORKSPACE OUT.tgz [--part-mib 15] [--max-mib 60]
 
-Unpack where the study lives (``tar xzf OUT.tgz -C PARENT``); ``warpfilm study WORKSPACE`` then
-writes its table, and points done there stay done (an interrupted point restarts: its
-checkpoint did not travel)."""
+Merge it where the study lives with ``warpfilm reproduce --unpack OUT.tgz --out WORKSPACE``
+(points done there stay; a point not done does not travel)."""
 from __future__ import annotations
 
 import argparse
-import tarfile
-import tempfile
 from pathlib import Path
 
-import h5py
-
-
-def strip_run(src: Path, dst: Path) -> None:
-    """``src``'s attributes, cells and frames into ``dst`` (the gel's attributes, not its arrays)."""
-    with h5py.File(src, "r") as a, h5py.File(dst, "w") as b:
-        for k, v in a.attrs.items():
-            b.attrs[k] = v
-        for g in ("cells", "frames"):
-            if g in a:
-                a.copy(g, b)
-        if "gel" in a:
-            gg = b.create_group("gel")
-            for k, v in a["gel"].attrs.items():
-                gg.attrs[k] = v
-            if "network" in a["gel"]:
-                n = gg.create_group("network")
-                for k, v in a["gel/network"].attrs.items():
-                    n.attrs[k] = v
+from warpfilm.reproduce.pack import cut_run, pack  # noqa: F401  (cut_run: one run file cut)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("workspace", type=Path)
     ap.add_argument("out", type=Path)
+    ap.add_argument("--part-mib", type=float, default=15.0, help="at most this many MiB a file (default 15)")
+    ap.add_argument("--max-mib", type=float, default=60.0, help="at most this many MiB in all (default 60)")
     a = ap.parse_args(argv)
-    ws = a.workspace.resolve()
-    n_runs = 0
-    with tempfile.TemporaryDirectory() as tmp, tarfile.open(a.out, "w:gz") as tar:
-        for f in sorted(ws.rglob("*")):
-            if not f.is_file() or f.suffix == ".lock":
-                continue
-            arc = Path(ws.name) / f.relative_to(ws)
-            if f.name == "run.h5":
-                cut = Path(tmp) / f"{f.parent.name}.h5"
-                try:
-                    strip_run(f, cut)
-                except (OSError, KeyError) as e:
-                    print(f"  {f}: not packed ({e})")
-                    continue
-                tar.add(cut, arcname=str(arc))
-                n_runs += 1
-            else:
-                tar.add(f, arcname=str(arc))
-    print(f"{a.out}: {a.out.stat().st_size / 1e6:.1f} MB, {n_runs} run files cut to cells and frames")
+    import sys
+
+    pack(a.workspace, a.out, part_mib=a.part_mib, max_mib=a.max_mib, stream=sys.stdout)
     return 0
 
 

@@ -74,6 +74,7 @@ PACK = {
     "repro-claim10-paper": ("all", False), "divisions-small": ("all", False),          # claim 9: every frame
     "repro-claim7-paper": ("last", False), "lateral-compression-medium": ("last", False),
     "lateral-compression-late-medium": ("last", False),
+    "adhesion-onoff": ("all", True), "contact-law": ("all", False),  # the older paper-size studies of claims 1, 10
 }
 
 

@@ -127,7 +127,10 @@ def _point_policy(ws: Path) -> dict:
     from ..study import open_workspace
 
     out = {}
-    for d in sorted((ws / "studies").glob("*/study.toml")) if (ws / "studies").is_dir() else []:
+    tomls = sorted((ws / "studies").glob("*/study.toml")) if (ws / "studies").is_dir() else []
+    if (ws / "study.toml").is_file():  # one study's workspace (warpfilm study --out WS)
+        tomls.append(ws / "study.toml")
+    for d in tomls:
         try:
             _, st = open_workspace(d.parent)
         except Exception:  # noqa: BLE001 (a study file this code does not load: its points get the default)

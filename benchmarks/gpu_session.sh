@@ -231,18 +231,25 @@ repro() {  # $1 = study, $2 = seconds at most, rest = --only selectors: its poin
   $py benchmarks/pack_workspace.py "/tmp/ws/$study" "$OUT/ws_$study.tgz"
 }
 paper() {  # $1 = baseline folder, $2 = seconds at most per run: issue 36's paper-size G-II on the GPU
-  local secs=${2:-300} scene=${PAPER_SCENE:-g2}  # PAPER_SCENE=g2-small rehearses it on the CPU in a minute
+  # PAPER_PARTS (default "new base"): which halves run in this call (a call of ~10 min holds one or both)
+  local secs=${2:-300} scene=${PAPER_SCENE:-g2} parts=${PAPER_PARTS:-new base}  # PAPER_SCENE=g2-small rehearses it on the CPU
+  local t0
   pkg new . >/dev/null || return 1
   local base=1; pkg base "${1:-.dev/baseline}" >/dev/null || base=
-  log "step profile (one cell), new"
-  with new timeout 120 $py benchmarks/step_profile.py "$scene" --device "$SPEED_DEVICE" --repeat 20 2>&1 | tail -45 | tee "$OUT/paper_profile_new.txt"
-  log "paper-size G-II 12 h, new, one run (<= $secs s)"
-  local t0; t0=$(date +%s%N)
-  (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2new.h5 --overwrite \
-    --wall-limit "$secs" --progress-every 20) 2>&1 | tr '\r' '\n' > "$OUT/paper_new.log"
-  echo "total $(( ($(date +%s%N) - t0) / 1000000 )) ms (process start to exit)" | tee -a "$OUT/paper_new.log"
-  grep -v "^  \[" "$OUT/paper_new.log" | tail -14
-  if [ -n "$base" ]; then
+  if [[ " $parts " == *" new "* ]]; then
+    log "step profile (one cell), new"
+    with new timeout 150 $py benchmarks/step_profile.py "$scene" --device "$SPEED_DEVICE" --repeat 20 2>&1 | tail -45 > "$OUT/paper_profile_new.txt"
+    tail -4 "$OUT/paper_profile_new.txt"
+    log "paper-size G-II 12 h, new, one run (<= $secs s)"
+    t0=$(date +%s%N)
+    (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2new.h5 --overwrite \
+      --wall-limit "$secs" --progress-every 20) 2>&1 | tr '\r' '\n' > "$OUT/paper_new.log"
+    echo "total $(( ($(date +%s%N) - t0) / 1000000 )) ms (process start to exit)" | tee -a "$OUT/paper_new.log"
+    grep -v "^  \[" "$OUT/paper_new.log" | tail -14
+    log "the new run's last state, cut to its checkpoint"
+    with new $py benchmarks/checkpoint_only.py /tmp/g2new.h5 /tmp/g2late.h5 && (cd /tmp && split -b 15M -d g2late.h5 "$OUT/g2late.h5.part_")
+  fi
+  if [ -n "$base" ] && [[ " $parts " == *" base "* ]]; then
     log "paper-size G-II 12 h, baseline, one run (<= $secs s)"
     t0=$(date +%s%N)
     (cd /tmp && with base $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out /tmp/g2base.h5 --overwrite \
@@ -250,12 +257,12 @@ paper() {  # $1 = baseline folder, $2 = seconds at most per run: issue 36's pape
     echo "total $(( ($(date +%s%N) - t0) / 1000000 )) ms (process start to exit)" | tee -a "$OUT/paper_base.log"
     grep -v "^  \[" "$OUT/paper_base.log" | tail -6
     log "step profile (one cell), baseline"
-    with base timeout 120 $py benchmarks/step_profile.py "$scene" --device "$SPEED_DEVICE" --repeat 20 2>&1 | tail -45 > "$OUT/paper_profile_base.txt"
+    with base timeout 150 $py benchmarks/step_profile.py "$scene" --device "$SPEED_DEVICE" --repeat 20 2>&1 | tail -45 > "$OUT/paper_profile_base.txt"
     tail -4 "$OUT/paper_profile_base.txt"
   fi
-  log "the new run's last state, cut to its checkpoint"
-  with new $py benchmarks/checkpoint_only.py /tmp/g2new.h5 /tmp/g2late.h5 && (cd /tmp && split -b 15M -d g2late.h5 "$OUT/g2late.h5.part_") && ls -la "$OUT"
-  tar czf "$OUT/paper_logs.tgz" -C "$OUT" $(cd "$OUT" && ls paper_*.log paper_*.txt 2>/dev/null) && rm -f "$OUT"/paper_*.log "$OUT"/paper_profile_*.txt
+  ls -la "$OUT"
+  local logs; logs=$(cd "$OUT" && ls paper_*.log paper_*.txt 2>/dev/null)
+  [ -n "$logs" ] && tar czf "$OUT/paper_logs.tgz" -C "$OUT" $logs && (cd "$OUT" && rm -f $logs)
 }
 unpack() {  # the carried parts of shared/tools/pack-for-device.sh (copied to /tmp/parts by earlier calls)
   mkdir -p /tmp/parts; cp -f .dev/part_* /tmp/parts/ 2>/dev/null

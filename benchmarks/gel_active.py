@@ -3,6 +3,7 @@
     python benchmarks/gel_active.py steps [--base /tmp/imp_base] [--repeat 1]   # ms/step of `warpfilm run g2`, 100 steps
     python benchmarks/gel_active.py project [--every 1 4]                       # ms/step vs active particles; 12 h projection
     python benchmarks/gel_active.py cavity [--factor 4]                         # Lamé cavity with the held wall at R_act
+    python benchmarks/gel_active.py late CHECKPOINT.h5 [--steps 100] [--repeat 1] # ms/step of a late colony (resumed)
 
 Each prints a table and writes its part of benchmarks/results/gel_active.json (device, date, command).
 
@@ -15,6 +16,11 @@ radii (the device keeps the larger of it and the cells' need), each timed over 2
 against the active particles. The run's R_act(t) is projected from the growth law's biofilm
 (``warpfilm.grading.fine_radius`` at time t less its margin: the lens the fine region is sized
 for), and the 12 h run's CPU time from the measured ms/step at its n_act(t).
+
+*late*: the CPU's ms/step of a late colony: ``warpfilm resume`` of a run file cut to its
+checkpoint (benchmarks/checkpoint_only.py; the paper-size G-II's 12 h state comes back from a GPU
+session, benchmarks/gpu_session.sh ``paper``, and is kept out of git) for ``--steps`` more steps,
+on a copy, ``--repeat`` times. The run's own scene (its active region as it was run) is kept.
 
 *cavity*: ``graded_gel.cavity_run``'s pressurised cavity (wall displaced by u₀ at a, held at the
 exact field beyond b) with the active region on: the particles beyond R_act = factor·a (rounded
@@ -80,6 +86,38 @@ def cmd_steps(a):
         print(f"{r['tag']:>8s} {r['steps']:6d} {r['stepping_s']:11.1f} {r['ms_per_step']:9.1f}")
     _record("steps", {"rows": rows, "checkout": here, "base": a.base,
                       "note": "the 2-core machine was shared (other processes running): alternated runs"})
+
+
+def cmd_late(a):
+    import shutil
+
+    import h5py
+
+    with h5py.File(a.checkpoint, "r") as f:
+        t, step = float(f["frames/time"][-1]), int(f["frames/step"][-1])
+        count = int(f["frames/count"][-1])
+        dt = float(f.attrs["time_step"])
+    rows = []
+    for rep in range(a.repeat):
+        tmp = f"/tmp/gel_active_late{rep}.h5"
+        shutil.copyfile(a.checkpoint, tmp)
+        cmd = [sys.executable, "-m", "warpfilm", "resume", tmp, "--device", "cpu", "--quiet",
+               "--duration", repr(t + a.steps * dt + 1e-6 * dt)]
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, cwd="/tmp", capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        m = re.search(r"after (\d+) steps; ([0-9.]+) s stepping", r.stdout + r.stderr)
+        if r.returncode != 0 or m is None:
+            raise RuntimeError(f"{' '.join(cmd)} failed: {(r.stdout + r.stderr)[-800:]}")
+        steps, stepping = int(m.group(1)), float(m.group(2))
+        rows.append({"rep": rep, "cells": count, "t_h": t / 3600.0, "from_step": step, "steps": steps,
+                     "stepping_s": stepping, "ms_per_step": 1e3 * stepping / steps, "wall_s": wall})
+        print(rows[-1])
+        os.remove(tmp)
+    print(f"{'rep':>4s} {'cells':>6s} {'steps':>6s} {'stepping s':>11s} {'ms/step':>9s}")
+    for r in rows:
+        print(f"{r['rep']:4d} {r['cells']:6d} {r['steps']:6d} {r['stepping_s']:11.1f} {r['ms_per_step']:9.1f}")
+    _record("late", {"rows": rows, "checkpoint": os.path.basename(a.checkpoint)})
 
 
 def _lens_radius(params, effects, t):
@@ -210,6 +248,10 @@ def main(argv=None):
     pj.add_argument("--every", type=int, nargs="*", default=[1])
     pj.add_argument("--radii", type=float, nargs="*", default=[20.0, 30.0, 40.0, 55.0, 80.0, 200.0])
     pj.add_argument("--steps", type=int, default=40)
+    lt = sub.add_parser("late")
+    lt.add_argument("checkpoint")
+    lt.add_argument("--steps", type=int, default=100)
+    lt.add_argument("--repeat", type=int, default=1)
     c = sub.add_parser("cavity")
     c.add_argument("--box", type=float, default=40.0)
     c.add_argument("--radius", type=float, default=2.0)
@@ -218,7 +260,7 @@ def main(argv=None):
     c.add_argument("--factor", type=float, default=4.0)
     c.add_argument("--tag", default="")
     a = ap.parse_args(argv)
-    {"steps": cmd_steps, "project": cmd_project, "cavity": cmd_cavity}[a.cmd](a)
+    {"steps": cmd_steps, "project": cmd_project, "cavity": cmd_cavity, "late": cmd_late}[a.cmd](a)
     return 0
 
 

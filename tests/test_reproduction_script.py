@@ -56,7 +56,7 @@ def test_a_finished_workspace_gives_its_figure(tmp_path, capsys):
     img = tmp_path / "img"
     assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "4", "9"]) == 0
     out = capsys.readouterr().out
-    assert "9 of 9 points done" in out and "mean τ_eq at 12 h" in out
+    assert "9 of 9 points done" in out and "mean per-cell τ_eq at 12 h" in out
     assert [f.name for f in img.iterdir()] == ["repro_claim4_boundary_tau.png"]
 
 
@@ -144,7 +144,7 @@ def test_the_cpu_size_adhesion_and_patterned_studies_feed_claims_4_6_8(tmp_path,
     img = tmp_path / "img"
     assert repro.main(["--root", str(tmp_path / "studies"), "--out", str(img), "--claims", "4", "6", "8"]) == 0
     out = capsys.readouterr().out
-    assert "adhesion-onoff-medium off − Gamma 50 (Welch 95%): boundary τ_eq" in out
+    assert "adhesion-onoff-medium off − Gamma 50 (Welch 95%): boundary τ_vm" in out
     assert "patterned-gel-medium soft cylinder − uniform 20 kPa (Welch 95%): bleb" in out
     assert "vertical fraction n/a (n = 0)" not in out and "(n = 3)" in out
     assert sorted(f.name for f in img.iterdir()) == ["repro_claim4_boundary_tau_medium.png",

@@ -601,35 +601,48 @@ def _angle_against_time(ws, out, files, label=MEDIUM_LABEL, suffix=""):
     save(fig, out, f"repro_claim2_angle_time{suffix}.png", files)
 
 
-def _profiles(ws, idx, on_substrate, quantities):
-    """Per-shell values across seeds: {q: (centres, [[values of shell k] ...])} at each run's last frame."""
-    from warpfilm.analysis import Interface
-    from warpfilm.profiles import ShellProfile
+def _shells(ws, idx, on_substrate):
+    """``StressShells`` (issue 37: normal depth below the local interface, 1 µm shells, the shell's
+    mean stress tensor and the mean of per-cell invariants) of each run's last frame with stress
+    and ≥ 20 cells; and the runs' radii [µm]."""
+    from warpfilm.interface import LocalInterface
+    from warpfilm.profiles import StressShells
 
-    acc = {q: {} for q in quantities}
-    dl = {}
-    radii = []
+    shells, radii = [], []
     for rid in ws.runs(idx):
         fr = last_frame(ws, rid)
-        if fr is None or len(fr.cells["position"]) < 20 or ("stress" not in fr.cells
-                                                           and set(quantities) & {"pressure", "tau_eq"}):
+        if fr is None or "stress" not in fr.cells or len(fr.cells["position"]) < 20:
             continue
-        pr = ShellProfile(Interface(on_substrate=on_substrate), quantities=tuple(quantities)).compute(fr)
-        radii.append(pr.radius)
-        for q in quantities:
-            dl[q] = float(pr.edges[q][1] - pr.edges[q][0]) if len(pr.edges[q]) > 1 else 1.0
-            for k, v in enumerate(pr.mean[q]):
-                if np.isfinite(v):
-                    acc[q].setdefault(k, []).append(float(v))
-    out = {}
-    for q in quantities:
-        ks = sorted(acc[q])
-        out[q] = (np.array([(k + 0.5) * dl.get(q, 1.0) for k in ks]), [acc[q][k] for k in ks])
-    return out, radii
+        shells.append(StressShells(LocalInterface(on_substrate=on_substrate), n_boot=0).compute(fr))
+        pos = np.asarray(fr.cells["position"], float)
+        radii.append(float(np.max(np.hypot(pos[:, 0] - pos[:, 0].mean(), pos[:, 1] - pos[:, 1].mean()))))
+    return shells, radii
+
+
+def _shell_groups(shells, series, column, min_count=3):
+    """Per shell, the runs' values of ``column`` in ``series`` (shells of < ``min_count`` cells
+    left out): (centres [µm], [[values of shell k over runs] ...])."""
+    acc = {}
+    for sh in shells:
+        d = sh.series.get(series)
+        if d is None:
+            continue
+        for k, (v, n) in enumerate(zip(d[column], d["count"])):
+            if n >= min_count and np.isfinite(v):
+                acc.setdefault(k, []).append(float(v))
+    ks = sorted(acc)
+    dl = shells[0].dl if shells else 1.0
+    return np.array([(k + 0.5) * dl for k in ks]), [acc[k] for k in ks]
+
+
+# what claims 3 and 4 read from StressShells: (column, label); τ is von Mises √(3J₂) (the project's τ_eq)
+SHELL_COLS = (("tensor_pressure_Pa", "p [Pa]"), ("tensor_tau_vm_Pa", "τ_vm = √(3J₂) [Pa]"))
 
 
 def claim3(W, out, files):
-    """p and τ_eq against the distance from the interface, G-I and G-II."""
+    """p and τ against the normal depth below the local interface, G-I and G-II (issue 37): the
+    invariants of each 1 µm shell's mean stress tensor; G-II also without the glass-touching cells
+    (``above_glass``); the mean of per-cell invariants printed beside them."""
     plt = _plt()
     cases = []
     if "adhesion" in W:
@@ -653,35 +666,46 @@ def claim3(W, out, files):
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     drew = False
     for lab, ws, idx, sub in cases:
-        prof, radii = _profiles(ws, idx, sub, ("pressure", "tau_eq"))
-        for ax, q in zip(axs, ("pressure", "tau_eq")):
-            x, groups = prof[q]
+        shells, radii = _shells(ws, idx, sub)
+        for series in (("all", "above_glass") if sub else ("all",)):
+            tag = "" if series == "all" else ", above the glass layer"
+            for ax, (col, _) in zip(axs, SHELL_COLS):
+                x, groups = _shell_groups(shells, series, col)
+                if len(x):
+                    errorbar(ax, x, groups, f"{lab}{tag}, R ≈ {np.mean(radii):.0f} µm",
+                             ls="-" if series == "all" else "--")
+                    drew = True
+            for col, _ in SHELL_COLS + (("cell_pressure_Pa", ""), ("cell_tau_vm_Pa", "")):
+                x, groups = _shell_groups(shells, series, col)
+                if len(x):
+                    print(f"  {lab}{tag}: {col} by normal depth: "
+                          + "; ".join(f"{xx:g} µm: {fmt(g)}" for xx, g in list(zip(x, groups))[:8])
+                          + (" …" if len(x) > 8 else ""))
+        if sub:
+            x, groups = _shell_groups(shells, "glass", "tensor_tau_vm_Pa")
             if len(x):
-                errorbar(ax, x, groups, f"{lab}, R ≈ {np.mean(radii):.0f} µm")
-                drew = True
-        for q in ("pressure", "tau_eq"):
-            x, groups = prof[q]
-            if len(x):
-                print(f"  {lab} {q} [Pa] by distance from the interface: "
-                      + "; ".join(f"{xx:g} µm: {fmt(g)}" for xx, g in list(zip(x, groups))[:8]) + (" …" if len(x) > 8 else ""))
+                print(f"  {lab}, the glass layer alone: tensor_tau_vm_Pa by normal depth: "
+                      + "; ".join(f"{xx:g} µm: {fmt(g)}" for xx, g in list(zip(x, groups))[:8]))
     if MEDIUM in W:  # the other moduli of the CPU-size study: printed, not drawn
         ws = W[MEDIUM]
         for m in (100.0, 1.0e4):
             idx = [i for i in ws.last() if np.isclose(ws.f("gel.modulus")[i], m)]
-            prof, _ = _profiles(ws, idx, True, ("pressure", "tau_eq")) if idx else ({}, [])
-            for q, (x, groups) in prof.items():
+            shells, _ = _shells(ws, idx, True) if idx else ([], [])
+            for col, _ in SHELL_COLS:
+                x, groups = _shell_groups(shells, "above_glass", col)
                 if len(x):
-                    print(f"  G-II CPU size ({MEDIUM}, {m:g} Pa) {q} [Pa] by distance from the interface: "
+                    print(f"  G-II CPU size ({MEDIUM}, {m:g} Pa), above the glass layer: {col} by normal depth: "
                           + "; ".join(f"{xx:g} µm: {fmt(g)}" for xx, g in list(zip(x, groups))[:8]))
     if not drew:
         print("  no run files with stress (points' run.h5) to profile")
         _plt().close(fig)
         return
-    for ax, q in zip(axs, ("pressure p [Pa]", "τ_eq [Pa]")):
-        ax.set(xlabel="distance from the interface d [µm] (self-similar ellipsoids)", ylabel=q)
+    for ax, (_, q) in zip(axs, SHELL_COLS):
+        ax.set(xlabel="normal depth below the local interface d [µm]", ylabel=f"shell's mean stress: {q}")
     handles, labels = axs[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=1, fontsize=7, frameon=False)
-    fig.suptitle("claim 3: stress profiles at the last frame, 1 µm shells, mean ± 95% CI over seeds", fontsize=9)
+    fig.suptitle("claim 3: stress profiles at the last frame: invariants of each 1 µm shell's mean stress tensor "
+                 "(docs/analysis.md), mean ± 95% CI over seeds", fontsize=9)
     fig.tight_layout(rect=(0, 0.07 * len(labels), 1, 1))
     save(fig, out, "repro_claim3_stress_profiles.png", files)
 
@@ -695,30 +719,33 @@ def claim4(W, out, files):
 
 
 def _claim4(ws, out, files, suffix, what):
-    from warpfilm.analysis import Interface
-    from warpfilm.profiles import ShellProfile
-
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     variants = ws.values("variant")
-    bound = {}
+    bound, bound_above, bound_cell = {}, {}, {}
     for v in variants:
         idx = ws.select(variant=v)
         band(axs[1], ws, idx, ws.f("time_h"), "mean_tau_eq_Pa", v)
-        vals = []
-        for rid in ws.runs(idx):
-            fr = last_frame(ws, rid)
-            if fr is None or "stress" not in fr.cells or len(fr.cells["position"]) < 20:
-                continue
-            pr = ShellProfile(Interface(on_substrate=True), quantities=("tau_eq",)).compute(fr)
-            if len(pr.mean["tau_eq"]):
-                vals.append(float(pr.mean["tau_eq"][0]))
-        bound[v] = vals
+        shells, _ = _shells(ws, idx, True)
+
+        def first(series, col):
+            vals = []
+            for sh in shells:
+                d = sh.series.get(series)
+                if d is not None and len(d["count"]) and d["count"][0] >= 3 and np.isfinite(d[col][0]):
+                    vals.append(float(d[col][0]))
+            return vals
+        bound[v] = first("all", "tensor_tau_vm_Pa")
+        bound_above[v] = first("above_glass", "tensor_tau_vm_Pa")
+        bound_cell[v] = first("all", "cell_tau_vm_Pa")
     if any(bound.values()):
-        errorbar(axs[0], np.arange(len(variants)), [bound[v] for v in variants], "outermost shell, last frame")
-        axs[0].set_xticks(np.arange(len(variants)), variants)
-    axs[0].set(ylabel="boundary τ_eq [Pa] (d < 1 µm)", xlabel="cell–gel adhesion")
-    axs[1].set(xlabel="t [h]", ylabel="mean τ_eq over cells [Pa]")
+        x = np.arange(len(variants))
+        errorbar(axs[0], x, [bound[v] for v in variants], "outermost shell, all cells")
+        errorbar(axs[0], x + 0.1, [bound_above[v] for v in variants], "outermost shell, above the glass layer")
+        axs[0].set_xticks(x, variants)
+        axs[0].legend(fontsize=7)
+    axs[0].set(ylabel="boundary τ_vm = √(3J₂) [Pa] (shell's mean tensor, d < 1 µm)", xlabel="cell–gel adhesion")
+    axs[1].set(xlabel="t [h]", ylabel="mean per-cell τ_eq = √(3J₂) [Pa]")
     axs[1].legend(fontsize=7)
     fig.suptitle(f"claim 4: shear stress with and without cell–gel adhesion ({what}), mean ± 95% CI over seeds",
                  fontsize=9)
@@ -728,10 +755,12 @@ def _claim4(ws, out, files, suffix, what):
     for v in variants:
         ii = [i for i in last if ws.tab["variant"][i] == v]
         mean_tau[v] = ws.f("mean_tau_eq_Pa", ii)
-        print(f"  {ws.name} {v}: boundary τ_eq [Pa] {fmt(bound[v])}; mean τ_eq at {time_label(ws, ii)} "
-              f"{fmt(mean_tau[v])}")
+        print(f"  {ws.name} {v}: boundary τ_vm [Pa] (outermost 1 µm shell's mean tensor) all {fmt(bound[v])}, "
+              f"above the glass layer {fmt(bound_above[v])}, mean of per-cell τ_vm {fmt(bound_cell[v])}; "
+              f"mean per-cell τ_eq at {time_label(ws, ii)} {fmt(mean_tau[v])}")
     if "off" in bound and REF_VARIANT in bound:
-        print(f"  {ws.name} off − {REF_VARIANT} (Welch 95%): boundary τ_eq {welch(bound['off'], bound[REF_VARIANT])} Pa, "
+        print(f"  {ws.name} off − {REF_VARIANT} (Welch 95%): boundary τ_vm {welch(bound['off'], bound[REF_VARIANT])} Pa, "
+              f"above the glass layer {welch(bound_above['off'], bound_above[REF_VARIANT])} Pa, "
               f"mean τ_eq {welch(mean_tau['off'], mean_tau[REF_VARIANT])} Pa")
 
 
@@ -785,8 +814,9 @@ def _claim5(ws, ws_e, out, files, suffix, what):
     for ax in axs[:3]:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    fig.suptitle(f"claim 5: bipolar boundary layer ({what}; d: running S_b ≥ 0.4 from the interface, 0.2 µm "
-                 "steps), mean ± 95% CI over seeds", fontsize=9)
+    fig.suptitle(f"claim 5: bipolar boundary layer ({what}; S_b over the three outer cell layers of the local "
+                 "interface; d: the outer run of 0.2 µm shells with S_b ≥ 0.455 + 0.1, docs/analysis.md), "
+                 "mean ± 95% CI over seeds", fontsize=9)
     save(fig, out, f"repro_claim5_boundary_layer{suffix}.png", files)
 
 

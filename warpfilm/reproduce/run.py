@@ -314,6 +314,11 @@ def run_plan(ws, claims, size, device=None, wall_limit=None, start_late=False, s
                 res.stopped = (f"wall limit: the next point ({name}: {_label(p)}) needs ≈ {_fmt_s(est)}, "
                                f"{_fmt_s(max(dl.left(), 0.0))} left")
                 break
+            now = effective_state(read_status(ws / "points" / p.id))
+            if now in ("done", "running"):  # another process over the same workspace took it since the plan
+                stream.write(f"  [{k + 1}/{len(todo)}] {name}: {p.id} ({_label(p)}): {now} elsewhere, skipped\n")
+                res.skipped_done += now == "done"
+                continue
             stream.write(f"  [{k + 1}/{len(todo)}] {name}: {p.id} ({_label(p)}), ≈ {_fmt_s(est)}\n")
             stream.flush()
             dl.point(True)

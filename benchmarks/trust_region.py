@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     ap.add_argument("run")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--implicit-factor", type=float, default=None,
+                    help="resume with this numerics.implicit_factor instead of the run's (a candidate remedy)")
     a = ap.parse_args(argv)
 
     from warpfilm.io import open_run
@@ -40,6 +42,11 @@ def main(argv=None) -> int:
 
     with open_run(a.run) as run:
         ck, scene, net = run.checkpoint(), run.scene, run.gel_network()
+    if a.implicit_factor is not None:
+        import dataclasses
+
+        nm = scene.params.numerics.replace(implicit_factor=a.implicit_factor)
+        scene = dataclasses.replace(scene, params=scene.params.replace(numerics=nm))
     t0 = time.perf_counter()
     model, sim = build([scene], device=a.device, gel_networks=[net] if net is not None else None)
     sim.restore([ck])

@@ -101,6 +101,35 @@ def test_resume_skips_done_points_and_the_wall_limit_stops_cleanly(tmp_path, tin
     assert "4 runs, 4 done, 0 to run" in format_plan(plan)
 
 
+def test_a_point_another_process_finished_since_the_plan_is_not_run_again(tmp_path, tiny, monkeypatch):
+    """Two processes over one workspace (CPU lanes, --shard): each re-reads a point's state just
+    before running it, so a point the other finished after this one planned is skipped."""
+    import warpfilm.study as study
+    from warpfilm.study import load_study
+
+    ws = tmp_path / "ws"
+    real = study.run_point
+    pts = load_study(tiny).points
+    ran_here = []
+
+    def lane(d, data, quantities, times, dev):
+        ran_here.append(Path(d).name)
+        r = real(d, data, quantities, times, dev)
+        if len(ran_here) == 1:  # meanwhile "another process" finishes the other three points
+            for q in pts:
+                if q.id != Path(d).name:
+                    real(ws / "points" / q.id, q.data, quantities, times, dev)
+        return r
+    monkeypatch.setattr(study, "run_point", lane)
+    import io
+
+    log = io.StringIO()
+    r = run_plan(ws, [2], "medium", device="cpu", studies=[(tiny, [2])], stream=log)
+    assert len(ran_here) == 1, "a point done elsewhere was run again"
+    assert (r.done, r.skipped_done, r.left, r.failed) == (1, 3, 0, 0)
+    assert log.getvalue().count("done elsewhere, skipped") == 3
+
+
 @pytest.mark.parametrize("limit", [0.05, 4.0])  # the limit during the scene's build, and during stepping
 def test_a_point_cut_at_the_wall_limit_is_interrupted_and_resumed(tmp_path, tiny, limit):
     """--start-late starts a point whose estimate exceeds the time left; the limit stops it at a

@@ -515,6 +515,13 @@ def claim2(W, out, files):
                 what = "contact angle [deg]"
             print(f"  {name}, {what} at {time_label(ws3, last)}: "
                   + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
+        est = _angle_estimators(ws3, last)
+        for col, vals in est.items():
+            groups = [[v for v, i in zip(vals, last) if np.isclose(mod[i], m) and np.isfinite(v)] for m in mods]
+            print(f"  {name}, contact angle [deg] by {col} (from the run files) at {time_label(ws3, last)}: "
+                  + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
+            if col == "cap_centres" and any(groups):
+                errorbar(ax, mods, groups, label + ", Σ₀ = 150, cap from the centres", ls=ls, marker="s", alpha=0.6)
         _stiff_minus_soft(ws3, last, mods, name)
         if sections is None or not sections[1]:
             sections = (ws3, list(last))
@@ -555,6 +562,28 @@ def claim2(W, out, files):
         section(ax, fr, f"{m:g} Pa, seed {seed}")
     fig.suptitle("claim 2: cross-sections through the biofilm (cell axes)", fontsize=9)
     save(fig, out, "repro_claim2_sections.png", files)
+
+
+def _angle_estimators(ws, idx):
+    """The three named contact-angle estimators (``warpfilm.analysis.Shape``) of each run's last
+    frame, aligned with ``idx`` (NaN where the run file is missing): {"tangent": [...],
+    "cap_centres": [...], "tips": [...]} — empty when no run file exists."""
+    from warpfilm.analysis import Shape
+
+    out = {"tangent": [], "cap_centres": [], "tips": []}
+    found = False
+    for i in idx:
+        fr = last_frame(ws, ws.tab["run_id"][i])
+        if fr is None or not len(fr.cells["position"]):
+            for k in out:
+                out[k].append(float("nan"))
+            continue
+        found = True
+        sh = Shape(on_substrate=True).compute(fr)
+        out["tangent"].append(float(sh.contact_angle_tangent))
+        out["cap_centres"].append(float(sh.contact_angle_cap))
+        out["tips"].append(float(sh.contact_angle_tips))
+    return out if found else {}
 
 
 def section(ax, fr, title, half_width=2.0):

@@ -522,6 +522,7 @@ def claim2(W, out, files):
                   + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))
             if col == "cap_centres" and any(groups):
                 errorbar(ax, mods, groups, label + ", Σ₀ = 150, cap from the centres", ls=ls, marker="s", alpha=0.6)
+                _stiff_minus_soft(ws3, last, mods, name, vals, " (cap from the centres)")
         _stiff_minus_soft(ws3, last, mods, name)
         if sections is None or not sections[1]:
             sections = (ws3, list(last))
@@ -602,14 +603,18 @@ def section(ax, fr, title, half_width=2.0):
     ax.title.set_fontsize(8)
 
 
-def _stiff_minus_soft(ws, rows, mods, label):
-    """The stiffest gel's contact angle minus each softer one's (Welch 95%), over the rows ``rows``."""
-    mod, ang = ws.f("gel.modulus"), ws.f("contact_angle_deg")
+def _stiff_minus_soft(ws, rows, mods, label, angles=None, what=""):
+    """The stiffest gel's contact angle minus each softer one's (Welch 95%), over the rows ``rows``
+    (``angles``: values aligned with ``rows`` instead of the table's default estimator, named
+    ``what``; NaN left out)."""
+    mod = ws.f("gel.modulus")
+    ang = dict(zip(rows, angles)) if angles is not None else {i: ws.f("contact_angle_deg")[i] for i in rows}
     hi = max(mods)
-    stiff = [ang[i] for i in rows if np.isclose(mod[i], hi)]
-    print(f"  {label}, contact angle {hi:g} Pa − softer (Welch 95%): "
-          + "; ".join(f"− {m:g} Pa: {welch(stiff, [ang[i] for i in rows if np.isclose(mod[i], m)])}"
-                      for m in mods if m != hi))
+
+    def at(m):
+        return [ang[i] for i in rows if np.isclose(mod[i], m) and np.isfinite(ang[i])]
+    print(f"  {label}, contact angle{what} {hi:g} Pa − softer (Welch 95%): "
+          + "; ".join(f"− {m:g} Pa: {welch(at(hi), at(m))}" for m in mods if m != hi))
 
 
 def _angle_against_time(ws, out, files, label=MEDIUM_LABEL, suffix=""):

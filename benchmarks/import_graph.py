@@ -71,7 +71,9 @@ def graph(root: Path) -> dict[str, set[str]]:
     return g
 
 
-MAX_FLOORS = 7
+# 8 since issue 38: `warpfilm reproduce` (cli → reproduce → study → runner → io → model → terms →
+# params) runs the studies of the claims, so it sits one floor above the study runner by design
+MAX_FLOORS = 8
 
 
 def floors_graph(g: dict[str, set[str]]) -> dict[str, set[str]]:

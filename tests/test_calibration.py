@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from warpfilm import calibration
+from warpfilm import calibration, measure
 from warpfilm.runner import estimate_wall, start
 from warpfilm.scene import load_scene
 
@@ -87,7 +87,7 @@ def test_calibrate_measures_and_caches(cache, monkeypatch):
     monkeypatch.setattr(calibration, "CELL_STEPS", 100)
     monkeypatch.setattr(calibration, "GEL_STEPS", 10)
     monkeypatch.setattr(calibration, "GEL_HALF_WIDTHS", (7.0, 9.0))
-    r = calibration.calibrate("cpu", stream=io.StringIO())
+    r = measure.calibrate("cpu", stream=io.StringIO())
     assert calibration.load("cpu") == json.loads(json.dumps(r))
     assert r["cells"]["t_step"] + r["cells"]["t_cell"] > 0 and r["gel"]["t_particle"] + r["gel"]["t_step"] > 0
     assert r["gel"]["build_scale"] > 0 and [s[0] for s in r["cells"]["samples"]] == [1, 64]

@@ -17,7 +17,7 @@ def test_no_import_cycles():
     assert ig.cycles(ig.floors_graph(g)) == []
 
 
-def test_the_library_has_at_most_seven_floors():
+def test_the_library_has_at_most_max_floors():
     chain = ig.longest_chain(ig.floors_graph(ig.graph(ROOT)))
     assert len(chain) <= ig.MAX_FLOORS, " -> ".join(chain)
 

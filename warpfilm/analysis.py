@@ -9,7 +9,6 @@ anything with ``.cells`` (a mapping with ``position`` (n,3) µm, ``director`` (n
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -17,6 +16,9 @@ import numpy as np
 
 __all__ = ["as_frame", "StressInvariants", "Nematic", "Interface", "BipolarOrder", "Shape", "Fields", "TimeSeries",
            "q_tensor", "SB_RANDOM", "bipolar_layer", "contact_angle_tangent"]
+
+
+from .results import _computed_property, _Result, _ro  # noqa: F401 (the analysis API's base, shared)
 
 
 @dataclass
@@ -32,31 +34,6 @@ def as_frame(cells: dict, time: float = 0.0):
     c.setdefault("length", np.zeros(n))
     c.setdefault("radius", np.full(n, 0.8))
     return _DictFrame(c, time)
-
-
-def _ro(a):
-    a = np.asarray(a)
-    a = a.view()
-    a.flags.writeable = False
-    return a
-
-
-class _Result:
-    def _need(self):
-        if not getattr(self, "_done", False):
-            raise RuntimeError(f"{type(self).__name__}: call .compute(frame) first")
-
-
-def _computed_property(fn):
-    """A result of ``.compute`` as a read-only property that raises until ``.compute`` has
-    run (freud's ``_computed_property``)."""
-
-    @functools.wraps(fn)
-    def get(self):
-        self._need()
-        return fn(self)
-
-    return property(get)
 
 
 def q_tensor(director: np.ndarray) -> np.ndarray:

@@ -120,7 +120,7 @@ def _cmd_run(args):
         raise ParameterError("--calibrate goes with --check (warpfilm run SCENE --check --calibrate)")
     if args.check:
         if args.calibrate:
-            from .calibration import calibrate
+            from .measure import calibrate
 
             calibrate(device or "cpu")
         return _check_scene(scene, device, settings)

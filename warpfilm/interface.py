@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from warpfilm.analysis import _computed_property, _Result, _ro
+from warpfilm.results import _computed_property, _Result, _ro
 
 __all__ = ["LocalInterface", "bipolar_per_cell"]
 

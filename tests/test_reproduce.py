@@ -257,14 +257,14 @@ def test_report_marks_missing_points_and_says_the_size(tmp_path, capsys):
 
 def test_report_reads_the_cpu_size_tables(tmp_path):
     """benchmarks/results' CSV tables stand in for the CPU-size workspaces: the report's claim 2
-    table repeats docs/reproduction.md's 9 h contact angles."""
+    table repeats docs/reproduction.md's 9 h values (the re-run of 2026-12-25: height at 10 Pa)."""
     root = Path(__file__).resolve().parent.parent
     path = write_report({}, tmp_path / "rep", claims=[2],
                         tables={"dome-lens-medium": root / "benchmarks" / "results" / "study_dome-lens-medium.csv"})
     md = path.read_text()
     assert "**`dome-lens-medium`** (medium size; 18 of 18 runs done, at 9 h;" in md
     row = next(ln for ln in md.splitlines() if ln.startswith("| 10 | 3 of 3 |"))
-    assert row.split("|")[3].strip() == "35.8 ± 4.2"
+    assert "6.36 ± 0.75" in [c.strip() for c in row.split("|")]
 
 
 def test_reproduce_help_and_bad_input(capsys):

@@ -511,7 +511,7 @@ def claim2(W, out, files):
             v = ws3.f(col)
             groups = [[v[i] for i in last if np.isclose(mod[i], m)] for m in mods]
             if col == "contact_angle_deg":
-                errorbar(ax, mods, groups, label + ", Σ₀ = 150", ls=ls)
+                errorbar(ax, mods, groups, label + ", Σ₀ = 150, tangent (the default)", ls=ls)
                 what = "contact angle [deg]"
             print(f"  {name}, {what} at {time_label(ws3, last)}: "
                   + "; ".join(f"{m:g} Pa: {fmt(g)}" for m, g in zip(mods, groups)))

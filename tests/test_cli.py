@@ -152,6 +152,24 @@ def test_estimates_agree_with_the_measured_runs():
     assert fast["steps"] == 2100 and 4.6 / 1.5 < fast["cpu"]["total_s"] < 4.6 * 1.5
 
 
+def test_estimate_counts_the_active_region():
+    """With the active region the estimate steps only the particles within R_act along the run:
+    fewer on average than the network's, so the run is cheaper than with the region off, and the
+    reference H100 estimate of the paper-size G-II 12 h is within 1.3x of the measured run
+    (139.9 s in all with the region, 167.7 s without; benchmarks/RESULTS.md, Issue 36)."""
+    from warpfilm.runner import estimate_wall
+    from warpfilm.scene import load_scene
+
+    ref = {"cpu": None, "cuda": None}
+    on = estimate_wall(load_scene("g2"), rates=ref)
+    off = estimate_wall(load_scene("g2", ['gel.active_region="off"']), rates=ref)
+    assert on["particles"] == off["particles"] == pytest.approx(off["particles_stepped_mean"])
+    assert 0.3 * on["particles"] < on["particles_stepped_mean"] < 0.9 * on["particles"]
+    assert on["cpu"]["total_s"] < off["cpu"]["total_s"] and on["cuda"]["total_s"] < off["cuda"]["total_s"]
+    assert 139.9 / 1.3 < on["cuda"]["total_s"] < 139.9 * 1.3
+    assert 167.7 / 1.3 < off["cuda"]["total_s"] < 167.7 * 1.3
+
+
 def test_gel_scene_without_cell_gel_warns_naming_the_effect():
     eff = 'effects=["cell_contact", "growth", "substrate", "noise", "gel", "gel_substrate"]'
     r = run_cli("run", "g2-small", "--check", "--set", eff)

@@ -14,8 +14,8 @@ from warpfilm.params import ParameterError
 from warpfilm.runner import build, scene_region
 from warpfilm.scene import load_scene
 from warpfilm.simulation import FineRegionExceeded
-from warpfilm.terms.base import Accumulators
 from warpfilm.terms.gel import GelNetwork, GelSubstrate
+from warpfilm.testing import assert_gel_forces_are_minus_gradient, gel_energy_forces
 
 SMALL = ["box.lo=[-14.0,-14.0,0.0]", "box.hi=[14.0,14.0,12.0]", 'gel.grading="on"', "gel.fine_radius=9",
          "gel.grading_ratio=1.5", "gel.max_spacing=4"]
@@ -88,13 +88,6 @@ def test_held_particles_do_not_move_and_the_region_never_shrinks(active):
         assert not np.any(s.gel_v.numpy()[n1:])
 
 
-def _energy_forces(model, state, terms):
-    acc = Accumulators(model, 2, energy=True)
-    for t in terms:
-        for op in t.ops(model, state, acc, 0.0):
-            op()
-    return acc.gel_energy.numpy().astype(np.float64).sum(), acc.gel_f.numpy().astype(np.float64).copy()
-
 
 @pytest.mark.parametrize("layout", ["scatter", "gather"])
 def test_forces_are_the_energy_gradient_across_the_active_front(layout):
@@ -109,29 +102,20 @@ def test_forces_are_the_energy_gradient_across_the_active_front(layout):
     st = sim.state
     x = g.x_ref.numpy()
     rng = np.random.default_rng(11)
-    _energy_forces(model, st, terms)  # the counts for the seed cell
+    gel_energy_forces(model, st, terms)  # the counts for the seed cell
     n_act, n_halo, _ = g.active_counts()
     assert 0 < n_act < n_halo < g.count
     xd = x.copy()
     xd[:n_act] += rng.normal(scale=0.05, size=(n_act, 3))
     # squeeze a few active pairs inside the excluded volume's reach (unbonded, fine)
     st.gel_x.assign(xd)
-    e0, f = _energy_forces(model, st, terms)
+    e0, f = gel_energy_forces(model, st, terms)
     assert np.all(f[n_act:] == 0.0)
     bj, bn = g.bond_j.numpy(), g.bond_n.numpy()
     front = [i for i in range(n_act) if np.any(bj[i, :bn[i]] >= n_act)]
     assert len(front) > 10
     picks = front[:: max(1, len(front) // 8)][:8]
-    h = 1e-6
-    for i in picks:
-        for a in range(3):
-            es = []
-            for sgn in (1, -1):
-                xx = xd.copy()
-                xx[i, a] += sgn * h
-                st.gel_x.assign(xx)
-                es.append(_energy_forces(model, st, terms)[0])
-            np.testing.assert_allclose(f[i, a], -(es[0] - es[1]) / (2 * h), atol=2e-6 * max(1.0, np.abs(f).max()))
+    assert_gel_forces_are_minus_gradient(model, st, terms, xd, f, picks)
 
 
 def test_with_every_particle_active_the_trajectory_is_that_of_the_region_off():

@@ -12,8 +12,8 @@ from warpfilm.grading import FineRegion, fine_radius
 from warpfilm.runner import build, resume, start
 from warpfilm.scene import load_scene
 from warpfilm.simulation import FineRegionExceeded
-from warpfilm.terms.base import Accumulators
 from warpfilm.terms.gel import GelNetwork, GelSubstrate
+from warpfilm.testing import assert_gel_forces_are_minus_gradient, gel_energy_forces
 
 GRADED = ['gel.grading="on"', "gel.fine_radius=5", "gel.grading_ratio=1.5", "gel.max_spacing=4"]
 
@@ -36,6 +36,27 @@ def test_spacing_field_grows_by_the_ratio_and_is_capped():
     pts = r.sample((-30, -30, -30), (30, 30, 30), rng)
     expect = r.expected_count((-30, -30, -30), (30, 30, 30), cell=0.5)
     assert abs(pts.shape[0] - expect) < 4 * np.sqrt(expect)
+
+
+def test_count_within_a_ball_is_the_balls_share_of_the_density():
+    """``expected_count_within`` (the estimate's active region): a uniform field gives ρ₀·(4/3)πr³
+    inside the box, the whole box's count beyond its corners, and on a graded field the count of
+    points sampled at its density inside each ball."""
+    p = wf.Parameters(gel=wf.GelParams(grading="on", grading_ratio=1.2, max_spacing=4.0))
+    a0 = p.gel.spacing
+    lo, hi = (-30, -30, -30), (30, 30, 30)
+    uniform = FineRegion.of(p, (0.0, 0.0, 0.0), 1e3)
+    got = uniform.expected_count_within(lo, hi, [20.0, 5.0, 100.0], cell=0.5)
+    np.testing.assert_allclose(got[:2], 4.0 / 3.0 * np.pi * np.array([20.0, 5.0]) ** 3 / a0**3, rtol=0.02)
+    assert got[2] == pytest.approx(uniform.expected_count(lo, hi, cell=0.5), rel=1e-9)
+    r = FineRegion.of(p, (2.0, -1.0, 0.0), 10.0)
+    pts = r.sample(lo, hi, np.random.default_rng(5))
+    d = np.linalg.norm(pts - np.array(r.centre), axis=1)
+    radii = np.array([8.0, 15.0, 25.0, 40.0])
+    expect = r.expected_count_within(lo, hi, radii, cell=0.5)
+    assert np.all(np.diff(expect) > 0)
+    for rad, e in zip(radii, expect):
+        assert abs(np.sum(d <= rad) - e) < 4 * np.sqrt(e) + 0.01 * e
 
 
 def test_fine_radius_is_sized_from_the_scene():
@@ -77,13 +98,6 @@ def test_graded_network_is_stress_free_at_rest_and_coarse_far_away(graded):
     assert gel.count < 0.5 * estimate_particles(uniform)
 
 
-def _energy_forces(model, state, terms):
-    acc = Accumulators(model, 2, energy=True)
-    for t in terms:
-        for op in t.ops(model, state, acc, 0.0):
-            op()
-    return acc.gel_energy.numpy().sum(), acc.gel_f.numpy().copy()
-
 
 def test_forces_are_the_energy_gradient_across_the_transition():
     """A float64 graded block: springs, angles (k_ζ ∝ s³), excluded volume and the gel on glass
@@ -99,21 +113,12 @@ def test_forces_are_the_energy_gradient_across_the_transition():
     xd = x + rng.normal(scale=0.03, size=x.shape)
     st = sim.state
     st.gel_x.assign(xd)
-    e0, f = _energy_forces(model, st, terms)
+    e0, f = gel_energy_forces(model, st, terms)
     r = np.linalg.norm(x - np.asarray(gel.region.centre), axis=1)
     edge = np.flatnonzero(np.abs(r - gel.region.radius) < 1.5)
     picks = [i for i in edge if gel.bond_n.numpy()[i] > 4][:6] + list(np.flatnonzero(hs > 1.5)[:4])
     assert any(hs[i] == 1.0 for i in picks) and any(hs[i] > 1.0 for i in picks)
-    h = 1e-6
-    for i in picks:
-        for a in range(3):
-            es = []
-            for sgn in (1, -1):
-                xx = xd.copy()
-                xx[i, a] += sgn * h
-                st.gel_x.assign(xx)
-                es.append(_energy_forces(model, st, terms)[0])
-            np.testing.assert_allclose(f[i, a], -(es[0] - es[1]) / (2 * h), atol=2e-6 * max(1.0, np.abs(f).max()))
+    assert_gel_forces_are_minus_gradient(model, st, terms, xd, f, picks)
 
 
 def test_per_particle_constants_scale_with_the_local_spacing():
@@ -135,7 +140,7 @@ def test_per_particle_constants_scale_with_the_local_spacing():
     xd[1, 0] += eps
     xd[3, 0] += eps
     st.gel_x.assign(xd)
-    _, f = _energy_forces(model, st, [GelNetwork(model, 2)])
+    _, f = gel_energy_forces(model, st, [GelNetwork(model, 2)])
     assert f[0, 0] > 0 and f[2, 0] > 0
     np.testing.assert_allclose(f[2, 0] / f[0, 0], 4.0, rtol=1e-9)
 

@@ -83,6 +83,14 @@ def estimate_particles(model, region: FineRegion | None = None) -> float:
     return gp.number_density * (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - z0)
 
 
+def estimate_particles_within(model, region: FineRegion, radii) -> np.ndarray:
+    """Gel particles of a graded box (``estimate_particles``' count) within each of ``radii`` [µm]
+    of the fine region's centre: the active region's particles at those R_act."""
+    gp, b = model.params.gel, model.box
+    z0 = max(b.lo[2], gp.particle_radius - gel_equilibrium_overlap(gp)) if model.has("substrate") else b.lo[2]
+    return gp.number_density * gp.spacing**3 * region.expected_count_within((b.lo[0], b.lo[1], z0), b.hi, radii)
+
+
 class Gel:
     """The gel network of a model (constant during a run) and its derived constants.
 

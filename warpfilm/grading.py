@@ -59,23 +59,28 @@ def seed_ball(positions) -> tuple:
     return c, float(np.linalg.norm(x - c, axis=1).max())
 
 
+def colony_radius(params, effects, n_cells: float) -> float:
+    """The radius [µm] of a biofilm of ``n_cells`` cells of mean length (L₀ + L_max)/2 at
+    ``PACKING_FRACTION``: on glass a lens ``SPREAD_ON_GLASS`` × the hemisphere of that volume,
+    embedded ``SPREAD_EMBEDDED`` × the ball (the fine region's and the estimates' colony)."""
+    c = params.cell
+    length = 0.5 * (c.newborn_length + c.division_length)
+    v_cell = math.pi * c.radius**2 * length + 4.0 / 3.0 * math.pi * c.radius**3
+    vol = float(n_cells) * v_cell / PACKING_FRACTION
+    if "substrate" in effects:
+        return SPREAD_ON_GLASS * (3.0 * vol / (2.0 * math.pi)) ** (1.0 / 3.0)
+    return SPREAD_EMBEDDED * (3.0 * vol / (4.0 * math.pi)) ** (1.0 / 3.0)
+
+
 def fine_radius(params, effects, n_seed: int, settings: dict, seed_radius: float = 0.0) -> float:
-    """R_f [µm]: ``gel.fine_radius``, or for 0 the expected biofilm's radius (``expected_cells``
-    cells of mean length (L₀ + L_max)/2 at ``PACKING_FRACTION``; on glass a lens
-    ``SPREAD_ON_GLASS`` × the hemisphere of that volume, embedded ``SPREAD_EMBEDDED`` × the ball)
-    plus a margin: the void, one dividing cell, the cell–gel reach and three fine spacings, plus
-    ``seed_radius``, the seeds' ball about the region's centre (``seed_ball``; several seeds)."""
+    """R_f [µm]: ``gel.fine_radius``, or for 0 the expected biofilm's radius (``colony_radius`` of
+    ``expected_cells``) plus a margin: the void, one dividing cell, the cell–gel reach and three
+    fine spacings, plus ``seed_radius``, the seeds' ball about the region's centre (``seed_ball``;
+    several seeds)."""
     gp, c = params.gel, params.cell
     if gp.fine_radius > 0:
         return float(gp.fine_radius)
-    n = expected_cells(params, effects, n_seed, settings)
-    length = 0.5 * (c.newborn_length + c.division_length)
-    v_cell = math.pi * c.radius**2 * length + 4.0 / 3.0 * math.pi * c.radius**3
-    vol = n * v_cell / PACKING_FRACTION
-    if "substrate" in effects:
-        r = SPREAD_ON_GLASS * (3.0 * vol / (2.0 * math.pi)) ** (1.0 / 3.0)
-    else:
-        r = SPREAD_EMBEDDED * (3.0 * vol / (4.0 * math.pi)) ** (1.0 / 3.0)
+    r = colony_radius(params, effects, expected_cells(params, effects, n_seed, settings))
     margin = c.division_length + 2.0 * (c.radius + gp.particle_radius) + 3.0 * gp.spacing
     return float(max(r, gp.void_radius) + margin + float(seed_radius))
 
@@ -122,18 +127,35 @@ class FineRegion:
             left -= k
         return np.concatenate(out) if out else np.zeros((0, 3))
 
-    def expected_count(self, lo, hi, cell: float = 1.0) -> float:
-        """∫ ρ₀ s⁻³ dV over the box (midpoint rule on cubes of ``cell`` µm, or a₀ if smaller)."""
+    def _grid(self, lo, hi, cell: float):
+        """Midpoints of cubes of about ``cell`` µm filling the box, one z layer at a time: yields
+        (points (k, 3), cube volume)."""
         lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
         n = np.maximum(1, np.ceil((hi - lo) / cell).astype(int))
         d = (hi - lo) / n
         xs = [lo[a] + d[a] * (np.arange(n[a]) + 0.5) for a in range(3)]
-        total = 0.0
         gx, gy = np.meshgrid(xs[0], xs[1], indexing="ij")
         for z in xs[2]:
-            pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, z)], axis=1)
-            total += float(np.sum(self.scale(pts) ** -3.0))
-        return total * float(np.prod(d)) / self.a0**3
+            yield np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, z)], axis=1), float(np.prod(d))
+
+    def expected_count(self, lo, hi, cell: float = 1.0) -> float:
+        """∫ ρ₀ s⁻³ dV over the box (midpoint rule on cubes of about ``cell`` µm)."""
+        return float(sum(np.sum(self.scale(pts) ** -3.0) * dv for pts, dv in self._grid(lo, hi, cell))) / self.a0**3
+
+    def expected_count_within(self, lo, hi, radii, cell: float = 1.0) -> np.ndarray:
+        """∫ ρ₀ s⁻³ dV over the box ∩ the ball of each radius in ``radii`` [µm] about the centre
+        (the same rule as ``expected_count``, which a radius beyond the box's corners equals)."""
+        radii = np.asarray(radii, dtype=np.float64)
+        edges = np.sort(radii.ravel())
+        out = np.zeros(edges.shape[0])
+        c = np.asarray(self.centre)
+        for pts, dv in self._grid(lo, hi, cell):
+            r = np.linalg.norm(pts - c, axis=1)
+            w = self.scale(pts) ** -3.0 * dv
+            o = np.argsort(r)
+            cum = np.concatenate([[0.0], np.cumsum(w[o])])
+            out += cum[np.searchsorted(r[o], edges, side="right")]
+        return out[np.searchsorted(edges, radii)] / self.a0**3
 
     def check(self, x: np.ndarray, n: np.ndarray, length: np.ndarray, reach: float):
         """The farthest cell tip's distance from the centre plus ``reach`` (the cell–gel contact

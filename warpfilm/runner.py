@@ -126,13 +126,15 @@ def measured_rates(kind: str):
     return calibration.load("cpu" if kind == "cpu" else "cuda:0")
 
 
-def _calibrated(rates, n, m, graded, scheme, ref_build):
+def _calibrated(rates, n, m, m_step, graded, scheme, ref_build):
     """(build_s, step_s, what) from a calibration (``warpfilm.calibration``): a step costs the
-    scene's per-step overhead (with a gel: the gel scenes') + n·t_cell + m·t_particle."""
+    scene's per-step overhead (with a gel: the gel scenes') + n·t_cell + m_step·t_particle, with
+    ``m`` the gel's particles and ``m_step`` those a step works on (the active region's, along
+    the run like ``n``)."""
     from .calibration import machine_label
 
     c, g = rates["cells"], rates["gel"]
-    step = (g["t_step"] if m else c["t_step"]) + n * c["t_cell"] + m * g["t_particle"]
+    step = (g["t_step"] if m else c["t_step"]) + n * c["t_cell"] + m_step * g["t_particle"]
     step_s = float(np.mean(step))
     if scheme == "global":
         step_s += RATES["cpu"]["global_step_overhead"]  # not calibrated: the reference machine's
@@ -141,13 +143,33 @@ def _calibrated(rates, n, m, graded, scheme, ref_build):
     return build, step_s, what
 
 
+def _active_particles(scene, shim, n, m):
+    """The gel particles a step works on along the run with the active region (docs/model.md §5):
+    R_act = factor × max(void, the colony's radius for ``n`` cells (``grading.colony_radius``) +
+    the seeds' ball + the cell–gel reach and two spacings), rounded out to a whole shell, R_act
+    never shrinking; the particles within R_act (``gel.estimate_particles_within``), over
+    ``gel.step_every`` (the gel is swept every n-th step)."""
+    from .gel import ACTIVE_SHELL, estimate_particles_within
+    from .grading import colony_radius
+
+    p, gp = scene.params, scene.params.gel
+    region = scene_region(scene)
+    seed_r = seed_ball(scene.seeds["position"])[1]
+    reach = p.cell.radius + gp.particle_radius + 2.0 * gp.spacing
+    ext = np.array([max(gp.void_radius, colony_radius(p, scene.effects, v) + seed_r + reach) for v in n])
+    width = ACTIVE_SHELL * gp.spacing
+    r_act = (np.floor(np.maximum.accumulate(gp.active_factor * ext) / width) + 1.0) * width
+    return np.minimum(estimate_particles_within(shim, region, r_act), m) / max(1, int(gp.step_every))
+
+
 def estimate_wall(scene, settings: dict | None = None, rates="auto") -> dict:
     """Expected wall time of ``scene`` per device kind: from this machine's calibrated rates
     (``warpfilm.calibration``, ``warpfilm run --check --calibrate``) where there are any, else from
     the reference machines' measured rates in ``RATES`` (benchmarks/RESULTS.md), labelled so.
     ``rates``: "auto" (the cache), or {"cpu": calibration or None, "cuda": ...}. The colony grows
     as n₀·2^(t/t_double) up to ``stop_count``; the gel particle count is
-    ``gel.estimate_particles``. Returns {"steps", "particles", "cells_end", "cpu": {...},
+    ``gel.estimate_particles``, of which a step works on the active region's (``_active_particles``;
+    "particles_stepped_mean" over the run). Returns {"steps", "particles", "cells_end", "cpu": {...},
     "cuda": {...}} with per device "build_s", "step_s" (mean), "total_s", "what" (where the
     rates come from) and "source" ("this machine" or "reference")."""
     from .gel import estimate_particles
@@ -172,22 +194,24 @@ def estimate_wall(scene, settings: dict | None = None, rates="auto") -> dict:
         n = np.minimum(n, stop)
     out = {"steps": steps, "particles": m, "cells_end": float(n[-1]), "dt": dt}
     graded = "gel" in scene.effects and params.gel.grading == "on"
+    m_step = _active_particles(scene, shim, n, m) if graded and params.gel.active_region == "on" else np.full_like(t, m)
+    out["particles_stepped_mean"] = float(np.mean(m_step))
     here = {k: measured_rates(k) for k in ("cpu", "cuda")} if rates == "auto" else dict(rates or {})
     c = RATES["cpu"]
-    cpu_step = np.mean(n / c["cell_rate"] + m / c["gel_rate"])
+    cpu_step = np.mean(n / c["cell_rate"] + m_step / c["gel_rate"])
     if params.numerics.scheme == "global" and "growth" in scene.effects:
         cpu_step += c["global_step_overhead"]
     cpu_build = (c["build_graded_per_particle"] * m if graded else _loglog(c["build"], m)) if m else 0.0
     cpu_what, src = c["what"] + REFERENCE_NOTE, "reference"
     if here.get("cpu"):
-        cpu_build, cpu_step, cpu_what = _calibrated(here["cpu"], n, m, graded, params.numerics.scheme,
+        cpu_build, cpu_step, cpu_what = _calibrated(here["cpu"], n, m, m_step, graded, params.numerics.scheme,
                                                     _loglog(c["build"], m) if m else 0.0)
         src = "this machine"
     out["cpu"] = {"build_s": cpu_build, "step_s": float(cpu_step), "total_s": cpu_build + steps * float(cpu_step),
                   "what": cpu_what, "source": src}
     g = RATES["cuda"]
     cells = np.array([_loglog(g["cells"], max(v, g["cells"][0][0])) for v in n])
-    gel = max(g["gel_floor"], m / g["gel_rate"]) if m else 0.0
+    gel = np.maximum(g["gel_floor"], m_step / g["gel_rate"]) if m else 0.0
     gpu_step = float(np.mean(cells + gel)) if m else float(np.mean(cells))
     # graded: not measured on a GPU; the uniform start-up per particle times the CPU's graded/uniform ratio
     uniform_per_particle = c["build"][-1][1] / c["build"][-1][0]  # the full-size uniform G-II's build
@@ -196,7 +220,7 @@ def estimate_wall(scene, settings: dict | None = None, rates="auto") -> dict:
                          if params.numerics.scheme == "global" else "")
     src = "reference"
     if here.get("cuda"):
-        gpu_build, gpu_step, gwhat = _calibrated(here["cuda"], n, m, graded, "block",
+        gpu_build, gpu_step, gwhat = _calibrated(here["cuda"], n, m, m_step, graded, "block",
                                                  _loglog(c["build"], m) if m else 0.0)
         src = "this machine"
     else:

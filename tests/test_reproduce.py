@@ -2,6 +2,7 @@
 wall limit, pack/unpack, the report's missing points, the CLI. Real runs are a 40 min colony on
 glass (about a second each on the CPU); the claims' own studies only as synthetic workspaces."""
 import json
+import re
 import tarfile
 import time
 from pathlib import Path
@@ -72,7 +73,11 @@ def test_plan_cli_prints_the_runs_in_order_with_estimates(tmp_path, capsys):
                  "--out", str(tmp_path / "ws")]) == 0
     out = capsys.readouterr().out
     assert out.index("repro-claim2-paper (claims 2): 18 runs, 0 done, 18 to run") < out.index("repro-claim8-paper")
-    assert "#1" in out and "≈ 2 min" in out and "(beyond the wall limit)" in out
+    # each run with its estimate (a paper-size G-II 12 h on one H100: about two minutes)
+    first = next(ln for ln in out.splitlines() if ln.rstrip().endswith("#1"))
+    m = re.search(r"≈ (\d+) s|≈ (\d+(?:\.\d+)?) min", first)
+    assert m and 60 <= (float(m.group(1)) if m.group(1) else 60 * float(m.group(2))) <= 240, first
+    assert "(beyond the wall limit)" in out
     assert "fit in the wall limit of 15 min" in out
     assert not (tmp_path / "ws").exists()  # the plan writes nothing
 

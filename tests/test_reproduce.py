@@ -283,3 +283,45 @@ def test_reproduce_help_and_bad_input(capsys):
     assert "--claims '12': '12' is not a claim" in capsys.readouterr().err
     assert main(["reproduce", "--wall-limit", "-5"]) == 2
     assert "--wall-limit -5.0 is not allowed" in capsys.readouterr().err
+
+
+def test_processes_sharing_a_workspace_never_read_its_records_half_written(tmp_path):
+    """Two `warpfilm reproduce` lanes over one workspace: each (re)writes reproduce.json and the
+    study files while the other reads them (a lane once died with a JSON error there). Writers
+    and readers in threads, many rounds: every read parses, and no study is dropped."""
+    import threading
+
+    from warpfilm.reproduce.run import init_workspace
+    from warpfilm.study import open_workspace
+
+    ws = tmp_path / "ws"
+    init_workspace(ws, ["divisions-small"])
+    errors, stop = [], threading.Event()
+
+    def write(names):
+        try:
+            for _ in range(60):
+                init_workspace(ws, names)
+        except Exception as e:  # noqa: BLE001
+            errors.append(e)
+
+    def read():
+        while not stop.is_set():
+            try:
+                json.loads((ws / "reproduce.json").read_text())
+                open_workspace(ws / "studies" / "divisions-small")
+            except Exception as e:  # noqa: BLE001
+                errors.append(e)
+                return
+
+    readers = [threading.Thread(target=read) for _ in range(2)]
+    writers = [threading.Thread(target=write, args=(n,)) for n in (["divisions-small"], ["divisions-small", "contact-law"])]
+    for t in readers + writers:
+        t.start()
+    for t in writers:
+        t.join()
+    stop.set()
+    for t in readers:
+        t.join()
+    assert not errors, errors[:3]
+    assert json.loads((ws / "reproduce.json").read_text())["studies"] == ["contact-law", "divisions-small"]

@@ -62,10 +62,16 @@ def init_workspace(ws, studies) -> Path:
         if not link.exists() and not link.is_symlink():
             link.symlink_to(Path("..") / ".." / "points", target_is_directory=True)
         prepare_workspace(src, d)
+    # several processes may share WS (each re-checks a point before running it): the record is
+    # replaced whole (never seen half written), and its study list also holds every study folder
+    # there, so one process's update cannot drop another's
+    from ..study.status import _write_json
+
     meta = ws / "reproduce.json"
     info = json.loads(meta.read_text()) if meta.is_file() else {"created": time.strftime("%Y-%m-%d %H:%M:%S")}
-    info["studies"] = sorted(set(info.get("studies", [])) | {study_name(s) for s in studies})
-    meta.write_text(json.dumps(info, indent=1))
+    here = {p.name for p in (ws / "studies").iterdir() if (p / "study.toml").is_file()}
+    info["studies"] = sorted(set(info.get("studies", [])) | here | {study_name(s) for s in studies})
+    _write_json(meta, info)
     return ws
 
 

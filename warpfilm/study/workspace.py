@@ -12,7 +12,9 @@ ran with), and renamed to its id (``migrate``); one that does not match is stale
 from __future__ import annotations
 
 import json
+import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -43,9 +45,13 @@ def prepare_workspace(study_src, out) -> tuple[Path, Study]:
     src = str(study_src)
     base_dir = None if src in builtin_studies() else str(Path(src).resolve().parent)
     prev = ws / "study.toml"
-    if prev.exists() and prev.read_text() != st.text:
+    old = prev.read_text() if prev.exists() else None
+    if old is not None and old != st.text:
         sys.stderr.write(f"warpfilm study: {ws}/study.toml is replaced by {src}; points with the same scene are kept\n")
-    prev.write_text(st.text)
+    if old != st.text:  # replaced whole: another process reading the workspace never sees half of it
+        tmp = prev.with_name(f"study.toml.tmp{os.getpid()}.{threading.get_ident()}")
+        tmp.write_text(st.text)
+        os.replace(tmp, prev)
     _write_json(ws / "study.json", {"source": src, "base_dir": base_dir, "name": st.name,
                                     "created": time.strftime("%Y-%m-%d %H:%M:%S")})
     return ws, st

@@ -24,6 +24,7 @@ lens on glass, plus a margin for the displaced gel. Cells only ever meet fine ge
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -144,18 +145,13 @@ class FineRegion:
 
     def expected_count_within(self, lo, hi, radii, cell: float = 1.0) -> np.ndarray:
         """∫ ρ₀ s⁻³ dV over the box ∩ the ball of each radius in ``radii`` [µm] about the centre
-        (the same rule as ``expected_count``, which a radius beyond the box's corners equals)."""
-        radii = np.asarray(radii, dtype=np.float64)
-        edges = np.sort(radii.ravel())
-        out = np.zeros(edges.shape[0])
-        c = np.asarray(self.centre)
-        for pts, dv in self._grid(lo, hi, cell):
-            r = np.linalg.norm(pts - c, axis=1)
-            w = self.scale(pts) ** -3.0 * dv
-            o = np.argsort(r)
-            cum = np.concatenate([[0.0], np.cumsum(w[o])])
-            out += cum[np.searchsorted(r[o], edges, side="right")]
-        return out[np.searchsorted(edges, radii)] / self.a0**3
+        (the same rule as ``expected_count``, which a radius beyond the box's corners equals):
+        the cubes' weights binned by their centre's distance in steps of ``cell``/4, cached per
+        region and box, then interpolated (exact at the bins' edges)."""
+        lo = tuple(float(v) for v in np.asarray(lo, dtype=np.float64).reshape(3))
+        hi = tuple(float(v) for v in np.asarray(hi, dtype=np.float64).reshape(3))
+        edges, cum = _count_curve(self, lo, hi, float(cell))
+        return np.interp(np.asarray(radii, dtype=np.float64), edges, cum) / self.a0**3
 
     def check(self, x: np.ndarray, n: np.ndarray, length: np.ndarray, reach: float):
         """The farthest cell tip's distance from the centre plus ``reach`` (the cell–gel contact
@@ -168,3 +164,19 @@ class FineRegion:
         d = np.maximum(np.linalg.norm(x + half - c, axis=1), np.linalg.norm(x - half - c, axis=1)) + reach
         i = int(np.argmax(d))
         return float(d[i]), i
+
+
+@functools.lru_cache(maxsize=16)
+def _count_curve(region: FineRegion, lo: tuple, hi: tuple, cell: float):
+    """(edges [µm], ∫ ρ₀a₀³ s⁻³ dV within each edge) of ``FineRegion.expected_count_within``."""
+    c = np.asarray(region.centre)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    rmax = float(np.linalg.norm(corners - c, axis=1).max())
+    step = 0.25 * cell
+    edges = np.arange(0.0, rmax + 2.0 * step, step)
+    hist = np.zeros(edges.shape[0])
+    for pts, dv in region._grid(lo, hi, cell):
+        r = np.linalg.norm(pts - c, axis=1)
+        k = np.minimum(np.ceil(r / step).astype(np.int64), edges.shape[0] - 1)
+        hist += np.bincount(k, weights=region.scale(pts) ** -3.0 * dv, minlength=edges.shape[0])
+    return edges, np.cumsum(hist)

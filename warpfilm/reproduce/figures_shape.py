@@ -165,8 +165,26 @@ def claim2(W, out, files):
         for k, s0 in enumerate(ws4.values("substrate.adhesion")):
             ii = [i for i in last if np.isclose(sig[i], float(s0))]
             mods = sorted({mod[i] for i in ii})
-            groups = [[ang[i] for i in ii if np.isclose(mod[i], m)] for m in mods]
-            errorbar(ax, mods, groups, f"{MEDIUM_LABEL}, Σ₀ = {float(s0):g}", ls=":", marker="sv"[k % 2])
+            # at CPU size the cap from the centres reads these small colonies (docs/analysis.md): drawn
+            # when the run files are there, the table's default (tangent) otherwise; both printed
+            est = _angle_estimators(ws4, ii)
+            if est:
+                cap = dict(zip(ii, est["cap_centres"]))
+                groups = [[cap[i] for i in ii if np.isclose(mod[i], m) and np.isfinite(cap[i])] for m in mods]
+                errorbar(ax, mods, groups, f"{MEDIUM_LABEL}, Σ₀ = {float(s0):g}, cap from the centres", ls=":",
+                         marker="sv"[k % 2])
+                for col, vals in est.items():
+                    by = dict(zip(ii, vals))
+                    print(f"  dome-lens-sigma-medium, Σ₀ = {float(s0):g} pN/µm, contact angle [deg] by {col} (from the "
+                          f"run files) at {time_label(ws4, ii)}: " + "; ".join(
+                              f"{m:g} Pa: {fmt([by[i] for i in ii if np.isclose(mod[i], m) and np.isfinite(by[i])])}"
+                              for m in mods))
+                _stiff_minus_soft(ws4, ii, mods, f"dome-lens-sigma-medium, Σ₀ = {float(s0):g} pN/µm",
+                                  est["cap_centres"], " (cap from the centres)")
+            else:
+                groups = [[ang[i] for i in ii if np.isclose(mod[i], m)] for m in mods]
+                errorbar(ax, mods, groups, f"{MEDIUM_LABEL}, Σ₀ = {float(s0):g}, tangent (the default)", ls=":",
+                         marker="sv"[k % 2])
             for col, name in (("contact_angle_deg", "contact angle [deg]"), ("aspect_ratio", "aspect ratio h/r"),
                               ("vertical_fraction", "vertical fraction"), ("on_glass_fraction", "on-glass fraction")):
                 v = ws4.f(col)

@@ -325,3 +325,32 @@ def test_processes_sharing_a_workspace_never_read_its_records_half_written(tmp_p
         t.join()
     assert not errors, errors[:3]
     assert json.loads((ws / "reproduce.json").read_text())["studies"] == ["contact-law", "divisions-small"]
+
+
+def test_a_shard_takes_its_own_points_first_then_the_others_left(tmp_path, tiny, monkeypatch):
+    """--shard i/N: every N-th point of the whole plan from the i-th first — the same share when
+    the lane is started again after other lanes did some points (a restarted lane once took
+    another's share and left points undone) — then the other shards' points not yet taken."""
+    import io
+
+    import warpfilm.study as study
+    from warpfilm.study import load_study
+
+    ws = tmp_path / "ws"
+    real = study.run_point
+    pts = [p.id for p in load_study(tiny).points]
+    ran = []
+
+    def record(d, *a):
+        ran.append(Path(d).name)
+        return real(d, *a)
+    monkeypatch.setattr(study, "run_point", record)
+    # another lane has done point 0 already: shard 1/2 still starts with points 1 and 3
+    from warpfilm.reproduce.run import init_workspace
+
+    init_workspace(ws, [tiny])
+    st = load_study(tiny)
+    real(ws / "points" / pts[0], st.points[0].data, st.quantities, st.times, "cpu")
+    r = run_plan(ws, [2], "medium", device="cpu", studies=[(tiny, [2])], stream=io.StringIO(), shard=(1, 2))
+    assert ran == [pts[1], pts[3], pts[2]], ran  # its own share (1, 3), then the other shard's left (2)
+    assert (r.done, r.skipped_done, r.left) == (3, 1, 0)

@@ -276,8 +276,8 @@ def run_plan(ws, claims, size, device=None, wall_limit=None, start_late=False, s
              studies=None, write_tables=True) -> RunResult:
     """Run the points of the claims' studies at ``size`` that are not done into the workspace
     ``ws`` (``init_workspace``), in priority order, on ``device``, for at most ``wall_limit`` [s]
-    of wall time. ``shard``: (i, n): only every n-th point left, from the i-th (one process per
-    GPU). ``studies``: [(study, claims)] instead of the claims' (tests)."""
+    of wall time. ``shard``: (i, n): every n-th point of the plan, from the i-th, first, then the
+    other shards' points not yet taken (one process per GPU or CPU lane). ``studies``: [(study, claims)] instead of the claims' (tests)."""
     from ..study import effective_state, load_study, read_status, run_point
 
     order = ordered_studies(claims, size) if studies is None else studies
@@ -291,6 +291,7 @@ def run_plan(ws, claims, size, device=None, wall_limit=None, start_late=False, s
             if p.id in seen:
                 continue
             seen.add(p.id)
+            p_index = len(seen) - 1  # the point's place in the whole plan: the shards' stable key
             state = effective_state(read_status(ws / "points" / p.id))
             if state == "done":
                 res.skipped_done += 1
@@ -300,10 +301,15 @@ def run_plan(ws, claims, size, device=None, wall_limit=None, start_late=False, s
                 stream.write(f"  point {p.id} ({name}: {_label(p)}) looks running (fresh heartbeat): left to "
                              "whoever runs it\n")
             else:
-                todo.append((name, st, p))
+                todo.append((p_index, name, st, p))
     if shard is not None:
+        # this lane's share first (every n-th point of the whole plan, from the i-th: the same share
+        # whenever the lane starts, whatever the others have done), then the others' in order —
+        # each point's state is re-read just before it runs, so a point another lane took is
+        # skipped and a lane that stopped early leaves nothing undone
         i, n = shard
-        todo = todo[i::n]
+        todo = [t for t in todo if t[0] % n == i] + [t for t in todo if t[0] % n != i]
+    todo = [t[1:] for t in todo]
     stream.write(f"warpfilm reproduce: size {size}, claims {', '.join(map(str, claims))}; {res.skipped_done} points "
                  f"done before, {len(todo)} to run{f' (shard {shard[0]}/{shard[1]})' if shard else ''} on "
                  f"{device or 'the default device'} in {ws}"

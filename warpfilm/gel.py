@@ -25,7 +25,7 @@ import time
 import numpy as np
 import warp as wp
 
-from .grading import FineRegion, seed_ball
+from .grading import FineRegion, colony_radius, seed_ball
 from .kernels.gel_active import gel_active_kernels
 from .kernels.gel_network import gel_network_kernels
 from .params import ParameterError
@@ -89,6 +89,21 @@ def estimate_particles_within(model, region: FineRegion, radii) -> np.ndarray:
     gp, b = model.params.gel, model.box
     z0 = max(b.lo[2], gp.particle_radius - gel_equilibrium_overlap(gp)) if model.has("substrate") else b.lo[2]
     return gp.number_density * gp.spacing**3 * region.expected_count_within((b.lo[0], b.lo[1], z0), b.hi, radii)
+
+
+def active_particles_along(model, region: FineRegion, seed_radius: float, n, m: float) -> np.ndarray:
+    """The gel particles a step works on with the active region (docs/model.md §5) while the colony
+    has ``n`` cells (an array along the run): R_act = factor × max(void, the colony's radius
+    (``grading.colony_radius``) + ``seed_radius`` (the seeds' ball) + the cell–gel reach and two
+    spacings), rounded out to a whole shell and never shrinking; the particles within it
+    (``estimate_particles_within``, at most ``m``), over ``gel.step_every`` (one sweep every n-th step)."""
+    p, gp = model.params, model.params.gel
+    effects = [e for e in ("substrate",) if model.has(e)]
+    reach = p.cell.radius + gp.particle_radius + 2.0 * gp.spacing
+    ext = np.array([max(gp.void_radius, colony_radius(p, effects, v) + seed_radius + reach) for v in n])
+    width = ACTIVE_SHELL * gp.spacing
+    r_act = (np.floor(np.maximum.accumulate(gp.active_factor * ext) / width) + 1.0) * width
+    return np.minimum(estimate_particles_within(model, region, r_act), m) / max(1, int(gp.step_every))
 
 
 class Gel:

@@ -143,36 +143,17 @@ def _calibrated(rates, n, m, m_step, graded, scheme, ref_build):
     return build, step_s, what
 
 
-def _active_particles(scene, shim, n, m):
-    """The gel particles a step works on along the run with the active region (docs/model.md §5):
-    R_act = factor × max(void, the colony's radius for ``n`` cells (``grading.colony_radius``) +
-    the seeds' ball + the cell–gel reach and two spacings), rounded out to a whole shell, R_act
-    never shrinking; the particles within R_act (``gel.estimate_particles_within``), over
-    ``gel.step_every`` (the gel is swept every n-th step)."""
-    from .gel import ACTIVE_SHELL, estimate_particles_within
-    from .grading import colony_radius
-
-    p, gp = scene.params, scene.params.gel
-    region = scene_region(scene)
-    seed_r = seed_ball(scene.seeds["position"])[1]
-    reach = p.cell.radius + gp.particle_radius + 2.0 * gp.spacing
-    ext = np.array([max(gp.void_radius, colony_radius(p, scene.effects, v) + seed_r + reach) for v in n])
-    width = ACTIVE_SHELL * gp.spacing
-    r_act = (np.floor(np.maximum.accumulate(gp.active_factor * ext) / width) + 1.0) * width
-    return np.minimum(estimate_particles_within(shim, region, r_act), m) / max(1, int(gp.step_every))
-
-
 def estimate_wall(scene, settings: dict | None = None, rates="auto") -> dict:
     """Expected wall time of ``scene`` per device kind: from this machine's calibrated rates
     (``warpfilm.calibration``, ``warpfilm run --check --calibrate``) where there are any, else from
     the reference machines' measured rates in ``RATES`` (benchmarks/RESULTS.md), labelled so.
     ``rates``: "auto" (the cache), or {"cpu": calibration or None, "cuda": ...}. The colony grows
     as n₀·2^(t/t_double) up to ``stop_count``; the gel particle count is
-    ``gel.estimate_particles``, of which a step works on the active region's (``_active_particles``;
+    ``gel.estimate_particles``, of which a step works on the active region's (``gel.active_particles_along``;
     "particles_stepped_mean" over the run). Returns {"steps", "particles", "cells_end", "cpu": {...},
     "cuda": {...}} with per device "build_s", "step_s" (mean), "total_s", "what" (where the
     rates come from) and "source" ("this machine" or "reference")."""
-    from .gel import estimate_particles
+    from .gel import active_particles_along, estimate_particles
     from .model import stability_estimate
 
     settings = settings or scene.settings()
@@ -194,7 +175,7 @@ def estimate_wall(scene, settings: dict | None = None, rates="auto") -> dict:
         n = np.minimum(n, stop)
     out = {"steps": steps, "particles": m, "cells_end": float(n[-1]), "dt": dt}
     graded = "gel" in scene.effects and params.gel.grading == "on"
-    m_step = _active_particles(scene, shim, n, m) if graded and params.gel.active_region == "on" else np.full_like(t, m)
+    m_step = active_particles_along(shim, scene_region(scene), seed_ball(scene.seeds["position"])[1], n, m) if graded and params.gel.active_region == "on" else np.full_like(t, m)
     out["particles_stepped_mean"] = float(np.mean(m_step))
     here = {k: measured_rates(k) for k in ("cpu", "cuda")} if rates == "auto" else dict(rates or {})
     c = RATES["cpu"]

@@ -47,7 +47,11 @@ def gel_exclusion_kernels(real):
         ``order`` the particles by cell; ``worlds`` B: the cells are B grids of ``dims``, a
         particle's key offset by its world's first (``geometry.cl_world_offset``); ``active`` the
         active region's device counts (``GelNetwork.active``): only active particles move (are
-        checked), the list is built over the halo (i < ``active[1]``)."""
+        checked), the list is built over the halo (i < ``active[1]``). Graded network
+        (``GelNetwork.hscale`` not empty): a pair's reach and skin scale with the mean
+        (sᵢ + sⱼ)/2 of its two scales, a particle's own check with sᵢ, and ``query`` (m,) [µm]
+        is each particle's search radius, ½(sᵢ + s₂ᵢ)(r_ex + skin) with s₂ᵢ the largest scale
+        within two bonds of i (``warpfilm.terms.gel.exclusion_query``); empty when uniform."""
 
         skin: real
         pair_j: wp.array2d(dtype=wp.int32)
@@ -63,6 +67,15 @@ def gel_exclusion_kernels(real):
         order: wp.array(dtype=wp.int32)
         worlds: int
         active: wp.array(dtype=wp.int32)
+        query: wp.array(dtype=real)
+
+    @wp.func
+    def pair_scale(net: GelNetwork, i: int, j: int):
+        """(sᵢ + sⱼ)/2 of a graded network (``hscale``), 1 when uniform: the factor of a pair's
+        reach and of its stiffness (k ℓ²/V then does not depend on the scale, as for the bonds)."""
+        if net.hscale.shape[0] == 0:
+            return real(1.0)
+        return real(0.5) * (net.hscale[i] + net.hscale[j])
 
     @wp.func
     def exclusion_pair(r: vec, d2: real, reach: real, k: real):
@@ -175,13 +188,16 @@ def gel_exclusion_kernels(real):
     # index, so the force sums are in one order whatever the build (and the timing of builds
     # does not change a bit of the result).
     @wp.kernel
-    def pairs_check(pl: GelPairList, x: wp.array(dtype=vec)):
-        """Raise ``rebuild[0]`` when |x − x_build| > skin/2 for this particle."""
+    def pairs_check(net: GelNetwork, pl: GelPairList, x: wp.array(dtype=vec)):
+        """Raise ``rebuild[0]`` when |x − x_build| > sᵢ·skin/2 for this particle (sᵢ = 1 when
+        uniform): no pair's distance then changed by more than its skin ½(sᵢ + sⱼ)·skin."""
         i = wp.tid()
         if i >= pl.active[0]:  # held particles do not move
             return
         d = x[i] - pl.x_build[i]
         h = real(0.5) * pl.skin
+        if pl.query.shape[0] > 0:
+            h = h * net.hscale[i]
         if wp.dot(d, d) > h * h:
             pl.rebuild[0] = 1
 
@@ -214,6 +230,26 @@ def gel_exclusion_kernels(real):
         c = pl.key[i]
         pl.order[pl.start[c] + wp.atomic_add(pl.fill, c, 1)] = i
 
+    @wp.func
+    def pair_insert(net: GelNetwork, pl: GelPairList, i: int, j: int, nb: int, n: int, cap: int):
+        """Add j to row i, kept sorted by index, unless bonded to i; returns the row's new
+        count (it may exceed ``cap``: then the pair is counted, not stored)."""
+        bonded = int(0)
+        for b in range(nb):
+            if net.bond_j[i, b] == j:
+                bonded = 1
+        if bonded != 0:
+            return n
+        if n < cap:
+            s = n
+            while s > 0:
+                if pl.pair_j[i, s - 1] < j:
+                    break
+                pl.pair_j[i, s] = pl.pair_j[i, s - 1]
+                s -= 1
+            pl.pair_j[i, s] = j
+        return n + 1
+
     @wp.kernel
     def pairs_build(
         # Model:
@@ -227,59 +263,58 @@ def gel_exclusion_kernels(real):
         error: wp.array(dtype=wp.int32),
     ):
         """Gated: particle i's unbonded neighbours (not in its bond row) closer than
-        r_ex + skin, sorted by index, and x_build[i] = x[i]. More than the row holds: the run
-        halts on the guard ``ERR_GEL_PAIR_OVERFLOW`` (error[2] the particle). A retired world
-        keeps its list. In a graded network only fine particles (s = 1) have pairs (docs/model.md
-        §5 Decision: the far field's small strains bring no unbonded particles together). With an
-        active region the list holds the halo's particles (i < ``net.active[1]``), the pairs
-        among them."""
+        r_ex + skin (in a graded network ½(sᵢ + sⱼ)(r_ex + skin), searched within ``query[i]``),
+        sorted by index, and x_build[i] = x[i]. More than the row holds: the run halts on the
+        guard ``ERR_GEL_PAIR_OVERFLOW`` (error[2] the particle). A retired world keeps its list.
+        With an active region the list holds the halo's particles (i < ``net.active[1]``), the
+        pairs among them."""
         i = wp.tid()
         if pl.rebuild[0] == 0 or live[net_world(net, i)] == 0 or i >= net.active[1]:
             return
-        graded = net.hscale.shape[0] > 0
         xi = x[i]
-        if graded:
-            if net.hscale[i] > real(1.0):
-                pl.pair_n[i] = 0
-                pl.x_build[i] = xi
-                return
-        reach = p.exclusion_distance + pl.skin
-        reach2 = reach * reach
         cap = pl.pair_j.shape[1]
         nb = net.bond_n[i]
         n = int(0)
         key0 = g.cl_world_offset(net_world(net, i), pl.dims)
-        cells, ncells = g.cl_cells(xi, reach, pl.inv_width, pl.dims)
-        for t in range(ncells):
-            c = key0 + cells[t]
-            q = pl.start[c]
-            q_end = q + pl.count[c]
-            while q < q_end:
-                j = pl.order[q]
-                q += 1
-                if j == i:
-                    continue
-                if graded:
-                    if net.hscale[j] > real(1.0):
+        width = p.exclusion_distance + pl.skin
+        if pl.query.shape[0] == 0:
+            reach2 = width * width
+            cells, ncells = g.cl_cells(xi, width, pl.inv_width, pl.dims)
+            for t in range(ncells):
+                c = key0 + cells[t]
+                q = pl.start[c]
+                q_end = q + pl.count[c]
+                while q < q_end:
+                    j = pl.order[q]
+                    q += 1
+                    if j == i:
                         continue
-                r = x[j] - xi
-                if wp.dot(r, r) >= reach2:
-                    continue
-                bonded = int(0)
-                for b in range(nb):
-                    if net.bond_j[i, b] == j:
-                        bonded = 1
-                if bonded == 0:
-                    if n < cap:
-                        # insertion into the sorted row
-                        s = n
-                        while s > 0:
-                            if pl.pair_j[i, s - 1] < j:
-                                break
-                            pl.pair_j[i, s] = pl.pair_j[i, s - 1]
-                            s -= 1
-                        pl.pair_j[i, s] = j
-                    n += 1
+                    r = x[j] - xi
+                    if wp.dot(r, r) >= reach2:
+                        continue
+                    n = pair_insert(net, pl, i, j, nb, n, cap)
+        else:
+            # graded: the cells within query[i] (a cube of up to dims cells per axis)
+            rq = pl.query[i]
+            x0, nx = g.cl_span(xi[0] - rq, xi[0] + rq, pl.inv_width, pl.dims[0])
+            y0, ny = g.cl_span(xi[1] - rq, xi[1] + rq, pl.inv_width, pl.dims[1])
+            z0, nz = g.cl_span(xi[2] - rq, xi[2] + rq, pl.inv_width, pl.dims[2])
+            for a in range(nz):
+                for b in range(ny):
+                    for e in range(nx):
+                        c = key0 + g.cl_index(x0 + e, y0 + b, z0 + a, pl.dims)
+                        q = pl.start[c]
+                        q_end = q + pl.count[c]
+                        while q < q_end:
+                            j = pl.order[q]
+                            q += 1
+                            if j == i:
+                                continue
+                            r = x[j] - xi
+                            reach = width * pair_scale(net, i, j)
+                            if wp.dot(r, r) >= reach * reach:
+                                continue
+                            n = pair_insert(net, pl, i, j, nb, n, cap)
         if n > cap:
             if wp.atomic_add(error, 0, 1) == 0:
                 error[1] = ERR_GEL_PAIR_OVERFLOW
@@ -299,9 +334,10 @@ def gel_exclusion_kernels(real):
     def exclusion_list_sum(net: GelNetwork, p: GelExclusionParams, pl: GelPairList, i: int, xi: vec,
                            x: wp.array(dtype=vec), stiff_dt: real):
         """Particle i's excluded-volume pairs from the Verlet list: (force [pN], Δt-scaled own
-        stiffness, half the pair energies [pN·µm], virial half r ⊗ F [pN·µm])."""
-        reach = p.exclusion_distance
-        reach2 = reach * reach
+        stiffness, half the pair energies [pN·µm], virial half r ⊗ F [pN·µm]). Graded: a pair's
+        reach and stiffness × (sᵢ + sⱼ)/2 (``pair_scale``; exactly r_ex and k between fine
+        particles)."""
+        reach0 = p.exclusion_distance
         ymod = net.ymod
         yi = ymod[i]
         k0 = p.exclusion_stiffness * net.k_unit[net_world(net, i)]
@@ -313,8 +349,10 @@ def gel_exclusion_kernels(real):
             j = pl.pair_j[i, s]
             r = x[j] - xi
             d2 = wp.dot(r, r)
-            if d2 < reach2:
-                k = k0 * harmonic_mean(yi, ymod[j])
+            sc = pair_scale(net, i, j)
+            reach = reach0 * sc
+            if d2 < reach * reach:
+                k = k0 * harmonic_mean(yi, ymod[j]) * sc
                 fb, e, ov = exclusion_pair(r, d2, reach, k)
                 fi += fb
                 ji += wp.outer(e, e) * (k * stiff_dt)
@@ -378,7 +416,7 @@ def gel_exclusion_kernels(real):
     for name in (
         "GelExclusionParams", "GelPairList", "exclusion_forces", "exclusion_virial", "sorted_positions",
         "pairs_check", "pairs_zero", "pairs_count", "pairs_fill", "pairs_build", "pairs_finish",
-        "exclusion_list_sum", "exclusion_list_forces", "exclusion_list_virial",
+        "exclusion_list_sum", "pair_scale", "exclusion_list_forces", "exclusion_list_virial",
     ):
         setattr(k, name, locals()[name])
     return k

@@ -348,6 +348,6 @@ def geometry(real):
     g.cross_matrix = cross_matrix
     g.rotate = rotate
     g.add_rank1 = add_rank1
-    g.cl_cells, g.cl_point = cl_cells, cl_point
+    g.cl_cells, g.cl_point, g.cl_span, g.cl_index = cl_cells, cl_point, cl_span, cl_index
     g.world_slot, g.cl_world_offset = world_slot, cl_world_offset
     return g

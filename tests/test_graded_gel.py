@@ -207,3 +207,116 @@ def test_patterned_stiffness_on_a_graded_network():
     moved = np.linalg.norm(sim.state.gel_x.numpy() - x0, axis=1)
     far = np.linalg.norm(x - np.array([0.0, 0.0, 0.0]), axis=1) > 6.0  # away from the seed cell's void
     assert np.all(np.isfinite(moved)) and moved[far].max() < 0.05 * model.params.gel.spacing
+
+
+def _squeezed_graded_block():
+    """A float64 graded block (fine within 3 µm, s up to 4) squeezed by 25 % about the fine
+    region's centre, so that unbonded pairs of every scale come within their reach."""
+    sc = _small(["numerics.precision=\"float64\"", "box.lo=[-9.0,-9.0,0.0]", "box.hi=[9.0,9.0,9.0]",
+                 "gel.fine_radius=3.0", "gel.void_radius=1.5"])
+    model, sim = build([sc], device="cpu")
+    gel = sim.gel
+    c = np.asarray(gel.region.centre)
+    x = gel.x_ref.numpy()
+    xd = c + 0.75 * (x - c) + np.random.default_rng(11).normal(scale=0.02, size=x.shape)
+    return model, sim, xd
+
+
+def test_excluded_volume_acts_at_every_scale():
+    """The graded network's excluded volume (docs/model.md §5): every unbonded pair within
+    ½(sᵢ + sⱼ)·r_ex repels with k_ex·½(sᵢ + sⱼ) — fine, coarse and mixed pairs alike (before,
+    only fine pairs had it, and a 20 % lateral compression nearly folded the coarse gel). The
+    energy equals the hand sum over all pairs, the forces are −∇E on fine, coarse and edge
+    particles, they sum to zero, and the Verlet rows are exactly the unbonded pairs within
+    ½(sᵢ + sⱼ)(r_ex + skin)."""
+    from warpfilm.terms.gel import GelExclusion
+
+    model, sim, xd = _squeezed_graded_block()
+    gel, gp = sim.gel, model.params.gel
+    ex = GelExclusion(model)
+    st = sim.state
+    st.gel_x.assign(xd)
+    e0, f = gel_energy_forces(model, st, [ex])
+    hs = gel.hscale.numpy().astype(np.float64)
+    m = gel.count
+    bn, bj = gel.bond_n.numpy(), gel.bond_j.numpy()
+    bonded = np.zeros((m, m), bool)
+    bonded[np.repeat(np.arange(m), bn), bj[np.arange(bj.shape[1])[None, :] < bn[:, None]]] = True
+    iu, ju = np.triu_indices(m, 1)
+    d = np.linalg.norm(xd[iu] - xd[ju], axis=1)
+    sbar = 0.5 * (hs[iu] + hs[ju])
+    r_ex = gp.exclusion_range * gp.spacing
+    act = (d < r_ex * sbar) & ~bonded[iu, ju]
+    k = gp.exclusion_stiffness * gel.k_unit * sbar[act]
+    e_hand = np.sum(0.5 * k * (r_ex * sbar[act] - d[act]) ** 2)
+    assert e0 > 0 and np.sum(act & (sbar > 1.5)) > 20 and np.sum(act & (sbar == 1.0)) > 20, np.sum(act)
+    np.testing.assert_allclose(e0, e_hand, rtol=1e-9)
+    np.testing.assert_allclose(f.sum(0), 0, atol=1e-9 * np.abs(f).max())  # equal and opposite
+    # the Verlet rows: the unbonded pairs within ½(sᵢ + sⱼ)(r_ex + skin), in each particle's row
+    skin = gp.exclusion_skin * gp.spacing
+    near = (d < (r_ex + skin) * sbar) & ~bonded[iu, ju]
+    want = {(a, b) for a, b in zip(iu[near], ju[near])} | {(b, a) for a, b in zip(iu[near], ju[near])}
+    pn, pj = ex.pl.pair_n.numpy(), ex.pl.pair_j.numpy()
+    got = {(a, b) for a in range(m) for b in pj[a, :pn[a]]}
+    assert got == want
+    coarse = np.flatnonzero((hs > 1.5) & (np.abs(f).sum(1) > 0))[:4]
+    r = np.linalg.norm(gel.x_ref.numpy() - np.asarray(gel.region.centre), axis=1)
+    edge = np.flatnonzero((np.abs(r - gel.region.radius) < 1.0) & (np.abs(f).sum(1) > 0))[:3]
+    fine = np.flatnonzero((hs == 1.0) & (np.abs(f).sum(1) > 0))[:2]
+    assert len(coarse) == 4 and len(edge) == 3
+    assert_gel_forces_are_minus_gradient(model, st, [ex], xd, f, [*coarse, *edge, *fine])
+
+
+def test_twenty_percent_compression_of_a_graded_block_stays_affine():
+    """20 % biaxial compression (a 600 s ramp in the fast preset's 12 s steps) of a graded block,
+    fine within 6 µm: no bond turns over or shortens below 0.2 of its affine length anywhere
+    (before the coarse gel had the excluded volume a bond at the transition turned over here,
+    r·r₀/|r₀|² = −0.03; the uniform block's smallest 0.50), the centre is strained about as the
+    anchors are (the packing's seed moves it by ±0.02, uniform alike), and the coarse gel has
+    excluded-volume pairs (benchmarks/graded_compression.py measures it over seeds)."""
+    from warpfilm.params import CompressionParams
+    from warpfilm.strainfit import central_strain
+
+    p = wf.Parameters(compression=CompressionParams(start=0.0, ramp=600.0, strain=0.2, interior="affine"),
+                      gel=wf.GelParams(void_radius=0.0, grading="on", fine_radius=6.0),
+                      numerics=wf.NumericsParams(steps_per_doubling=300.0))
+    m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-20, -20, 0), (20, 20, 8)), device="cpu")
+    g = Gel.build(m, void_centres=[(0.0, 0.0, 4.0)], fine_radius=6.0)
+    sim = wf.Simulation(m, capacity=2)
+    sim.step(int(round(720.0 / m.dt)))
+    sim.check()
+    xr, x = g.x_ref.numpy().astype(np.float64), sim.state.gel_x.numpy().astype(np.float64)
+    hs = g.hscale.numpy()
+    eps = central_strain(xr, x, g.anchor.numpy() == 0, half_width=4.0)
+    assert eps == pytest.approx(-0.2, abs=0.03), eps
+    bj, bn = g.bond_j.numpy(), g.bond_n.numpy()
+    i = np.repeat(np.arange(g.count), bn)
+    j = bj[np.arange(bj.shape[1])[None, :] < bn[:, None]]
+    ratio = np.sum((x[j] - x[i]) * (xr[j] - xr[i]), axis=1) / np.sum((xr[j] - xr[i]) ** 2, axis=1)
+    assert ratio.min() > 0.2, ratio.min()
+    assert ratio[(hs[i] == 1) & (hs[j] == 1)].min() > 0.3
+    ex = sim.solver.terms[0].exclusion
+    assert ex.pl.pair_n.numpy()[hs > 2].sum() > 0
+
+
+def test_under_lateral_compression_the_guard_reads_the_cells_in_the_reference_state():
+    """The fine particles move with the anchors' strain ε (the carried interior), so a cell tip at
+    15 µm from the centre of a 20 µm fine region (plus the 3.3 µm reach: inside) at ε = −0.2 sits,
+    in the reference state, at 18.75 µm (+ 4.1: beyond) — next to what was coarse gel: the guard
+    trips there, and not at ε = 0. The active region is refused with the compression (its held
+    particles would not be carried)."""
+    sets = ["box.lo=[-22.0,-22.0,0.0]", "box.hi=[22.0,22.0,8.0]", *GRADED, "gel.fine_radius=20"]
+    sc = load_scene("lateral-compression-small", sets)
+    model, sim = build([sc], device="cpu")
+    st = sim.state
+    x, n, length = st.x.numpy(), st.n.numpy(), st.length.numpy()
+    assert abs(n[0, 0]) == pytest.approx(1.0)
+    x[0] = (15.0 - 0.5 * length[0], 0.0, 0.8)
+    for s in sim.states:
+        s.x.assign(x)
+    sim.check()  # ε = 0: inside
+    sim.control.anchor_strain.assign(np.array([[-0.2, -0.2, 0.0]], dtype=model.np_real))
+    with pytest.raises(FineRegionExceeded, match="gel.fine_radius="):
+        sim.check()
+    with pytest.raises(wf.ParameterError, match="active_region"):
+        build([load_scene("lateral-compression-small", sets + ['gel.active_region="on"'])], device="cpu")

@@ -181,7 +181,7 @@ def _check_scene(scene, device, settings):
                   f"{region.ratio:g} per layer up to {region.max_factor * region.a0:.2f} um; a uniform gel would hold "
                   f"{uniform:.3g} particles ({uniform / max(m, 1):.1f}x)")
     est = estimate_wall(scene, settings)
-    if model.has("gel") and est["particles_stepped_mean"] < est["particles"]:
+    if model.has("gel") and est["particles_stepped_mean"] < 0.999 * est["particles"]:
         print(f"gel: active region (gel.active_region = 'on'): a step works on about {est['particles_stepped_mean']:.3g} "
               f"particles on average over the run (R_act = {scene.params.gel.active_factor:g} x the biofilm's extent "
               "from the growth law; docs/model.md §5)")

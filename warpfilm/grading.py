@@ -40,6 +40,13 @@ SPREAD_ON_GLASS = 1.6
 SPREAD_EMBEDDED = 1.3
 
 
+#: extra fine region [µm] beyond the biofilm under ``lateral_compression``: 20 % compression of a
+#: graded block strains its centre as the uniform block's when the measured region lies 12 µm
+#: inside the fine region's edge (−0.1996 ± 0.0091 against −0.2001 ± 0.0089), 0.013 less at 2 µm
+#: (benchmarks/graded_compression.py; docs/model.md §5)
+COMPRESSION_MARGIN = 12.0
+
+
 def expected_cells(params, effects, n_seed: int, settings: dict) -> float:
     """Cells at the end of a run: n₀·2^(T/t_double) (``growth``), capped by ``stop_count``."""
     if "growth" not in effects:
@@ -83,6 +90,8 @@ def fine_radius(params, effects, n_seed: int, settings: dict, seed_radius: float
         return float(gp.fine_radius)
     r = colony_radius(params, effects, expected_cells(params, effects, n_seed, settings))
     margin = c.division_length + 2.0 * (c.radius + gp.particle_radius) + 3.0 * gp.spacing
+    if "lateral_compression" in effects:  # the transition's non-affine strain reaches ~10 µm inward
+        margin += COMPRESSION_MARGIN
     return float(max(r, gp.void_radius) + margin + float(seed_radius))
 
 
@@ -108,6 +117,28 @@ class FineRegion:
         r = np.linalg.norm(np.asarray(x, dtype=np.float64) - np.asarray(self.centre), axis=-1)
         s = 1.0 + (self.ratio - 1.0) * np.maximum(r - self.radius, 0.0) / self.a0
         return np.minimum(s, self.max_factor)
+
+    def search_radius(self, x: np.ndarray, s: np.ndarray, width: float, shrink: float = 0.5) -> np.ndarray:
+        """The radius Q [µm] within which the particles at ``x`` (scales ``s``) find every partner
+        of a pair law whose reach is ½(sᵢ + sⱼ)·``width`` (the excluded volume's Verlet list). A
+        partner found within Q lies, in the reference state, within Q/``shrink`` as long as no part
+        of the network is compressed below ``shrink`` of its length (0.5: beyond that it has
+        folded), so its scale is at most S(rᵢ + Q/shrink), S this field's scale at that distance
+        from the centre (it grows outward): Q is the smallest radius with
+        Q ≥ ½(sᵢ + S(rᵢ + Q/shrink))·width (a fixed point, at most ½(sᵢ + s_max)·width) — width
+        deep in the fine region, up to s_max × width far out."""
+        s = np.asarray(s, dtype=np.float64)
+        r = np.linalg.norm(np.asarray(x, dtype=np.float64) - np.asarray(self.centre), axis=-1)
+        cap = 0.5 * (s + self.max_factor) * width
+        q = s * width
+        for _ in range(200):
+            far = np.minimum(1.0 + (self.ratio - 1.0) * np.maximum(r + q / shrink - self.radius, 0.0) / self.a0,
+                             self.max_factor)
+            new = np.minimum(np.maximum(q, 0.5 * (s + far) * width), cap)
+            if np.all(new <= q * (1.0 + 1e-12)):
+                break
+            q = new
+        return q * (1.0 + 1e-6)
 
     def spacing(self, x: np.ndarray) -> np.ndarray:
         """h [µm] at the points ``x``."""

@@ -140,11 +140,19 @@ class Simulation:
     def _check_fine_region(self, st, counts):
         """Cells only ever meet fine gel (docs/model.md §5 Decision "A graded network"): stop the
         run (``FineRegionExceeded``, exit 3) when a cell tip comes within the cell–gel reach
-        (R + R_gel) and two fine spacings of the fine region's edge."""
+        (R + R_gel) and two fine spacings of the fine region's edge. Under ``lateral_compression``
+        the fine particles have moved with the anchors' strain ε (the carried interior), so the cells
+        are mapped back by it (x_ref = c + (x − c)/(1 + ε), c the box centre) before the test: the
+        region is the reference state's."""
         region = self.gel.region
         p = self.model.params
         reach = p.cell.radius + p.gel.particle_radius + 2.0 * region.a0
         x, n, length = st.x.numpy(), st.n.numpy(), st.length.numpy()
+        if self.model.has("lateral_compression"):
+            stretch = 1.0 + self.control.anchor_strain.numpy()[0].astype(np.float64)
+            c = np.array([self.gel.centre[a] for a in range(3)], dtype=np.float64)
+            x, n = c + (x - c) / stretch, n / stretch
+            reach /= float(stretch.min())
         for w in range(self.model.nworlds):
             sl = st.world_range(w)
             k = int(counts[w])

@@ -38,6 +38,16 @@ def pair_slots(gp) -> int:
     return max(16, 8 * math.ceil(2.0 * 4.0 / 3.0 * math.pi * r**3 / 8.0))
 
 
+def exclusion_query(gel, width: float) -> np.ndarray:
+    """Each particle's search radius for the excluded volume's Verlet list in a graded network
+    [µm] (``FineRegion.search_radius`` of its world's region; ``width`` = r_ex + skin)."""
+    q = np.full(gel.count, float(width))
+    for w, g in enumerate(gel.world_gels):
+        s0 = w * gel.world_size
+        q[s0:s0 + g.count] = g.region.search_radius(g.x_ref.numpy(), g.hscale.numpy(), width)
+    return q
+
+
 def gel_equilibrium_overlap(gp) -> float:
     """δ of a gel particle resting on the glass: 5/2 E₁R^½δ^{3/2} = Σ₁πR [µm]."""
     if gp.substrate_adhesion <= 0 or gp.substrate_modulus <= 0:
@@ -104,6 +114,11 @@ class GelExclusion:
         pl.start = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
         pl.fill = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
         pl.order = wp.zeros(m, dtype=wp.int32, device=dev)
+        if model.gel.graded:  # every level has the excluded volume, reach and stiffness × (sᵢ + sⱼ)/2
+            q = exclusion_query(model.gel, width)
+            pl.query = wp.array(q.astype(model.np_real), dtype=model.real, device=dev)
+        else:
+            pl.query = wp.empty(0, dtype=model.real, device=dev)
         #: the Verlet list (device arrays; ``pl.rebuild.numpy()[1]`` counts the builds)
         self.pl = pl
         self._ref = None
@@ -117,7 +132,7 @@ class GelExclusion:
         """Recorded operations bringing the list up to date for ``state.gel_x`` (gated)."""
         k, pl, m, x = self.k, self.pl, model.gel.count, state.gel_x
         return [
-            launch(model, k.pairs_check, m, [pl, x]),
+            launch(model, k.pairs_check, m, [model.gel.net, pl, x]),
             launch(model, k.pairs_zero, self.ncell, [pl]),
             launch(model, k.pairs_count, m, [pl, x]),
             named("array_scan(gel pairs)", lambda: wp.utils.array_scan(pl.count, pl.start, inclusive=False)),
@@ -413,6 +428,9 @@ class LateralCompression:
                 f"the gel: expected >= {self.MIN_RAMP_STEPS} time steps ({self.MIN_RAMP_STEPS * model.dt:g} s at "
                 f"dt = {model.dt:g} s) — the carried gel would move into the cells by strain x distance in too few "
                 f"steps; or set compression.interior = 'anchors'")
+        if model.params.gel.active_region == "on":
+            raise ParameterError("gel.active_region = 'on' is not allowed with lateral_compression: expected 'off' "
+                                 "(the held particles would stay where the anchors' strain should carry them)")
         if model.params.gel.step_every > 1:
             raise ParameterError(f"gel.step_every = {model.params.gel.step_every} is not allowed with "
                                  f"lateral_compression: expected 1 (the carried strain moves the gel every step)")

@@ -47,11 +47,12 @@ def gel_exclusion_kernels(real):
         ``order`` the particles by cell; ``worlds`` B: the cells are B grids of ``dims``, a
         particle's key offset by its world's first (``geometry.cl_world_offset``); ``active`` the
         active region's device counts (``GelNetwork.active``): only active particles move (are
-        checked), the list is built over the halo (i < ``active[1]``). Graded network
-        (``GelNetwork.hscale`` not empty): a pair's reach and skin scale with the mean
-        (sᵢ + sⱼ)/2 of its two scales, a particle's own check with sᵢ, and ``query`` (m,) [µm]
-        is each particle's search radius, ½(sᵢ + s₂ᵢ)(r_ex + skin) with s₂ᵢ the largest scale
-        within two bonds of i (``warpfilm.terms.gel.exclusion_query``); empty when uniform."""
+        checked), the list is built over the halo (i < ``active[1]``). A graded network
+        (``GelNetwork.hscale`` not empty) under ``lateral_compression`` has the excluded volume at
+        every scale: a pair's reach and skin scale with the mean (sᵢ + sⱼ)/2 of its two scales, a
+        particle's own check with sᵢ, and ``query`` (m,) [µm] is each particle's search radius
+        (``warpfilm.grading.FineRegion.search_radius``); otherwise ``query`` is empty and a graded
+        network's pairs are between fine particles (s = 1) only, as is a uniform network's."""
 
         skin: real
         pair_j: wp.array2d(dtype=wp.int32)
@@ -196,7 +197,7 @@ def gel_exclusion_kernels(real):
             return
         d = x[i] - pl.x_build[i]
         h = real(0.5) * pl.skin
-        if pl.query.shape[0] > 0:
+        if pl.query.shape[0] > 0:  # every scale has pairs
             h = h * net.hscale[i]
         if wp.dot(d, d) > h * h:
             pl.rebuild[0] = 1
@@ -263,7 +264,8 @@ def gel_exclusion_kernels(real):
         error: wp.array(dtype=wp.int32),
     ):
         """Gated: particle i's unbonded neighbours (not in its bond row) closer than
-        r_ex + skin (in a graded network ½(sᵢ + sⱼ)(r_ex + skin), searched within ``query[i]``),
+        r_ex + skin (with ``query``: ½(sᵢ + sⱼ)(r_ex + skin), searched within ``query[i]``; a graded
+        network without it: fine particles only),
         sorted by index, and x_build[i] = x[i]. More than the row holds: the run halts on the
         guard ``ERR_GEL_PAIR_OVERFLOW`` (error[2] the particle). A retired world keeps its list.
         With an active region the list holds the halo's particles (i < ``net.active[1]``), the
@@ -278,6 +280,11 @@ def gel_exclusion_kernels(real):
         key0 = g.cl_world_offset(net_world(net, i), pl.dims)
         width = p.exclusion_distance + pl.skin
         if pl.query.shape[0] == 0:
+            if net.hscale.shape[0] > 0:  # graded, the far field without it (docs/model.md §5)
+                if net.hscale[i] > real(1.0):
+                    pl.pair_n[i] = 0
+                    pl.x_build[i] = xi
+                    return
             reach2 = width * width
             cells, ncells = g.cl_cells(xi, width, pl.inv_width, pl.dims)
             for t in range(ncells):
@@ -289,6 +296,9 @@ def gel_exclusion_kernels(real):
                     q += 1
                     if j == i:
                         continue
+                    if net.hscale.shape[0] > 0:
+                        if net.hscale[j] > real(1.0):
+                            continue
                     r = x[j] - xi
                     if wp.dot(r, r) >= reach2:
                         continue

@@ -94,7 +94,7 @@ def test_forces_are_the_energy_gradient_across_the_active_front(layout):
     """float64: springs, angles (scattered or gathered), excluded volume and gel on glass; the
     active particles next to held ones feel −∇E of the energy of every term that touches them,
     held particles feel nothing."""
-    sc = _scene(ACTIVE + ['numerics.precision="float64"', "box.lo=[-14.0,-14.0,0.0]", "box.hi=[14.0,14.0,10.0]",
+    sc = _scene(ACTIVE + ['numerics.precision="float64"', "box.lo=[-9.0,-9.0,0.0]", "box.hi=[9.0,9.0,8.0]",
                           "gel.fine_radius=6", "gel.void_radius=1.5", "gel.active_factor=1.2"])
     model, sim = build([sc], device="cpu")
     g = sim.gel

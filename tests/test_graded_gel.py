@@ -212,8 +212,8 @@ def test_patterned_stiffness_on_a_graded_network():
 def _squeezed_graded_block():
     """A float64 graded block (fine within 3 µm, s up to 4) squeezed by 25 % about the fine
     region's centre, so that unbonded pairs of every scale come within their reach."""
-    sc = _small(["numerics.precision=\"float64\"", "box.lo=[-9.0,-9.0,0.0]", "box.hi=[9.0,9.0,9.0]",
-                 "gel.fine_radius=3.0", "gel.void_radius=1.5"])
+    sc = load_scene("lateral-compression-small", [*GRADED, "numerics.precision=\"float64\"", "box.lo=[-9.0,-9.0,0.0]",
+                                                  "box.hi=[9.0,9.0,9.0]", "gel.fine_radius=3.0", "gel.void_radius=1.5"])
     model, sim = build([sc], device="cpu")
     gel = sim.gel
     c = np.asarray(gel.region.centre)
@@ -223,12 +223,13 @@ def _squeezed_graded_block():
 
 
 def test_excluded_volume_acts_at_every_scale():
-    """The graded network's excluded volume (docs/model.md §5): every unbonded pair within
-    ½(sᵢ + sⱼ)·r_ex repels with k_ex·½(sᵢ + sⱼ) — fine, coarse and mixed pairs alike (before,
-    only fine pairs had it, and a 20 % lateral compression nearly folded the coarse gel). The
-    energy equals the hand sum over all pairs, the forces are −∇E on fine, coarse and edge
-    particles, they sum to zero, and the Verlet rows are exactly the unbonded pairs within
-    ½(sᵢ + sⱼ)(r_ex + skin)."""
+    """The graded network's excluded volume under lateral compression (docs/model.md §5): every
+    unbonded pair within ½(sᵢ + sⱼ)·r_ex repels with k_ex·½(sᵢ + sⱼ) — fine, coarse and mixed
+    pairs alike (before, only fine pairs had it, and a 20 % lateral compression folded the coarse
+    gel). The energy equals the hand sum over all pairs, the forces are −∇E on fine, coarse and
+    edge particles, they sum to zero, and the Verlet rows are exactly the unbonded pairs within
+    ½(sᵢ + sⱼ)(r_ex + skin). Without the compression the same squeezed network has pairs between
+    fine particles only (the far field's strains are small; G-II and G-I are unchanged)."""
     from warpfilm.terms.gel import GelExclusion
 
     model, sim, xd = _squeezed_graded_block()
@@ -265,6 +266,16 @@ def test_excluded_volume_acts_at_every_scale():
     fine = np.flatnonzero((hs == 1.0) & (np.abs(f).sum(1) > 0))[:2]
     assert len(coarse) == 4 and len(edge) == 3
     assert_gel_forces_are_minus_gradient(model, st, [ex], xd, f, [*coarse, *edge, *fine])
+    plain = build([_small(["numerics.precision=\"float64\"", "box.lo=[-9.0,-9.0,0.0]", "box.hi=[9.0,9.0,9.0]",
+                           "gel.fine_radius=3.0", "gel.void_radius=1.5"])], device="cpu")
+    ex2 = GelExclusion(plain[0])
+    plain[1].state.gel_x.assign(xd)
+    gel_energy_forces(plain[0], plain[1].state, [ex2])
+    rows = ex2.pl.pair_n.numpy()
+    pj2 = ex2.pl.pair_j.numpy()
+    hs2 = plain[1].gel.hscale.numpy()
+    assert rows.sum() > 0 and rows[hs2 > 1].sum() == 0
+    assert all(hs2[j] == 1 for a in np.flatnonzero(rows) for j in pj2[a, :rows[a]])
 
 
 def test_twenty_percent_compression_of_a_graded_block_stays_affine():

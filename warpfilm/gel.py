@@ -483,13 +483,6 @@ class Gel:
         last = start[1:] - 1
         bond_halo = np.where(last >= 0, partner[np.maximum(last, 0)] + 1, 0)
         halo = np.maximum(bond_halo, start[np.minimum(np.arange(nshell) + 2, nshell)])
-        if gp.exclusion_stiffness > 0 and m:  # the excluded volume's partners (every scale, §5): within
-            # the search radius Q of a particle in shells 0..s, found within Q/0.5 in the reference state
-            wex = (gp.exclusion_range + gp.exclusion_skin) * gp.spacing
-            r = np.linalg.norm(x - np.asarray(self.region.centre), axis=1)
-            far = np.maximum.accumulate(r + 2.0 * self.region.search_radius(x, self.hscale.numpy(), wex))
-            far_shell = np.floor(far[np.maximum(last, 0)] / width).astype(np.int64) + 1
-            halo = np.maximum(halo, np.where(last >= 0, start[np.minimum(far_shell, nshell)], 0))
         halo = np.maximum.accumulate(np.minimum(halo, m))
         cp = model.params.cell
         k = gel_active_kernels(model.real)

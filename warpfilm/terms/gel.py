@@ -114,7 +114,9 @@ class GelExclusion:
         pl.start = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
         pl.fill = wp.zeros(self.ncell, dtype=wp.int32, device=dev)
         pl.order = wp.zeros(m, dtype=wp.int32, device=dev)
-        if model.gel.graded:  # every level has the excluded volume, reach and stiffness × (sᵢ + sⱼ)/2
+        if model.gel.graded and model.has("lateral_compression"):
+            # every scale has the excluded volume, reach and stiffness × (sᵢ + sⱼ)/2 (docs/model.md §5):
+            # without compression the far field's small strains bring no unbonded pair within reach
             q = exclusion_query(model.gel, width)
             pl.query = wp.array(q.astype(model.np_real), dtype=model.real, device=dev)
         else:

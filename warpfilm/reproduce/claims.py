@@ -8,7 +8,7 @@ SIZES = ("paper", "medium")
 #: what each size means, for the report's tables
 SIZE_NOTE = {
     "paper": "paper size: the source's boxes (G-II 200 × 200 × 120 µm³, G-I 200³ µm³), 12 h, default step "
-             "(Δt = 0.36 s), graded gel (claim 7: uniform)",
+             "(Δt = 0.36 s), graded gel",
     "medium": "CPU size: the source's boxes grown 9 h with the fast preset (Δt = 12 s; claim 7 in 60 and 80 µm "
               "uniform gels, claims 9 and 10 in g2-small's 40 × 40 × 20 µm³ gel)",
 }

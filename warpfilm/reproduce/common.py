@@ -19,7 +19,7 @@ MEDIUM_LABEL = "G-II in gel (graded, 9 h, fast preset)"
 SIZES = {
     "adhesion-onoff": (("adhesion-onoff", "", "G-II, paper size"),
                        ("adhesion-onoff-medium", "_medium", "G-II, source's box, 9 h, fast preset")),
-    "lateral-compression": (("lateral-compression", "", "G-II, paper size, uniform gel"),
+    "lateral-compression": (("lateral-compression", "", "G-II, paper size, graded gel"),
                             ("lateral-compression-medium", "_medium", "G-II, 60 × 60 × 30 µm uniform gel, fast preset"),
                             ("lateral-compression-late-medium", "_late_medium",
                              "G-II, 80 × 80 × 40 µm uniform gel, t₀ = 8 h, fast preset")),

@@ -331,3 +331,31 @@ def test_under_lateral_compression_the_guard_reads_the_cells_in_the_reference_st
         sim.check()
     with pytest.raises(wf.ParameterError, match="active_region"):
         build([load_scene("lateral-compression-small", sets + ['gel.active_region="on"'])], device="cpu")
+
+
+def test_a_graded_compression_resumes_bit_for_bit():
+    """Checkpointed half way up a carried 20 % ramp of a graded block (the excluded volume at every
+    scale, its Verlet list rebuilt on the way) and restored into a fresh simulation: the rest of
+    the ramp puts every particle where the uninterrupted run does (the list only selects
+    candidates; its builds do not change a bit)."""
+    from warpfilm.params import CompressionParams
+
+    def block():
+        p = wf.Parameters(compression=CompressionParams(start=60.0, ramp=480.0, strain=0.2, interior="affine"),
+                          gel=wf.GelParams(void_radius=0.0, grading="on", fine_radius=5.0, grading_ratio=1.5,
+                                           max_spacing=4.0),
+                          numerics=wf.NumericsParams(steps_per_doubling=300.0))
+        m = wf.Model(p, effects=["gel", "lateral_compression"], box=wf.Box((-14, -14, 0), (14, 14, 6)), device="cpu")
+        Gel.build(m, void_centres=[(0.0, 0.0, 3.0)], fine_radius=5.0)
+        return wf.Simulation(m, capacity=2)
+
+    straight = block()
+    straight.step(50)
+    first = block()
+    first.step(23)
+    ck = first.checkpoint()
+    second = block()
+    second.restore(ck)
+    second.step(27)
+    assert straight.solver.terms[0].exclusion.builds > 3
+    assert np.array_equal(second.state.gel_x.numpy(), straight.state.gel_x.numpy())

@@ -119,8 +119,8 @@ def test_sigkill_at_random_moments_leaves_readable_files(tmp_path):
             ended = p.poll() is not None
             os.kill(p.pid, signal.SIGKILL)
             p.wait()
-            if not ended:
-                break
+            if not ended and _consistent(out) < nref:  # killed before its last frame (a loaded machine
+                break  # can be past it while the process is still closing)
             frac *= 0.5
         counts.append(_consistent(out))
     assert min(counts) >= 1 and max(counts) < nref  # killed mid-run, each time at a different frame

@@ -251,6 +251,32 @@ def gel_exclusion_kernels(real):
             pl.pair_j[i, s] = j
         return n + 1
 
+    @wp.func
+    def pairs_in_cell(net: GelNetwork, pl: GelPairList, i: int, xi: vec, x: wp.array(dtype=vec), c: int,
+                      width: real, every_scale: int, nb: int, n: int, cap: int):
+        """Add to row i the unbonded particles of cell ``c`` within reach: ``width`` (= r_ex + skin),
+        × (sᵢ + sⱼ)/2 when ``every_scale``; otherwise a graded network's coarse particles
+        (s > 1) are skipped. Returns the row's count."""
+        graded = net.hscale.shape[0] > 0
+        q = pl.start[c]
+        q_end = q + pl.count[c]
+        while q < q_end:
+            j = pl.order[q]
+            q += 1
+            if j == i:
+                continue
+            reach = width
+            if every_scale != 0:
+                reach = width * pair_scale(net, i, j)
+            elif graded:
+                if net.hscale[j] > real(1.0):
+                    continue
+            r = x[j] - xi
+            if wp.dot(r, r) >= reach * reach:
+                continue
+            n = pair_insert(net, pl, i, j, nb, n, cap)
+        return n
+
     @wp.kernel
     def pairs_build(
         # Model:
@@ -285,26 +311,11 @@ def gel_exclusion_kernels(real):
                     pl.pair_n[i] = 0
                     pl.x_build[i] = xi
                     return
-            reach2 = width * width
             cells, ncells = g.cl_cells(xi, width, pl.inv_width, pl.dims)
             for t in range(ncells):
-                c = key0 + cells[t]
-                q = pl.start[c]
-                q_end = q + pl.count[c]
-                while q < q_end:
-                    j = pl.order[q]
-                    q += 1
-                    if j == i:
-                        continue
-                    if net.hscale.shape[0] > 0:
-                        if net.hscale[j] > real(1.0):
-                            continue
-                    r = x[j] - xi
-                    if wp.dot(r, r) >= reach2:
-                        continue
-                    n = pair_insert(net, pl, i, j, nb, n, cap)
+                n = pairs_in_cell(net, pl, i, xi, x, key0 + cells[t], width, 0, nb, n, cap)
         else:
-            # graded: the cells within query[i] (a cube of up to dims cells per axis)
+            # every scale: the cells within query[i] (a cube of up to dims cells per axis)
             rq = pl.query[i]
             x0, nx = g.cl_span(xi[0] - rq, xi[0] + rq, pl.inv_width, pl.dims[0])
             y0, ny = g.cl_span(xi[1] - rq, xi[1] + rq, pl.inv_width, pl.dims[1])
@@ -313,18 +324,7 @@ def gel_exclusion_kernels(real):
                 for b in range(ny):
                     for e in range(nx):
                         c = key0 + g.cl_index(x0 + e, y0 + b, z0 + a, pl.dims)
-                        q = pl.start[c]
-                        q_end = q + pl.count[c]
-                        while q < q_end:
-                            j = pl.order[q]
-                            q += 1
-                            if j == i:
-                                continue
-                            r = x[j] - xi
-                            reach = width * pair_scale(net, i, j)
-                            if wp.dot(r, r) >= reach * reach:
-                                continue
-                            n = pair_insert(net, pl, i, j, nb, n, cap)
+                        n = pairs_in_cell(net, pl, i, xi, x, c, width, 1, nb, n, cap)
         if n > cap:
             if wp.atomic_add(error, 0, 1) == 0:
                 error[1] = ERR_GEL_PAIR_OVERFLOW

@@ -7,7 +7,8 @@ run (``wp.copy`` of a 256 MB array: read + write). Prints a table and writes JSO
 
     python benchmarks/gel_throughput.py [--device cpu] [--sizes 1e4 1e5 1e6] [--steps 50] [--no-exclusion] [--tag T]
 
-Runs whatever ``warpfilm`` it imports (PYTHONPATH=some/checkout to time another copy of the
+The slot arrays' storage (particle-major rows or slot-major columns, ``WARPFILM_GEL_LAYOUT``;
+default: columns on a CUDA device) is recorded as ``storage``. Runs whatever ``warpfilm`` it imports (PYTHONPATH=some/checkout to time another copy of the
 package: gpu_session.sh ``speed`` times a baseline this way); the step-bytes count follows the
 layout that package runs.
 """
@@ -44,7 +45,7 @@ def step_bytes(gel, sim=None) -> float:
     acc_rmw = 2 * (vec + mat)  # read-modify-write of f and jac
     npairs = float(ex.pl.pair_n.numpy().mean()) if ex is not None and hasattr(ex, "pl") else 0.0
     if layout == "gather":
-        net = vec + 4 + nb * (4 + r) + r + 4 + na * (4 + r) + 8 + 2 * na * (8 + r) + acc_rmw
+        net = vec + 4 + nb * (4 + r) + r + 4 + na * (4 + r) + 4 + 2 * na * (8 + r) + acc_rmw
         if ex is not None:
             net += 4 + 4 * npairs
     else:
@@ -107,6 +108,7 @@ def bench(n, device, steps, precision, exclusion=True, layout=None):
             "particle_steps_per_s": gel.count * steps / wall, "bytes_per_particle": gel.memory_bytes_per_particle(),
             "bonds_per_particle": gel.mean_bonds, "angles_per_particle": gel.mean_angles,
             "layout": getattr(term, "layout", "scatter"),
+            "storage": "columns" if not gel.bond_j.is_contiguous else "rows",
             "exclusion": "off" if ex is None else ("verlet" if hasattr(ex, "pl") else "cell-list walk"),
             "list_builds": ex.builds if ex is not None and hasattr(ex, "pl") else None,
             "graphs": bool(getattr(sim, "use_graphs", False)),
@@ -133,7 +135,7 @@ def main():
     dev = wp.get_device(a.device)
     name = dev.name if dev.is_cuda else platform.processor() or platform.machine()
     print(f"{a.tag + ': ' if a.tag else ''}warpfilm from {os.path.dirname(wf.__file__)}; device {a.device} ({name}), "
-          f"{a.precision}, {date.today()}; layout {rows[0]['layout']}, excluded volume {rows[0]['exclusion']}, "
+          f"{a.precision}, {date.today()}; layout {rows[0]['layout']}, slot storage {rows[0].get('storage')}, excluded volume {rows[0]['exclusion']}, "
           f"graphs {rows[0]['graphs']}")
     print(f"copy bandwidth {bw / 1e9:.3g} GB/s (read + write)")
     print(f"{'particles':>10} {'build [s]':>10} {'step [ms]':>10} {'particle-steps/s':>17} {'B/particle':>11} "

@@ -20,6 +20,9 @@
 #                                             # and this checkout's scattered layout (A/B)
 #   bash benchmarks/gpu_session.sh speedcheck BASE  # graphs on = off bit for bit (g2-small), CPU vs GPU
 #                                             # consistency, step profiles (g2-small, G-II at 1/8; ~4-6 min)
+#   bash benchmarks/gpu_session.sh layout     # issue 36: slot-major against particle-major storage of the gel's
+#                                             # slot arrays, alternated: gel throughput (LAYOUT_SIZES, 1e6) and
+#                                             # g2's step profile with every particle stepping (~2-3 min)
 #   bash benchmarks/gpu_session.sh speedg2 S  # full-size G-II on this checkout for S s of stepping
 #   bash benchmarks/gpu_session.sh speedg2resume S  # continue it; the last call prints the chain:
 #                                             # stepping time summed over the calls, ms/step, cells
@@ -136,6 +139,25 @@ speed() {  # $1 = baseline folder
     with base timeout 200 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes --steps "$steps" --tag baseline \
       --out benchmarks/results/gel_speed_base.json; keep
   fi
+}
+layout() {  # issue 36: the gel's slot arrays stored slot-major (columns, coalesced; the CUDA default) against
+  # particle-major (rows), same code, alternated: gel throughput at LAYOUT_SIZES, then g2's step profile with
+  # every particle stepping (gel.active_region off); results/gel_layout_*.json, $OUT/layout_profile_*.txt
+  local d=$SPEED_DEVICE sizes=${LAYOUT_SIZES:-1e6} scene=${LAYOUT_SCENE:-g2}
+  pkg new . || return 1
+  for rep in 1 2; do
+    for lay in rows columns; do
+      log "gel throughput, slot storage $lay ($d; sizes $sizes; repeat $rep)"
+      WARPFILM_GEL_LAYOUT=$lay with new timeout 150 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes \
+        --steps "${SPEED_STEPS:-200}" --tag "layout-$lay" --out "benchmarks/results/gel_layout_${lay}_$rep.json"; keep
+    done
+  done
+  for lay in rows columns; do
+    log "time per operation, $scene with every particle stepping, slot storage $lay"
+    WARPFILM_GEL_LAYOUT=$lay with new timeout 200 $py benchmarks/step_profile.py "$scene" --device "$d" \
+      --repeat "${SPEED_REPEAT:-20}" --set 'gel.active_region="off"' 2>&1 | tail -45 > "$OUT/layout_profile_$lay.txt"
+    grep -E "network_forces|pairs_build|sum" "$OUT/layout_profile_$lay.txt"
+  done
 }
 speedcheck() {  # $1 = baseline folder: bit identity, consistency, step profiles (new; baseline's G-II profile)
   local rep=${SPEED_REPEAT:-20} d=$SPEED_DEVICE
@@ -291,6 +313,7 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     physics) glass 150; vert "${2:-5000}" "${3:-380}" ;;
     speed) speed "${2:-.dev/baseline}" ;;
     speedcheck) speedcheck "${2:-.dev/baseline}" ;;
+    layout) layout ;;
     speedg2) speedg2 run "${2:-480}" ;;
     speedg2resume) speedg2 resume "${2:-480}" ;;
     lammps) lammpsrun ;;

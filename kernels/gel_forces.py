@@ -223,11 +223,10 @@ def gel_force_kernels(real):
                                         net.ang_c0[i, a], ka)
                 ei += ea
                 fi -= fj + fk
-            a0 = inc.inc_start[i]
-            for s in range(a0, a0 + inc.inc_n[i]):
-                v = inc.inc_i[s]
+            for s in range(inc.inc_n[i]):
+                v = inc.inc_i[i, s]
                 xv = x[v]
-                ea, fj, fk = angle_term(xi - xv, x[inc.inc_o[s]] - xv, inc.inc_c0[s], k_angle * angle_scale(net, v))
+                ea, fj, fk = angle_term(xi - xv, x[inc.inc_o[i, s]] - xv, inc.inc_c0[i, s], k_angle * angle_scale(net, v))
                 fi += fj
             if wp.static(exclusion):
                 fx, jx, ex, wx = exclusion_list_sum(net, p, pl, i, xi, x, stiff_dt)

@@ -69,16 +69,16 @@ def gel_network_kernels(real):
 
     @wp.struct
     class AngleIncidence:
-        """The angle springs as their end particles see them (CSR, built once with the network:
-        ``build_incidence``): particle p is an end of the angles ``inc_start[p]`` ≤ s <
-        ``inc_start[p]`` + ``inc_n[p]``, each at vertex ``inc_i[s]`` with other end ``inc_o[s]``
-        and rest cosine ``inc_c0[s]``, sorted by (vertex, other end)."""
+        """The angle springs as their end particles see them (ELL rows, built once with the
+        network: ``warpfilm.gel.Gel.angle_incidence``): particle p is an end of ``inc_n[p]``
+        angles, the t-th at vertex ``inc_i[p, t]`` with other end ``inc_o[p, t]`` and rest cosine
+        ``inc_c0[p, t]``, each row sorted by (vertex, other end); the rows are slot-major on a
+        CUDA device (``warpfilm.terms.gel.slot_rows``)."""
 
-        inc_start: wp.array(dtype=wp.int32)
         inc_n: wp.array(dtype=wp.int32)
-        inc_i: wp.array(dtype=wp.int32)
-        inc_o: wp.array(dtype=wp.int32)
-        inc_c0: wp.array(dtype=real)
+        inc_i: wp.array2d(dtype=wp.int32)
+        inc_o: wp.array2d(dtype=wp.int32)
+        inc_c0: wp.array2d(dtype=real)
 
     @wp.func
     def particle_world(i: int, m: int, worlds: int) -> int:
@@ -279,38 +279,37 @@ def gel_network_kernels(real):
             j = net.bond_j[i, code // ANG_PACK]
             k = net.bond_j[i, code % ANG_PACK]
             c0 = net.ang_c0[i, a]
-            s = inc.inc_start[j] + wp.atomic_add(fill, j, 1)
-            inc.inc_i[s] = i
-            inc.inc_o[s] = k
-            inc.inc_c0[s] = c0
-            s = inc.inc_start[k] + wp.atomic_add(fill, k, 1)
-            inc.inc_i[s] = i
-            inc.inc_o[s] = j
-            inc.inc_c0[s] = c0
+            t = wp.atomic_add(fill, j, 1)
+            inc.inc_i[j, t] = i
+            inc.inc_o[j, t] = k
+            inc.inc_c0[j, t] = c0
+            t = wp.atomic_add(fill, k, 1)
+            inc.inc_i[k, t] = i
+            inc.inc_o[k, t] = j
+            inc.inc_c0[k, t] = c0
 
     @wp.kernel
     def incidence_sort(inc: AngleIncidence):
         """Per particle: sort its row by (vertex, other end), so the sums have one order."""
         p = wp.tid()
-        a0 = inc.inc_start[p]
         n = inc.inc_n[p]
         for t in range(1, n):
-            vi = inc.inc_i[a0 + t]
-            vo = inc.inc_o[a0 + t]
-            vc = inc.inc_c0[a0 + t]
+            vi = inc.inc_i[p, t]
+            vo = inc.inc_o[p, t]
+            vc = inc.inc_c0[p, t]
             s = t
             while s > 0:
-                pi = inc.inc_i[a0 + s - 1]
-                po = inc.inc_o[a0 + s - 1]
+                pi = inc.inc_i[p, s - 1]
+                po = inc.inc_o[p, s - 1]
                 if pi < vi or (pi == vi and po < vo):
                     break
-                inc.inc_i[a0 + s] = pi
-                inc.inc_o[a0 + s] = po
-                inc.inc_c0[a0 + s] = inc.inc_c0[a0 + s - 1]
+                inc.inc_i[p, s] = pi
+                inc.inc_o[p, s] = po
+                inc.inc_c0[p, s] = inc.inc_c0[p, s - 1]
                 s -= 1
-            inc.inc_i[a0 + s] = vi
-            inc.inc_o[a0 + s] = vo
-            inc.inc_c0[a0 + s] = vc
+            inc.inc_i[p, s] = vi
+            inc.inc_o[p, s] = vo
+            inc.inc_c0[p, s] = vc
 
     class K:
         pass

@@ -165,8 +165,9 @@ def test_incidence_rows_are_sorted_and_complete():
     model = _model(box=((0, 0, 0), (5, 5, 5)))
     gel = Gel.build(model)
     inc = gel.angle_incidence()
-    start, n = inc.inc_start.numpy(), inc.inc_n.numpy()
+    n = inc.inc_n.numpy()
     vi, vo, c0 = inc.inc_i.numpy(), inc.inc_o.numpy(), inc.inc_c0.numpy()
+    assert vi.shape == (gel.count, n.max())  # ELL rows as wide as the longest
     bj, ab, ac, an = gel.bond_j.numpy(), gel.ang_ab.numpy(), gel.ang_c0.numpy(), gel.ang_n.numpy()
     want = {}
     for i in range(gel.count):
@@ -175,7 +176,7 @@ def test_incidence_rows_are_sorted_and_complete():
             want.setdefault(j, []).append((i, k, ac[i, a]))
             want.setdefault(k, []).append((i, j, ac[i, a]))
     for p in range(gel.count):
-        row = [(vi[s], vo[s], c0[s]) for s in range(start[p], start[p] + n[p])]
+        row = [(vi[p, s], vo[p, s], c0[p, s]) for s in range(n[p])]
         assert row == sorted(want.get(p, [])), p
 
 
@@ -206,3 +207,36 @@ def test_cell_gel_parallel_over_gel_cells_equals_the_serial_walk(rng):
     for a, b in zip(*out):
         assert np.abs(b).max() > 0
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+
+
+@pytest.mark.parametrize("layout", ["gather", "scatter"])
+def test_slot_major_storage_gives_the_same_bits(monkeypatch, layout):
+    """The per-particle slot arrays (bonds, angles, incidence, Verlet list) stored slot-major, as
+    on a CUDA device (``slot_rows``: coalesced reads of slot b by consecutive particles), give
+    exactly the particle-major forces, stiffness and energy: the layout moves addresses, not
+    values or the order of a sum."""
+    from warpfilm.terms.gel import LAYOUT_ENV, GelNetwork, slot_columns
+
+    out = []
+    for mode in ("rows", "columns"):
+        monkeypatch.setenv(LAYOUT_ENV, mode)
+        model = _model(exclusion_stiffness=1.0)
+        gel, st, x = _squeezed(np.random.default_rng(7), model)
+        assert slot_columns(model.device) == (mode == "columns")
+        assert gel.bond_j.is_contiguous == (mode == "rows")
+        out.append((gel.bond_j.numpy().copy(), _network_forces(model, st, GelNetwork(model, 2, layout=layout))))
+    (bj_r, (e_r, f_r, j_r)), (bj_c, (e_c, f_c, j_c)) = out
+    np.testing.assert_array_equal(bj_c, bj_r)
+    assert np.abs(f_r).max() > 1
+    np.testing.assert_array_equal(f_c, f_r)
+    np.testing.assert_array_equal(j_c, j_r)
+    np.testing.assert_array_equal(e_c, e_r)
+
+
+def test_layout_env_is_checked(monkeypatch):
+    from warpfilm.params import ParameterError
+    from warpfilm.terms.gel import LAYOUT_ENV, slot_columns
+
+    monkeypatch.setenv(LAYOUT_ENV, "diagonal")
+    with pytest.raises(ParameterError, match="WARPFILM_GEL_LAYOUT = 'diagonal' is not allowed"):
+        slot_columns("cpu")

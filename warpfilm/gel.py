@@ -29,7 +29,7 @@ from .grading import FineRegion, colony_radius, seed_ball
 from .kernels.gel_active import gel_active_kernels
 from .kernels.gel_network import gel_network_kernels
 from .params import ParameterError
-from .terms.gel import gel_equilibrium_overlap, pair_slots
+from .terms.gel import gel_equilibrium_overlap, pair_slots, slot_rows
 
 #: Y_measured / Y_affine of the default network: mean of uniaxial loading of 14³ and 18³ µm³
 #: blocks along x, y and z (0.785, 0.735, 0.753, 0.793, 0.770; `python benchmarks/gel_modulus.py`)
@@ -150,11 +150,11 @@ class Gel:
         self.spacing = gp.spacing
         self.cutoff = gp.bond_cutoff * self.spacing
         self.cutoff3 = gp.angle_cutoff * self.spacing
-        self.bond_j = wp.zeros((m, BOND_SLOTS), dtype=wp.int32, device=dev)
-        self.bond_l0 = wp.zeros((m, BOND_SLOTS), dtype=real, device=dev)
+        self.bond_j = slot_rows(m, BOND_SLOTS, wp.int32, dev)
+        self.bond_l0 = slot_rows(m, BOND_SLOTS, real, dev)
         self.bond_n = wp.zeros(m, dtype=wp.int32, device=dev)
-        self.ang_ab = wp.zeros((m, ANGLE_SLOTS), dtype=wp.int32, device=dev)
-        self.ang_c0 = wp.zeros((m, ANGLE_SLOTS), dtype=real, device=dev)
+        self.ang_ab = slot_rows(m, ANGLE_SLOTS, wp.int32, dev)
+        self.ang_c0 = slot_rows(m, ANGLE_SLOTS, real, dev)
         self.ang_n = wp.zeros(m, dtype=wp.int32, device=dev)
         #: the graded network's spacing field and per-particle scale s = h/a₀ (empty when uniform)
         self.region = region
@@ -262,7 +262,9 @@ class Gel:
         self.ymod = wp.array(ymod.astype(npr), dtype=real, device=dev)
         self.hscale = wp.array(hs.astype(npr), dtype=real, device=dev)
         for name in NETWORK_ARRAYS:
-            setattr(self, name, wp.array(rows[name], dtype=getattr(g0, name).dtype, device=dev))
+            dtype = getattr(g0, name).dtype
+            setattr(self, name, slot_rows(m, rows[name].shape[1], dtype, dev, rows[name]) if rows[name].ndim == 2
+                    else wp.array(rows[name], dtype=dtype, device=dev))
         self._setup_active(model)
         self._install(gels)
         for w, g in enumerate(gels):  # the worlds' networks: views of the batch's arrays (stored once)
@@ -540,8 +542,8 @@ class Gel:
                 f"R_act = {r_act:.2f} um (gel.active_factor = {p.gel.active_factor:g}): it would meet held gel")
 
     def angle_incidence(self):
-        """The angles as their end particles see them (``kernels.gel_network.AngleIncidence``, CSR,
-        rows sorted): built on the device at the first call, then kept (the gathered layout of
+        """The angles as their end particles see them (``kernels.gel_network.AngleIncidence``, ELL
+        rows as wide as the longest, sorted): built on the device at the first call, then kept (the gathered layout of
         ``warpfilm.terms.GelNetwork``)."""
         if getattr(self, "_incidence", None) is None:
             if self.net is None:
@@ -550,14 +552,12 @@ class Gel:
             m, dev, k, real = self.count, self.model.device, self.k, self.model.real
             count = wp.zeros(m, dtype=wp.int32, device=dev)
             wp.launch(k.incidence_count, dim=m, inputs=[self.net], outputs=[count], device=dev)
-            start = wp.zeros(m, dtype=wp.int32, device=dev)
-            wp.utils.array_scan(count, start, inclusive=False)
-            total = int(self.ang_n.numpy().sum()) * 2
+            slots = max(1, int(count.numpy().max()))  # the longest row: every row fits
             inc = k.AngleIncidence()
-            inc.inc_start, inc.inc_n = start, count
-            inc.inc_i = wp.zeros(max(total, 1), dtype=wp.int32, device=dev)
-            inc.inc_o = wp.zeros(max(total, 1), dtype=wp.int32, device=dev)
-            inc.inc_c0 = wp.zeros(max(total, 1), dtype=real, device=dev)
+            inc.inc_n = count
+            inc.inc_i = slot_rows(m, slots, wp.int32, dev)
+            inc.inc_o = slot_rows(m, slots, wp.int32, dev)
+            inc.inc_c0 = slot_rows(m, slots, real, dev)
             fill = wp.zeros(m, dtype=wp.int32, device=dev)
             wp.launch(k.incidence_fill, dim=m, inputs=[self.net, inc, fill], device=dev)
             wp.launch(k.incidence_sort, dim=m, inputs=[inc], device=dev)
@@ -575,8 +575,9 @@ class Gel:
         if self.model.params.gel.exclusion_stiffness > 0:  # the excluded volume's Verlet list
             pairs = 4 * (pair_slots(self.model.params.gel) + 3) + vec  # pair_j row, pair_n, key, order; x_build
         incidence = 0.0
-        if getattr(self, "_incidence", None) is not None:  # the gathered layout's angle rows
-            incidence = 8 + 2 * self.mean_angles * (8 + vec / 3)
+        inc = getattr(self, "_incidence", None)
+        if inc is not None:  # the gathered layout's angle rows (ELL: as wide as the longest)
+            incidence = 4 + inc.inc_i.shape[1] * (8 + vec / 3)
         return tot / self.count + 5 * vec + mat + pairs + incidence
 
     def describe(self) -> str:

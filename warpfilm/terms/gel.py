@@ -17,6 +17,7 @@ a particle resting on the glass). The network itself is the model's (``model.gel
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import warp as wp
@@ -36,6 +37,37 @@ def pair_slots(gp) -> int:
     20% step compression next to the anchors; docs/analysis.md)."""
     r = gp.exclusion_range + gp.exclusion_skin  # in spacings: ρ r³ s³ = r³ particles per r-ball volume / (4π/3)
     return max(16, 8 * math.ceil(2.0 * 4.0 / 3.0 * math.pi * r**3 / 8.0))
+
+
+#: how a particle's fixed-width rows (bond slots, angle slots, Verlet-list slots) lie in memory:
+#: "auto" = slot-major on a CUDA device, particle-major on the CPU; "rows" or "columns" force one
+#: (``WARPFILM_GEL_LAYOUT``, for benchmarks and the tests that check both give the same bits)
+LAYOUT_ENV = "WARPFILM_GEL_LAYOUT"
+
+
+def slot_columns(device) -> bool:
+    """Whether the per-particle slot arrays on ``device`` are stored slot-major (see
+    ``slot_rows``): on a CUDA device, unless ``WARPFILM_GEL_LAYOUT`` says otherwise."""
+    mode = os.environ.get(LAYOUT_ENV, "auto")
+    if mode not in ("auto", "rows", "columns"):
+        raise ParameterError(f"{LAYOUT_ENV} = {mode!r} is not allowed: use 'auto', 'rows' or 'columns'")
+    return mode == "columns" or (mode == "auto" and wp.get_device(device).is_cuda)
+
+
+def slot_rows(m: int, slots: int, dtype, device, values=None) -> wp.array:
+    """An (m, slots) array of per-particle rows (particle i's row ``a[i, :]``, as every kernel
+    indexes it) zero-filled or set to ``values``. On a CUDA device its storage is slot-major,
+    (slots, m) seen through its transpose: a warp's 32 threads reading slot b of 32 consecutive
+    particles then read one 128-byte line instead of 32 (coalesced), while the CPU keeps each
+    row contiguous for its cache. The layout changes addresses only, never a value or the order
+    of a sum: the two give the same bits (tests/test_gel_layout.py)."""
+    if slot_columns(device):
+        a = wp.zeros((slots, m), dtype=dtype, device=device).transpose()
+    else:
+        a = wp.zeros((m, slots), dtype=dtype, device=device)
+    if values is not None:
+        a.assign(np.ascontiguousarray(values))
+    return a
 
 
 def exclusion_query(gel, width: float) -> np.ndarray:
@@ -100,7 +132,7 @@ class GelExclusion:
         pl = self.k.GelPairList()
         pl.skin = self.skin
         self.slots = pair_slots(gp)
-        pl.pair_j = wp.zeros((m, self.slots), dtype=wp.int32, device=dev)
+        pl.pair_j = slot_rows(m, self.slots, wp.int32, dev)
         pl.pair_n = wp.zeros(m, dtype=wp.int32, device=dev)
         pl.x_build = wp.zeros(m, dtype=model.vec, device=dev)
         pl.rebuild = wp.array([1, 0], dtype=wp.int32, device=dev)  # the first step builds

@@ -143,18 +143,21 @@ speed() {  # $1 = baseline folder
 layout() {  # issue 36: the gel's slot arrays stored slot-major (columns, coalesced; the CUDA default) against
   # particle-major (rows), same code, alternated: gel throughput at LAYOUT_SIZES, then g2's step profile with
   # every particle stepping (gel.active_region off); results/gel_layout_*.json, $OUT/layout_profile_*.txt
-  local d=$SPEED_DEVICE sizes=${LAYOUT_SIZES:-1e6} scene=${LAYOUT_SCENE:-g2}
+  # LAYOUT_BASE: a folder with an earlier warpfilm/ and kernels/ (the code before the change), run as "base"
+  local d=$SPEED_DEVICE sizes=${LAYOUT_SIZES:-1e6} scene=${LAYOUT_SCENE:-g2} tags="rows columns"
   pkg new . || return 1
+  [ -n "${LAYOUT_BASE:-}" ] && pkg base "$LAYOUT_BASE" && tags="base rows columns"
+  run_as() { if [ "$1" = base ]; then with base "${@:2}"; else WARPFILM_GEL_LAYOUT=$1 with new "${@:2}"; fi; }
   for rep in 1 2; do
-    for lay in rows columns; do
+    for lay in $tags; do
       log "gel throughput, slot storage $lay ($d; sizes $sizes; repeat $rep)"
-      WARPFILM_GEL_LAYOUT=$lay with new timeout 150 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes \
+      run_as "$lay" timeout 150 $py benchmarks/gel_throughput.py --device "$d" --sizes $sizes \
         --steps "${SPEED_STEPS:-200}" --tag "layout-$lay" --out "benchmarks/results/gel_layout_${lay}_$rep.json"; keep
     done
   done
-  for lay in rows columns; do
+  for lay in $tags; do
     log "time per operation, $scene with every particle stepping, slot storage $lay"
-    WARPFILM_GEL_LAYOUT=$lay with new timeout 200 $py benchmarks/step_profile.py "$scene" --device "$d" \
+    run_as "$lay" timeout 200 $py benchmarks/step_profile.py "$scene" --device "$d" \
       --repeat "${SPEED_REPEAT:-20}" --set 'gel.active_region="off"' 2>&1 | tail -45 > "$OUT/layout_profile_$lay.txt"
     grep -E "network_forces|pairs_build|sum" "$OUT/layout_profile_$lay.txt"
   done

@@ -13,3 +13,12 @@ namespace by ``dynamics``; ``guards`` (the guard codes). Each family defines the
 parameters; ``warpfilm.terms`` fills them from ``Parameters``. Installed as
 ``warpfilm.kernels``.
 """
+
+import warp as _wp
+
+#: the kernel modules; none needs gradients, so none generates the backward pass (half the
+#: compile time of a module, on the CPU and the GPU alike; docs/numerics.md §Compilation)
+MODULES = ("cell_gel", "contact", "dynamics", "gel_active", "gel_exclusion", "gel_forces", "gel_motion", "gel_network",
+           "geometry", "guards", "implicit", "integrator", "population", "substrate")
+for _name in MODULES:
+    _wp.set_module_options({"enable_backward": False}, module=f"{__name__}.{_name}")

@@ -37,3 +37,18 @@ def test_the_checker_finds_a_cycle():
     g = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert ig.cycles(g) == [["a", "b", "c"]]
     assert len(ig.longest_chain({"a": {"b"}, "b": {"c"}, "c": set()})) == 3
+
+
+def test_every_kernel_module_skips_the_backward_pass():
+    """No kernel needs gradients: every module under kernels/ is listed in ``MODULES`` and
+    compiles without its adjoint (about half the compile time)."""
+    from pathlib import Path
+
+    import warp as wp
+
+    import warpfilm.kernels as kernels
+
+    names = sorted(p.stem for p in Path(kernels.__file__).parent.glob("*.py") if p.stem != "__init__")
+    assert sorted(kernels.MODULES) == names
+    for name in names:
+        assert wp.get_module(f"warpfilm.kernels.{name}").options["enable_backward"] is False, name

@@ -116,8 +116,9 @@ def test_sigkill_at_random_moments_leaves_readable_files(tmp_path):
             _wait_frames(out, 1, p)
             # a moment inside the run on any machine: a fraction of its own measured tail
             time.sleep(frac * tail)
-            ended = p.poll() is not None
-            os.kill(p.pid, signal.SIGKILL)
+            ended = p.poll() is not None  # reaped if it ended: then there is nothing to kill
+            if not ended:
+                os.kill(p.pid, signal.SIGKILL)  # not reaped until wait(): the pid is still its own
             p.wait()
             if not ended and _consistent(out) < nref:  # killed before its last frame (a loaded machine
                 break  # can be past it while the process is still closing)

@@ -32,6 +32,7 @@ OUT="$(cd "$OUT" && pwd)"
 export PYTHONUNBUFFERED=1
 [ -d /tmp/site ] && export PYTHONPATH="/tmp/site${PYTHONPATH:+:$PYTHONPATH}"
 log() { echo "=== $(date +%T) $*"; }
+. benchmarks/cuda_cache_env.sh  # a carried kernel cache for sm_90, if any
 
 # an importable copy of this checkout (as gpu_session.sh pkg): warpfilm/ with kernels/ and scenarios/
 imp=/tmp/imp_repro

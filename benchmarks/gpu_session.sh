@@ -55,6 +55,7 @@ mkdir -p "$OUT" /tmp/res
 OUT=$(cd "$OUT" && pwd)  # absolute: some steps run from /tmp
 export PYTHONUNBUFFERED=1
 log() { echo "=== $(date +%T) $*"; }
+. benchmarks/cuda_cache_env.sh  # a carried kernel cache for sm_90, if any
 keep() { cp -f benchmarks/results/*.json /tmp/res/ 2>/dev/null; tar czf "$OUT/res.tgz" -C /tmp res; }
 py=${PY:-python3}
 case $py in */*) py="$(cd "$(dirname "$py")" && pwd)/$(basename "$py")" ;; esac  # the speed modes run some commands from /tmp

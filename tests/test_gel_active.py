@@ -279,3 +279,37 @@ def test_multi_rate_needs_the_active_region_and_refuses_compression():
     sc = load_scene("lateral-compression-small", ['gel.grading="on"', 'gel.active_region="on"', "gel.step_every=2"])
     with pytest.raises(ParameterError, match="lateral_compression"):
         build([sc], device="cpu")
+
+
+@pytest.mark.parametrize("active", [True, False])
+def test_n_sweeps_per_step_are_n_steps_of_the_gel(active):
+    """gel.sweeps = n: each step relaxes the gel n times, the cells held. With the cells gone and
+    the anchors displaced, N steps of n = 4 sweeps are 4N steps of one sweep, bit for bit (the same
+    iteration, swept in place), with and without the active region."""
+    sets = (ACTIVE + ["gel.active_factor=100"]) if active else ['gel.grading="on"']
+    out = {}
+    for sweeps, steps in ((1, 40), (4, 10)):
+        model, sim = build([_scene(sets + [f"gel.sweeps={sweeps}"])], device="cpu")
+        for s in sim.states:
+            s.count.zero_()
+        sim.control.anchor_disp.assign(np.array([[0.05, 0.0, 0.0]], dtype=np.float32))
+        sim.step(steps)
+        out[sweeps] = sim.state.gel_x.numpy().astype(np.float64) - sim.gel.x_ref.numpy()
+    assert np.abs(out[1]).max() > 1e-3
+    np.testing.assert_array_equal(out[4], out[1])
+
+
+def test_sweeps_relax_the_gel_further_against_the_cells():
+    """With cells pressing on the gel, more sweeps per step leave less unbalanced force on the
+    gel particles the cells touch after the same steps (the gel closer to its quasi-static
+    state), and gel.sweeps with gel.step_every is refused."""
+    resid = {}
+    for sweeps in (1, 4):
+        model, sim = build([_scene(['gel.grading="on"', "gel.void_radius=1.5", f"gel.sweeps={sweeps}"])],
+                           device="cpu")
+        sim.step(20)
+        sim.solver.eval_forces(sim.state)
+        resid[sweeps] = float(np.linalg.norm(sim.solver.acc.gel_f.numpy().astype(np.float64), axis=1).max())
+    assert resid[4] < 0.8 * resid[1], resid
+    with pytest.raises(ParameterError, match="gel.sweeps = 2 is not allowed with gel.step_every = 2"):
+        wf.GelParams(grading="on", active_region="on", step_every=2, sweeps=2)

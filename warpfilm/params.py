@@ -197,6 +197,10 @@ class GelParams(_Validated):
                          doc="active_region: the gel takes one relaxation sweep every n-th step, of n time steps "
                              "(the same sweep as n = 1, the cells meeting the held gel in between; docs/model.md §5 "
                              "Decision); 1 = every step")
+    sweeps: int = _p(1, "", 1, 64,
+                     doc="relaxation sweeps of the gel per time step, the cells held at the step's start between "
+                         "them (each the step's own sweep again: the gel relaxes n times as far per step; "
+                         "docs/model.md §5 Decision); 1 = one sweep, as the gel has always stepped")
 
     def _check(self):
         if self.active_region == "on" and self.grading != "on":
@@ -208,6 +212,11 @@ class GelParams(_Validated):
             raise ParameterError(
                 f"gel.step_every = {self.step_every!r} is not allowed with gel.active_region = "
                 f"{self.active_region!r}: expected 1, or gel.active_region = 'on'"
+            )
+        if self.sweeps > 1 and self.step_every > 1:
+            raise ParameterError(
+                f"gel.sweeps = {self.sweeps!r} is not allowed with gel.step_every = {self.step_every!r}: "
+                "expected one of them to be 1 (more sweeps per step, or one sweep every n-th step)"
             )
         if self.exclusion_range > self.bond_cutoff:
             raise ParameterError(

@@ -184,6 +184,7 @@ class Solver:
                                     control.anchor_disp,
                                     control.anchor_strain, control.strain_step, state_in.live, state_in.gel_x, state_in.gel_v],
                                    [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error]))
+                prog += self.sweep_ops(state_in, state_out, control, dt)
             if not m.updaters_first:
                 for u in self.updaters:
                     prog += u.ops(m, state_out, acc, dt)
@@ -191,6 +192,35 @@ class Solver:
                 self._programs.clear()
             self._programs[key] = prog
         return prog
+
+    def sweep_ops(self, state_in, state_out, control, dt: float) -> list:
+        """The extra relaxation sweeps of the gel (``gel.sweeps`` = n > 1; none for n = 1): n − 1
+        times the gel-only operations of the gel terms (``sweep_ops``: springs, excluded volume,
+        glass, the particles' side of the cell–gel contact) on the swept gel ``state_out.gel_x``
+        against the cells of ``state_in`` (the cells do not move between sweeps), then the gel's
+        step in place, with the anchors' targets of the step and no affine carry (that is the
+        step's own); no energies (those of the step are the first sweep's)."""
+        m, gl, n = self.model, self.model.gel, self.model.params.gel.sweeps
+        if gl is None or n <= 1:
+            return []
+        if getattr(self, "_sweep_scratch", None) is None or self._sweep_scratch[0] is not self.acc:
+            zero = wp.zeros(1, dtype=m.vec, device=m.device)
+            acc = _SweepAccumulators(self.acc.gel_f, self.acc.gel_jac, wp.zeros(0, dtype=m.real, device=m.device))
+            self._sweep_scratch = (self.acc, zero, acc)
+        _, zero, acc = self._sweep_scratch
+        view = _SweepState(state_in, state_out)
+        integrate = launch(m, gel_motion_kernels(m.real).gel_integrate, gl.count,
+                           [gl.world_mass, gl.world_drag, gl.hscale, dt, gl.anchor, gl.x_ref, gl.centre, gl.active,
+                            control.anchor_disp, control.anchor_strain, zero, state_in.live, state_out.gel_x,
+                            state_out.gel_v],
+                           [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error])
+        ops = []
+        for _ in range(n - 1):
+            for t in self.terms:
+                if hasattr(t, "sweep_ops"):
+                    ops += t.sweep_ops(m, view, acc, dt)
+            ops.append(integrate)
+        return ops
 
     def global_ops(self, state, dt: float) -> list:
         """The recorded launches of the coupled solve (A q⁺ = b, kernels.implicit ``cg_*``)."""
@@ -224,3 +254,22 @@ class Solver:
         """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (population arrays shared)."""
         for op in self.program(state_in, state_out, control, dt):
             op()
+
+
+class _SweepState:
+    """What an extra gel sweep reads (``Solver.sweep_ops``): the cells of the step's input state
+    (``count``, ``x``, ``n``, ``length``, ``live``, ``error``) and the gel of its output
+    (``gel_x``, ``gel_v``), swept in place."""
+
+    def __init__(self, cells, gel):
+        for name in ("count", "x", "n", "length", "live", "error", "slots"):
+            setattr(self, name, getattr(cells, name))
+        self.gel_x, self.gel_v = gel.gel_x, gel.gel_v
+
+
+class _SweepAccumulators:
+    """The gel's accumulators of an extra sweep: the step's ``gel_f``/``gel_jac`` (cleared by each
+    gel step) and no energy."""
+
+    def __init__(self, gel_f, gel_jac, gel_energy):
+        self.gel_f, self.gel_jac, self.gel_energy = gel_f, gel_jac, gel_energy

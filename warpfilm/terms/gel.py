@@ -250,6 +250,11 @@ class GelNetwork:
         active = gl.active_ops(model, state, None if self.exclusion is None else self.exclusion.pl.rebuild)
         return active + self._force_ops(model, state, acc, dt)
 
+    def sweep_ops(self, model, state, acc, dt: float = 0.0):
+        """An extra relaxation sweep's operations (``gel.sweeps`` > 1): the springs and the
+        excluded volume again, the active region's counts as the step set them."""
+        return self._force_ops(model, state, acc, dt)
+
     def _force_ops(self, model, state, acc, dt: float = 0.0):
         gl = model.gel
         if self.layout == "gather":
@@ -304,6 +309,9 @@ class GelSubstrate:
         return [launch(model, self.k.gel_substrate, model.gel.count,
                        [self.p, model.stiff_factor * dt, model.gel.hscale, model.gel.active, state.live, state.gel_x],
                        [acc.gel_f, acc.gel_jac, acc.gel_energy])]
+
+    #: an extra relaxation sweep (``gel.sweeps`` > 1) is the same gel-only launch
+    sweep_ops = ops
 
 
 def gel_cell_dims(model, width: float) -> list:
@@ -397,6 +405,16 @@ class CellGel:
                     model.gel.active],
                    [acc.gel_f, acc.gel_jac]),
         ]
+
+    def sweep_ops(self, model, state, acc, dt: float = 0.0):
+        """An extra relaxation sweep of the gel (``gel.sweeps`` > 1): the particles' side only,
+        against the cells of ``state`` with the cells' cell list and flags of the step's
+        ``ops`` (the cells do not move between sweeps)."""
+        cc, sdt = self.cell_cells, model.stiff_factor * dt
+        return [launch(model, self.k.cell_gel_particles, model.gel.count,
+                       [self.p, cc.grid, self.flag, sdt, state.count, state.x, state.n, state.length, state.gel_x,
+                        model.gel.active],
+                       [acc.gel_f, acc.gel_jac])]
 
     def serial_ops(self, model, state, acc, dt: float = 0.0):
         """The same forces, one thread per cell walking its gel cells in turn (the former

@@ -168,6 +168,10 @@ def test_estimate_counts_the_active_region():
     assert on["cpu"]["total_s"] < off["cpu"]["total_s"] and on["cuda"]["total_s"] < off["cuda"]["total_s"]
     assert 139.9 / 1.3 < on["cuda"]["total_s"] < 139.9 * 1.3
     assert 167.7 / 1.3 < off["cuda"]["total_s"] < 167.7 * 1.3
+    swept = estimate_wall(load_scene("g2-small", ["gel.sweeps=4"]), rates=ref)  # the gel's work 4 times a step
+    one = estimate_wall(load_scene("g2-small"), rates=ref)
+    assert swept["particles_stepped_mean"] == one["particles_stepped_mean"]
+    assert 2.5 * one["cpu"]["step_s"] < swept["cpu"]["step_s"] < 4.0 * one["cpu"]["step_s"]
 
 
 def test_gel_scene_without_cell_gel_warns_naming_the_effect():

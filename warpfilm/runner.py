@@ -177,6 +177,7 @@ def estimate_wall(scene, settings: dict | None = None, rates="auto") -> dict:
     graded = "gel" in scene.effects and params.gel.grading == "on"
     m_step = active_particles_along(shim, scene_region(scene), seed_ball(scene.seeds["position"])[1], n, m) if graded and params.gel.active_region == "on" else np.full_like(t, m)
     out["particles_stepped_mean"] = float(np.mean(m_step))
+    m_step = m_step * params.gel.sweeps  # gel.sweeps: the gel's work n times a step
     here = {k: measured_rates(k) for k in ("cpu", "cuda")} if rates == "auto" else dict(rates or {})
     c = RATES["cpu"]
     cpu_step = np.mean(n / c["cell_rate"] + m_step / c["gel_rate"])

@@ -145,6 +145,16 @@ def _child(a):
         names = {p: m._get_compile_output_name(None, arch, arch_suffix="", use_ptx=p, block_dim=bd) for p in formats}
         return ident, names, m._get_meta_name(block_dim=bd)
 
+    def first_sight(m, bd):
+        """The variant's (identifier, output names, meta name) the first time it loads, else None
+        (call with ``lock`` held)."""
+        m.get_module_hash(bd)
+        ident, names, meta = variant_paths(m, bd)
+        if (ident, bd) in seen:
+            return None
+        seen.add((ident, bd))
+        return ident, names, meta
+
     if a.verify_child:
         cache = Path(wp.config.kernel_cache_dir)  # what WARP_CACHE_PATH resolved to: DIR/<version>
         tmp_cpu = tempfile.mkdtemp(prefix="wp_cpu_")
@@ -154,11 +164,10 @@ def _child(a):
 
         def on_load(m, bd):
             with lock:
-                m.get_module_hash(bd)
-                ident, names, meta = variant_paths(m, bd)
-                if (ident, bd) in seen:
+                first = first_sight(m, bd)
+                if first is None:
                     return
-                seen.add((ident, bd))
+                ident, names, meta = first
                 mdir = cache / ident  # Module.load: os.path.join(kernel_cache_dir, module_name_short)
                 rec = {"module": m.name, "id": ident, "block_dim": bd, "dir": str(mdir),
                        "meta": (mdir / meta).is_file()}
@@ -173,11 +182,10 @@ def _child(a):
     else:
         def on_load(m, bd):
             with lock:
-                m.get_module_hash(bd)
-                ident, names, meta = variant_paths(m, bd)
-                if (ident, bd) in seen:
+                first = first_sight(m, bd)
+                if first is None:
                     return
-                seen.add((ident, bd))
+                ident, names, meta = first
                 mdir = out / wp.config.version / ident
                 rec = {"module": m.name, "id": ident, "hash": m.get_module_hash(bd).hex(), "block_dim": bd,
                        "kernels": sorted({k.key for k in m._get_live_kernels()}), "s": 0.0}

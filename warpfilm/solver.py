@@ -179,11 +179,7 @@ class Solver:
                  state_in.clock, state_in.step, state_in.error, state_in.capped]))
             gl = m.gel
             if gl is not None:
-                prog.append(launch(m, gel_motion_kernels(m.real).gel_integrate, gl.count,
-                                   [gl.world_mass, gl.world_drag, gl.hscale, dt, gl.anchor, gl.x_ref, gl.centre, gl.active,
-                                    control.anchor_disp,
-                                    control.anchor_strain, control.strain_step, state_in.live, state_in.gel_x, state_in.gel_v],
-                                   [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error]))
+                prog.append(self._gel_step(acc, state_in, state_out, control, control.strain_step, dt))
                 prog += self.sweep_ops(state_in, state_out, control, dt)
             if not m.updaters_first:
                 for u in self.updaters:
@@ -209,11 +205,7 @@ class Solver:
             self._sweep_scratch = (self.acc, zero, acc)
         _, zero, acc = self._sweep_scratch
         view = _SweepState(state_in, state_out)
-        integrate = launch(m, gel_motion_kernels(m.real).gel_integrate, gl.count,
-                           [gl.world_mass, gl.world_drag, gl.hscale, dt, gl.anchor, gl.x_ref, gl.centre, gl.active,
-                            control.anchor_disp, control.anchor_strain, zero, state_in.live, state_out.gel_x,
-                            state_out.gel_v],
-                           [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error])
+        integrate = self._gel_step(acc, state_in, state_out, control, zero, dt, x_in=state_out)
         ops = []
         for _ in range(n - 1):
             for t in self.terms:
@@ -221,6 +213,17 @@ class Solver:
                     ops += t.sweep_ops(m, view, acc, dt)
             ops.append(integrate)
         return ops
+
+    def _gel_step(self, acc, state_in, state_out, control, strain_step, dt: float, x_in=None):
+        """The gel's implicit step (``kernels.gel_motion.gel_integrate``) from ``x_in``'s gel (the
+        step's input state; an extra sweep: the output, in place) into ``state_out``'s, the affine
+        carry ``strain_step``, clearing ``acc``'s gel accumulators."""
+        m, gl = self.model, self.model.gel
+        src = state_in if x_in is None else x_in
+        return launch(m, gel_motion_kernels(m.real).gel_integrate, gl.count,
+                      [gl.world_mass, gl.world_drag, gl.hscale, dt, gl.anchor, gl.x_ref, gl.centre, gl.active,
+                       control.anchor_disp, control.anchor_strain, strain_step, state_in.live, src.gel_x, src.gel_v],
+                      [acc.gel_f, acc.gel_jac, state_out.gel_x, state_out.gel_v, state_in.error])
 
     def global_ops(self, state, dt: float) -> list:
         """The recorded launches of the coupled solve (A q⁺ = b, kernels.implicit ``cg_*``)."""

@@ -400,21 +400,21 @@ class CellGel:
         ] + cc.ops(model, state.x, "cells for the gel") + [
             launch(model, self.k.cell_gel_clear, cc.ncell, [self.flag]),
             launch(model, self.k.cell_gel_mark, state.slots, [self.p, cc.grid, state.count, state.x, self.flag]),
-            launch(model, self.k.cell_gel_particles, model.gel.count,
-                   [self.p, cc.grid, self.flag, sdt, state.count, state.x, state.n, state.length, state.gel_x,
-                    model.gel.active],
-                   [acc.gel_f, acc.gel_jac]),
+            self._particles_side(model, state, acc, sdt),
         ]
 
     def sweep_ops(self, model, state, acc, dt: float = 0.0):
         """An extra relaxation sweep of the gel (``gel.sweeps`` > 1): the particles' side only,
         against the cells of ``state`` with the cells' cell list and flags of the step's
         ``ops`` (the cells do not move between sweeps)."""
-        cc, sdt = self.cell_cells, model.stiff_factor * dt
-        return [launch(model, self.k.cell_gel_particles, model.gel.count,
-                       [self.p, cc.grid, self.flag, sdt, state.count, state.x, state.n, state.length, state.gel_x,
-                        model.gel.active],
-                       [acc.gel_f, acc.gel_jac])]
+        return [self._particles_side(model, state, acc, model.stiff_factor * dt)]
+
+    def _particles_side(self, model, state, acc, stiff_dt):
+        """Each gel particle near a flagged cell gathering its cell–gel pairs (``cell_gel_particles``)."""
+        return launch(model, self.k.cell_gel_particles, model.gel.count,
+                      [self.p, self.cell_cells.grid, self.flag, stiff_dt, state.count, state.x, state.n, state.length,
+                       state.gel_x, model.gel.active],
+                      [acc.gel_f, acc.gel_jac])
 
     def serial_ops(self, model, state, acc, dt: float = 0.0):
         """The same forces, one thread per cell walking its gel cells in turn (the former

@@ -212,12 +212,17 @@ def gel_network_kernels(real):
 
     # -- the graded network's build (docs/model.md §5 Decision "A graded network")
     @wp.func
-    def field_scale(x: vec, centre: vec, fine_radius: real, slope: real, smax: real) -> real:
+    def field_scale(x: vec, centre: vec, fine_radius: real, fine_height: real, slope: real, smax: real) -> real:
         """s = h/a₀ of the spacing field at x: 1 within ``fine_radius`` of ``centre``, then
-        1 + ``slope``·(r − R_f) (slope = (q − 1)/a₀ [1/µm]), at most ``smax``
+        1 + ``slope``·(r − R_f) (slope = (q − 1)/a₀ [1/µm]), at most ``smax``; with
+        ``fine_height`` H > 0 (the lens) r − R_f is H(√(ρ²/R_f² + z²/H²) − 1)
         (``warpfilm.grading.FineRegion.scale``)."""
-        r = wp.length(x - centre)
-        return wp.min(smax, real(1.0) + slope * wp.max(r - fine_radius, real(0.0)))
+        d = x - centre
+        e = wp.length(d) - fine_radius
+        if fine_height > real(0.0):
+            e = fine_height * (wp.sqrt((d[0] * d[0] + d[1] * d[1]) / (fine_radius * fine_radius)
+                                       + d[2] * d[2] / (fine_height * fine_height)) - real(1.0))
+        return wp.min(smax, real(1.0) + slope * wp.max(e, real(0.0)))
 
     @wp.kernel
     def pack_relax_graded(
@@ -225,6 +230,7 @@ def gel_network_kernels(real):
         d0: real,
         centre: vec,
         fine_radius: real,
+        fine_height: real,
         slope: real,
         smax: real,
         lo: vec,
@@ -240,7 +246,7 @@ def gel_network_kernels(real):
         r < d0(sᵢ + sⱼ)/2 needs r < d0 sᵢ/(1 − d0·slope/2) — 1.105 d0 sᵢ at the default ratio."""
         i = wp.tid()
         xi = x[i]
-        si = field_scale(xi, centre, fine_radius, slope, smax)
+        si = field_scale(xi, centre, fine_radius, fine_height, slope, smax)
         dx = vec(real(0.0), real(0.0), real(0.0))
         level = wp.min(int(wp.floor(wp.log2(si))), grids.shape[0] - 1)
         reach = d0 * si / wp.max(real(0.5), real(1.0) - real(0.5) * d0 * slope)
@@ -250,7 +256,7 @@ def gel_network_kernels(real):
             if j != i:
                 r = xi - x[j]
                 dist = wp.length(r)
-                dij = real(0.5) * d0 * (si + field_scale(x[j], centre, fine_radius, slope, smax))
+                dij = real(0.5) * d0 * (si + field_scale(x[j], centre, fine_radius, fine_height, slope, smax))
                 if dist < dij and dist > real(1.0e-9):
                     dx += r * (real(0.5) * (dij - dist) / dist)
         ld = wp.length(dx)

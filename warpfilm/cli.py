@@ -176,7 +176,9 @@ def _check_scene(scene, device, settings):
         print(f"gel: about {m:.3g} particles, about {m * bpp / 1e9:.2f} GB of device memory ({bpp} B/particle in float32)")
         if region is not None:
             uniform = estimate_particles(model)
-            print(f"gel: graded (gel.grading = 'on'): fine region of radius {region.radius:.1f} um about "
+            shape = (f"of radius {region.radius:.1f} um" if region.height <= 0 else
+                     f"a lens (gel.fine_shape = 'lens') {region.radius:.1f} um wide and {region.height:.1f} um high")
+            print(f"gel: graded (gel.grading = 'on'): fine region {shape} about "
                   f"({', '.join(f'{c:g}' for c in region.centre)}) at spacing {region.a0:.3f} um, spacing growing by "
                   f"{region.ratio:g} per layer up to {region.max_factor * region.a0:.2f} um; a uniform gel would hold "
                   f"{uniform:.3g} particles ({uniform / max(m, 1):.1f}x)")

@@ -289,13 +289,15 @@ class Gel:
 
     # -- construction
     @classmethod
-    def build(cls, model, void_centres=(), progress=None, fine_radius: float | None = None):
+    def build(cls, model, void_centres=(), progress=None, fine_radius: float | None = None,
+              fine_height: float = 0.0):
         """Amorphous packing filling the model's box, minus the seed void (on the device).
         ``progress``: a text stream for a progress line (large gels take minutes on a CPU).
         With ``gel.grading = "on"`` a graded network (docs/model.md §5 Decision): the spacing
         field of ``warpfilm.grading`` about the seeds' ball (``warpfilm.grading.seed_ball``) with
         fine region radius ``fine_radius`` [µm] (``grading.fine_radius`` of the scene; required
-        then). With ``gel.active_region = "on"`` the particles are ordered by shells about that
+        then) and, for a lens-shaped region, its height ``fine_height`` [µm] (``grading.fine_height``;
+        0: the ball). With ``gel.active_region = "on"`` the particles are ordered by shells about that
         centre (``shell_order``), else along a Morton curve."""
         gp = model.params.gel
         box = model.box
@@ -319,7 +321,8 @@ class Gel:
                 raise ParameterError("gel.grading = 'on': the builder needs the fine region's radius "
                                      "(warpfilm.grading.fine_radius of the scene)")
             c = np.atleast_2d(np.asarray(void_centres, dtype=np.float64)).reshape(-1, 3)
-            region = FineRegion.of(model.params, seed_ball(c)[0] if c.shape[0] else 0.5 * (lo + hi), fine_radius)
+            region = FineRegion.of(model.params, seed_ball(c)[0] if c.shape[0] else 0.5 * (lo + hi), fine_radius,
+                                   fine_height)
             # the number density ρ₀ = 2/a³ is that of spacing ρ₀^(-1/3) = gp.spacing: sample at it
             pts = region.sample(lo, hi, rng)
             m = pts.shape[0]
@@ -353,7 +356,7 @@ class Gel:
                 for g, c in zip(grids, sizes):
                     g.build(xa, c)
                 wp.launch(k.pack_relax_graded, dim=m,
-                          inputs=[grid_ids, d0, vec(*np.asarray(region.centre, dtype=npr)), region.radius,
+                          inputs=[grid_ids, d0, vec(*np.asarray(region.centre, dtype=npr)), region.radius, region.height,
                                   (region.ratio - 1.0) / region.a0, region.max_factor, lo_v, hi_v, xa],
                           outputs=[xb], device=dev)
             xa, xb = xb, xa
@@ -419,10 +422,13 @@ class Gel:
                                      "widen it (or set gel.grading = 'off')")
             # its deep interior: whole neighbourhoods of fine particles, clear of the box's faces
             x = self.x_ref.numpy().astype(np.float64)
-            r = np.linalg.norm(x - np.asarray(self.region.centre), axis=1)
             b = self.model.box
             clear = np.all((x > np.asarray(b.lo) + 2 * self.cutoff) & (x < np.asarray(b.hi) - 2 * self.cutoff), axis=1)
-            deep = fine & clear & (r < self.region.radius - 2 * self.cutoff)
+            if self.region.height > 0:
+                inner = self.region.excess(x) < -2 * self.cutoff
+            else:  # the ball's test as it always was
+                inner = np.linalg.norm(x - np.asarray(self.region.centre), axis=1) < self.region.radius - 2 * self.cutoff
+            deep = fine & clear & inner
             if deep.sum() >= 50:
                 fine = deep
             n, l0, mask = n[fine], l0[fine], mask[fine]
@@ -593,7 +599,8 @@ class Gel:
         if self.graded:
             r = self.region
             hs = self.hscale.numpy()
-            text += (f"; graded: fine within {r.radius:.1f} um of ({', '.join(f'{c:g}' for c in r.centre)}) "
+            shape = f"{r.radius:.1f} um" if r.height <= 0 else f"a lens {r.radius:.1f} um wide and {r.height:.1f} um high"
+            text += (f"; graded: fine within {shape} of ({', '.join(f'{c:g}' for c in r.centre)}) "
                      f"({int(np.sum(hs == 1.0))} particles), spacing up to {float(hs.max()) * r.a0:.2f} um "
                      f"(ratio {r.ratio:g} per layer)")
         return text

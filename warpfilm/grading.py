@@ -30,10 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FineRegion", "expected_cells", "fine_radius", "seed_ball"]
+__all__ = ["FineRegion", "expected_cells", "fine_height", "fine_radius", "seed_ball"]
 
 #: packing fraction of a grown biofilm (cells per volume), for sizing the fine region
 PACKING_FRACTION = 0.65
+#: a biofilm on glass rises at most this many times the radius of the hemisphere of its volume
+#: (the lens-shaped fine region's height, ``gel.fine_shape = "lens"``): the 21 paper-size G-II 12 h
+#: colonies of 10 Pa – 10 kPa (3 seeds each; docs/model.md §5) reach 0.59 × (the domes of soft
+#: gel; 0.20 in 10 kPa), so 0.8 leaves 35 % above the tallest measured
+HEIGHT_ON_GLASS = 0.8
 #: a biofilm on glass spreads as a lens: its base radius over a hemisphere's of the same volume
 #: (a spherical cap of contact angle ~50°), and embedded it grows as an ellipsoid
 SPREAD_ON_GLASS = 1.6
@@ -95,27 +100,61 @@ def fine_radius(params, effects, n_seed: int, settings: dict, seed_radius: float
     return float(max(r, gp.void_radius) + margin + float(seed_radius))
 
 
+def fine_height(params, effects, n_seed: int, settings: dict, seed_radius: float = 0.0) -> float:
+    """H_f [µm], the lens-shaped fine region's height above its centre (``gel.fine_shape = "lens"``;
+    0 for the ball): ``gel.fine_height``, or for 0 ``HEIGHT_ON_GLASS`` × the radius of the
+    hemisphere of the expected biofilm's volume plus ``fine_radius``'s margin and ``seed_radius``,
+    at most the region's radius (a ball then)."""
+    gp, c = params.gel, params.cell
+    if gp.fine_shape != "lens":
+        return 0.0
+    radius = fine_radius(params, effects, n_seed, settings, seed_radius)
+    if gp.fine_height > 0:
+        return float(min(gp.fine_height, radius))
+    r = colony_radius(params, effects, expected_cells(params, effects, n_seed, settings)) / SPREAD_ON_GLASS
+    margin = c.division_length + 2.0 * (c.radius + gp.particle_radius) + 3.0 * gp.spacing
+    if "lateral_compression" in effects:
+        margin += COMPRESSION_MARGIN
+    return float(min(max(HEIGHT_ON_GLASS * r, gp.void_radius) + margin + float(seed_radius), radius))
+
+
 @dataclass(frozen=True)
 class FineRegion:
     """The spacing field of a graded network: fine (spacing ``a0``) within ``radius`` of
-    ``centre``, growing by ``ratio`` per layer outside, capped at ``max_factor`` × a0."""
+    ``centre`` — or, with ``height`` > 0 (``gel.fine_shape = "lens"``), inside the oblate
+    spheroid of semi-axes (radius, radius, height) about it — growing by ``ratio`` per layer
+    outside, capped at ``max_factor`` × a0. The growth follows ``excess``, the ball's distance from
+    its surface or the spheroid's H(‖x‖ − 1) in its own norm: 1-Lipschitz (H ≤ R), so no layer is
+    more than ``ratio`` times as wide as the one inside it, and at most the true distance (the
+    guard and the search radii stay on the safe side)."""
 
     centre: tuple
     radius: float
     a0: float
     ratio: float
     max_factor: float
+    height: float = 0.0
 
     @classmethod
-    def of(cls, params, centre, radius: float) -> "FineRegion":
+    def of(cls, params, centre, radius: float, height: float = 0.0) -> "FineRegion":
         gp = params.gel
+        if height > radius:
+            raise ValueError(f"FineRegion: height {height} um above radius {radius} um (the lens is oblate)")
         return cls(tuple(float(v) for v in np.asarray(centre, dtype=np.float64).reshape(3)), float(radius),
-                   float(gp.spacing), float(gp.grading_ratio), float(gp.max_spacing))
+                   float(gp.spacing), float(gp.grading_ratio), float(gp.max_spacing), float(height))
+
+    def excess(self, x: np.ndarray) -> np.ndarray:
+        """How far [µm] the points ``x`` (n, 3) lie outside the fine region (negative inside): the
+        ball's r − R, the lens's H(√(ρ²/R² + z²/H²) − 1) (ρ, z about the centre)."""
+        d = np.asarray(x, dtype=np.float64) - np.asarray(self.centre)
+        if self.height <= 0.0:
+            return np.linalg.norm(d, axis=-1) - self.radius
+        h = self.height
+        return h * (np.sqrt((d[..., 0] ** 2 + d[..., 1] ** 2) / self.radius**2 + d[..., 2] ** 2 / h**2) - 1.0)
 
     def scale(self, x: np.ndarray) -> np.ndarray:
         """s = h/a₀ at the points ``x`` (n, 3) [µm] (1 inside the fine region)."""
-        r = np.linalg.norm(np.asarray(x, dtype=np.float64) - np.asarray(self.centre), axis=-1)
-        s = 1.0 + (self.ratio - 1.0) * np.maximum(r - self.radius, 0.0) / self.a0
+        s = 1.0 + (self.ratio - 1.0) * np.maximum(self.excess(x), 0.0) / self.a0
         return np.minimum(s, self.max_factor)
 
     def search_radius(self, x: np.ndarray, s: np.ndarray, width: float, shrink: float = 0.5) -> np.ndarray:
@@ -128,12 +167,16 @@ class FineRegion:
         Q ≥ ½(sᵢ + S(rᵢ + Q/shrink))·width (a fixed point, at most ½(sᵢ + s_max)·width) — width
         deep in the fine region, up to s_max × width far out."""
         s = np.asarray(s, dtype=np.float64)
-        r = np.linalg.norm(np.asarray(x, dtype=np.float64) - np.asarray(self.centre), axis=-1)
+        # excess is 1-Lipschitz: a partner within Q/shrink lies at most Q/shrink further out (the
+        # ball: its distance from the centre r, in the order of operations it always had)
+        ball = self.height <= 0.0
+        r = np.linalg.norm(np.asarray(x, dtype=np.float64) - np.asarray(self.centre), axis=-1) if ball else None
+        e = None if ball else self.excess(x)
         cap = 0.5 * (s + self.max_factor) * width
         q = s * width
         for _ in range(200):
-            far = np.minimum(1.0 + (self.ratio - 1.0) * np.maximum(r + q / shrink - self.radius, 0.0) / self.a0,
-                             self.max_factor)
+            out = r + q / shrink - self.radius if ball else e + q / shrink
+            far = np.minimum(1.0 + (self.ratio - 1.0) * np.maximum(out, 0.0) / self.a0, self.max_factor)
             new = np.minimum(np.maximum(q, 0.5 * (s + far) * width), cap)
             if np.all(new <= q * (1.0 + 1e-12)):
                 break
@@ -185,14 +228,18 @@ class FineRegion:
         return np.interp(np.asarray(radii, dtype=np.float64), edges, cum) / self.a0**3
 
     def check(self, x: np.ndarray, n: np.ndarray, length: np.ndarray, reach: float):
-        """The farthest cell tip's distance from the centre plus ``reach`` (the cell–gel contact
-        reach and a margin for the gel's displacement) [µm], and its index; a value above
-        ``radius`` means a cell can meet coarse gel."""
+        """``radius`` plus the largest ``excess`` of a cell tip plus ``reach`` (the cell–gel contact
+        reach and a margin for the gel's displacement) [µm] — for the ball the farthest tip's
+        distance from the centre plus the reach — and its cell's index; a value above ``radius``
+        means a cell can meet coarse gel (``excess`` is at most the distance from the region)."""
         if x.shape[0] == 0:
             return -math.inf, -1
-        c = np.asarray(self.centre)
         half = 0.5 * np.asarray(length, dtype=np.float64)[:, None] * np.asarray(n, dtype=np.float64)
-        d = np.maximum(np.linalg.norm(x + half - c, axis=1), np.linalg.norm(x - half - c, axis=1)) + reach
+        if self.height <= 0.0:  # the ball's distances, as before
+            c = np.asarray(self.centre)
+            d = np.maximum(np.linalg.norm(x + half - c, axis=1), np.linalg.norm(x - half - c, axis=1)) + reach
+        else:
+            d = self.radius + np.maximum(self.excess(x + half), self.excess(x - half)) + reach
         i = int(np.argmax(d))
         return float(d[i]), i
 

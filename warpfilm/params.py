@@ -180,6 +180,14 @@ class GelParams(_Validated):
     fine_radius: float = _p(0.0, LENGTH, 0.0, 1e4,
                             doc="grading: radius of the fine region about the seed (a hemisphere on glass, a ball "
                                 "without); 0 = sized from the scene (its duration, growth law and stop count)")
+    fine_shape: str = _p("ball", "", choices=("ball", "lens"),
+                         doc="grading: the fine region's shape: a ball of gel.fine_radius (a hemisphere on glass), or "
+                             "on glass a lens, the half of an oblate spheroid gel.fine_radius wide and gel.fine_height "
+                             "high (a biofilm on glass spreads flat; docs/model.md §5 Decision)")
+    fine_height: float = _p(0.0, LENGTH, 0.0, 1e4,
+                            doc="fine_shape = 'lens': the fine region's height above its centre (at most "
+                                "gel.fine_radius); 0 = sized from the scene (0.8 x the radius of the hemisphere of the "
+                                "expected biofilm's volume, plus gel.fine_radius's margin)")
     grading_ratio: float = _p(1.2, "", 1.0, 2.0, lo_open=True,
                               doc="grading: spacing ratio of neighbouring particle layers outside the fine region "
                                   "(dh/dr = ratio - 1)")
@@ -207,6 +215,21 @@ class GelParams(_Validated):
             raise ParameterError(
                 f"gel.active_region = {self.active_region!r} is not allowed with gel.grading = {self.grading!r}: "
                 f"expected gel.grading = 'on' (the active region grows about the graded network's fine region centre)"
+            )
+        if self.fine_shape != "ball" and self.grading != "on":
+            raise ParameterError(
+                f"gel.fine_shape = {self.fine_shape!r} is not allowed with gel.grading = {self.grading!r}: "
+                f"expected 'ball', or gel.grading = 'on' (the shape is the graded network's fine region's)"
+            )
+        if self.fine_height > 0 and self.fine_shape != "lens":
+            raise ParameterError(
+                f"gel.fine_height = {self.fine_height!r} is not allowed with gel.fine_shape = {self.fine_shape!r}: "
+                f"expected 0, or gel.fine_shape = 'lens' (a ball has no height of its own)"
+            )
+        if self.fine_height > 0 and self.fine_radius > 0 and self.fine_height > self.fine_radius:
+            raise ParameterError(
+                f"gel.fine_height = {self.fine_height!r} um is out of range: expected at most gel.fine_radius = "
+                f"{self.fine_radius!r} um (the lens is oblate; equal is the ball)"
             )
         if self.step_every > 1 and self.active_region != "on":
             raise ParameterError(

@@ -30,7 +30,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .driver import drive, end_step
-from .grading import FineRegion, fine_radius, seed_ball
+from .grading import FineRegion, fine_height, fine_radius, seed_ball
 from .io import RunWriter, open_run, prepare_resume
 from .lock import WriterLock
 from .model import Model
@@ -378,7 +378,8 @@ def build(scenes, device=None, gel_networks=None, progress=None):
     model = Model(s0.params, s0.effects, s0.box, device=device, worlds=worlds)
     if model.has("gel"):
         build_gels(model, [s.seeds["position"] for s in scenes] if len(scenes) > 1 else s0.seeds["position"],
-                   progress=progress, networks=gel_networks, fine_radius=scene_fine_radius(scenes))
+                   progress=progress, networks=gel_networks, fine_radius=scene_fine_radius(scenes),
+                   fine_height=scene_fine_height(scenes))
     sim = Simulation(model, capacity=s0.run.get("capacity", 64))
     for w, s in enumerate(scenes):
         sim.add_cells(s.seeds["position"], s.seeds["director"], s.seeds["length"], world=w)
@@ -391,7 +392,7 @@ def scene_region(scene):
     r = scene_fine_radius([scene])
     if r is None:
         return None
-    return FineRegion.of(scene.params, seed_ball(scene.seeds["position"])[0], r)
+    return FineRegion.of(scene.params, seed_ball(scene.seeds["position"])[0], r, scene_fine_height([scene]))
 
 
 def scene_fine_radius(scenes) -> float | None:
@@ -401,6 +402,15 @@ def scene_fine_radius(scenes) -> float | None:
     if scenes[0].params.gel.grading != "on":
         return None
     return max(fine_radius(s.params, s.effects, np.asarray(s.seeds["position"]).reshape(-1, 3).shape[0],
+                           s.settings(), seed_radius=seed_ball(s.seeds["position"])[1]) for s in scenes)
+
+
+def scene_fine_height(scenes) -> float:
+    """The lens-shaped fine region's height [µm] for a batch of scenes (``warpfilm.grading.fine_height``:
+    ``gel.fine_height`` or sized from each scene; the largest), 0 for the ball or a uniform gel."""
+    if scenes[0].params.gel.grading != "on":
+        return 0.0
+    return max(fine_height(s.params, s.effects, np.asarray(s.seeds["position"]).reshape(-1, 3).shape[0],
                            s.settings(), seed_radius=seed_ball(s.seeds["position"])[1]) for s in scenes)
 
 

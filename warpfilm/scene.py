@@ -217,6 +217,9 @@ def _check_geometry(box: Box, seeds: dict, params: Parameters, effects):
     if "gel" not in effects:
         return
     g = params.gel
+    if g.fine_shape == "lens" and "substrate" not in effects:
+        raise ParameterError("gel.fine_shape = 'lens' is not allowed without the 'substrate' effect: expected 'ball' "
+                             "(the lens is the flat shape of a biofilm spreading on glass; embedded it grows round)")
     if g.void_radius < half:
         raise ParameterError(f"gel.void_radius = {g.void_radius!r} is not allowed: the void must hold the seed cell, "
                              f">= {half:g} um (half its length plus its radius)")

@@ -160,13 +160,22 @@ class Simulation:
             if d > region.radius:
                 who = f"world {w}: " if self.model.nworlds > 1 else ""
                 need = region.radius + (d - region.radius) * 1.5 + 5.0
+                if region.height > 0:  # the lens: widen both semi-axes by the ball's rule
+                    grow = need / region.radius
+                    where = (f"{d - region.radius:.2f} um beyond the edge of the graded gel's lens-shaped fine region "
+                             f"({region.radius:.2f} um wide, {region.height:.2f} um high")
+                    advice = (f"--set gel.fine_radius={need:.0f} --set gel.fine_height={region.height * grow:.0f}, or "
+                              f"--set gel.fine_shape='\"ball\"'")
+                else:
+                    where = (f"{d:.2f} um from the centre of the graded gel's fine region (radius "
+                             f"{region.radius:.2f} um")
+                    advice = f"--set gel.fine_radius={need:.0f}"
                 raise FineRegionExceeded(
                     f"run stopped at step {st.steps} (t ~ {st.time:.6g} s): {who}cell id "
-                    f"{int(st.cell_id.numpy()[sl][i])} reaches {d:.2f} um from the centre of the graded gel's fine "
-                    f"region (radius {region.radius:.2f} um, reach of the cell–gel contact and two spacings "
-                    f"included): it would meet coarse gel. Run the scene again with a wider region, e.g. "
-                    f"--set gel.fine_radius={need:.0f} (the network is built for its region, so this run cannot be "
-                    f"resumed with another); its frames up to here are kept")
+                    f"{int(st.cell_id.numpy()[sl][i])} reaches {where}, reach of the cell–gel contact and two "
+                    f"spacings included): it would meet coarse gel. Run the scene again with a wider region, e.g. "
+                    f"{advice} (the network is built for its region, so this run cannot be resumed with another); "
+                    f"its frames up to here are kept")
 
     def _diagnose(self, err) -> str:
         """Name the step, the agent and the term of a fired guard (the device halted the state)."""

@@ -63,7 +63,8 @@ def check_batch(scenes) -> None:
             raise ParameterError(f"worlds[{k}]: run.capacity differs from world 0's")
 
 
-def build_gels(model, void_centres=(), progress=None, networks=None, fine_radius: float | None = None) -> Gel:
+def build_gels(model, void_centres=(), progress=None, networks=None, fine_radius: float | None = None,
+               fine_height: float = 0.0) -> Gel:
     """The gel of ``model``'s worlds: world w's network built exactly as its separate run
     builds it (``Gel.build`` on a model of ``model.world_params[w]``: its seed, its modulus; or,
     where ``networks[w]`` is given, the stored network of a run file: a dict of ``x_ref``,
@@ -71,7 +72,8 @@ def build_gels(model, void_centres=(), progress=None, networks=None, fine_radius
     ``model.gel`` (``Gel.concatenate``); also ``model.world_gels``. For one world: the plain
     build. ``void_centres``: the seed cells' centres (k, 3) of every world, or one such array
     per world (a list of 2-D arrays). ``fine_radius`` [µm]: a graded network's fine region
-    (``warpfilm.grading.fine_radius`` of the scene; ``gel.grading = "on"`` only)."""
+    (``warpfilm.grading.fine_radius`` of the scene; ``gel.grading = "on"`` only) and ``fine_height``
+    [µm] a lens-shaped region's height (``warpfilm.grading.fine_height``; 0: the ball)."""
     if networks is not None and len(networks) != model.nworlds:
         raise ValueError(f"build_gels: {len(networks)} stored networks for {model.nworlds} worlds")
     per_world = (isinstance(void_centres, (list, tuple)) and len(void_centres) > 0
@@ -84,7 +86,7 @@ def build_gels(model, void_centres=(), progress=None, networks=None, fine_radius
         net = None if networks is None else networks[w]
         if net is None:
             gels.append(Gel.build(mw, void_centres=void_centres[w] if per_world else void_centres,
-                                  progress=progress, fine_radius=fine_radius))
+                                  progress=progress, fine_radius=fine_radius, fine_height=fine_height))
         else:
             net = dict(net)
             region = net.pop("region", None)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import warpfilm as wf
-from warpfilm.params import ParameterError
 from warpfilm.grading import HEIGHT_ON_GLASS, FineRegion, colony_radius, expected_cells, fine_height, fine_radius
+from warpfilm.params import ParameterError
 from warpfilm.runner import build
 from warpfilm.scene import load_scene
 from warpfilm.simulation import FineRegionExceeded

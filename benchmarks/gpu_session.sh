@@ -37,6 +37,8 @@
 #                                             # time; a step profile (one cell) of each; the new run's 12 h state, cut to
 #                                             # its checkpoint, comes back in <= 15 MiB parts (g2late.h5.part_*) for the
 #                                             # CPU's late-colony ms/step (benchmarks/gel_active.py --late)
+#   bash benchmarks/gpu_session.sh lens [S]   # issue 36: the paper-size G-II 12 h as one run with the lens-shaped fine
+#                                             # region and with the ball (LENS_ORDER), each <= S s: stepping, total, cells
 #   bash benchmarks/gpu_session.sh lammps     # LAMMPS on all CPU cores (OpenMP) vs warpfilm on the GPU,
 #                                             # same network, 1e5 and 1e6 particles (LAMMPS_SIZES, _STEPS)
 #   bash benchmarks/gpu_session.sh worlds BASE  # issue 15 (~6-8 min): B = 1 step time of this checkout
@@ -290,6 +292,20 @@ paper() {  # $1 = baseline folder, $2 = seconds at most per run: issue 36's pape
   local logs; logs=$(cd "$OUT" && ls paper_*.log paper_*.txt 2>/dev/null)
   [ -n "$logs" ] && tar czf "$OUT/paper_logs.tgz" -C "$OUT" $logs && (cd "$OUT" && rm -f $logs)
 }
+lens() {  # $1 = seconds at most per run: issue 36's lens-shaped fine region against the ball, the paper-size
+  # G-II 12 h as one run each on this checkout (LENS_ORDER, default "lens ball"; LENS_SCENE=g2-small
+  # LENS_SETS='gel.grading="on"' rehearses it on the CPU)
+  local secs=${1:-300} scene=${LENS_SCENE:-g2} t0 shape
+  pkg new . >/dev/null || return 1
+  for shape in ${LENS_ORDER:-lens ball}; do
+    log "paper-size G-II 12 h, fine region $shape, one run (<= $secs s)"
+    t0=$(date +%s%N)
+    (cd /tmp && with new $py -m warpfilm run "$scene" --device "$SPEED_DEVICE" --out "/tmp/g2$shape.h5" --overwrite \
+      --set "gel.fine_shape=\"$shape\"" ${LENS_SETS:+--set "$LENS_SETS"} --wall-limit "$secs" --progress-every 20) 2>&1 | tr '\r' '\n' > "$OUT/lens_$shape.log"
+    echo "total $(( ($(date +%s%N) - t0) / 1000000 )) ms (process start to exit)" | tee -a "$OUT/lens_$shape.log"
+    grep -v "^  \[" "$OUT/lens_$shape.log" | tail -8
+  done
+}
 unpack() {  # the carried parts of shared/tools/pack-for-device.sh (copied to /tmp/parts by earlier calls)
   mkdir -p /tmp/parts; cp -f .dev/part_* /tmp/parts/ 2>/dev/null
   ls -la /tmp/parts
@@ -323,6 +339,7 @@ diag() {  # the float32 cells+gel fault diagnosis of 2026-12-13 (HashGrid code)
     lammps) lammpsrun ;;
     repro) shift; repro "$@" ;;
     paper) paper "${2:-.dev/baseline}" "${3:-300}" ;;
+    lens) lens "${2:-300}" ;;
     worlds) worlds "${2:-.dev/preworlds}" ;;
     quick) graphs; consistency; cells; profiles ;;
     bench) graphs; consistency; cells nograph; gel; profiles ;;

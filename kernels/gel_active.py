@@ -11,7 +11,9 @@ R_act = max(R_act, factor × max(void radius, that distance + reach)) and from i
 ``GelNetwork.active`` that every gel kernel reads: ``active[0]`` the particles of the shells up to
 the one holding R_act, ``active[1]`` the halo (the particles sharing a bond, an angle or an
 excluded-volume pair with an active one: a table made at build), ``active[2]`` the shell,
-``active[3]`` n = ``gel.step_every``, ``active[4]``, ``[5]`` the region's two counts; when the halo
+``active[3]`` n = ``gel.step_every``, ``active[4]``, ``[5]`` the region's two counts, ``active[6]`` the
+near zone's particles (``gel.near_factor``: those step every step, the rest of the region every n-th;
+0 without); when the halo
 grows it raises the excluded volume's rebuild flag (the new halo particles need their rows).
 With n > 1 (multi-rate) the gel steps only at steps ≡ 0 mod n, a sweep of n time steps, and
 ``active[0]`` = ``active[1]`` = 0 between them. R_act is ``Gel.active_radius[0][0]``
@@ -32,7 +34,8 @@ def gel_active_kernels(real):
     @wp.struct
     class ActiveRegion:
         """The binding of the active region (``warpfilm.gel.Gel``): ``centre`` [µm], ``factor``
-        R_act / extent, ``reach`` [µm] added to a cell tip's distance (the cell–gel reach and two
+        R_act / extent, ``near_factor`` R_near / extent (0: no near zone; ``gel.near_factor``),
+        ``reach`` [µm] added to a cell tip's distance (the cell–gel reach and two
         spacings), ``floor`` [µm] the least extent (the seed void's radius), ``shell_width`` [µm],
         ``shell_start`` (S + 1,) the first particle of each shell (and the count), ``halo_end``
         (S,) the halo's end when shells 0..s are active, ``counts`` (8,) the device counts
@@ -40,6 +43,7 @@ def gel_active_kernels(real):
 
         centre: vec
         factor: real
+        near_factor: real
         reach: real
         floor: real
         shell_width: real
@@ -78,16 +82,41 @@ def gel_active_kernels(real):
         max(floor, extent + reach)), the region's counts (``counts[4]``, ``[5]``: the shells up to
         the one holding R_act and their halo) and the step's (``counts[0]``, ``[1]``: the same);
         between gel steps the step's counts are 0 (no gel kernel works; ``gel_integrate`` carries
-        the region over). Clears ``extent``. One thread."""
+        the region over). With a near zone (``near_factor`` > 0): every step R_act and R_near =
+        max(R_near, near_factor × the same extent) (component 1 of ``gel_active``), the region's
+        counts, ``counts[6]`` the near zone's particles (the shells up to the one holding R_near:
+        they step every step, with n = 1); the step's counts are the region's on a gel step and the
+        near zone's (and its halo) between. Clears ``extent``. One thread."""
         ext = wp.max(a.floor, a.extent[0] + a.reach)
         a.extent[0] = real(0.0)
-        if step[0] % wp.int64(a.counts[3]) != wp.int64(0):
+        nshell = a.halo_end.shape[0]
+        gel_step = step[0] % wp.int64(a.counts[3]) == wp.int64(0)
+        if a.near_factor > real(0.0):  # a near zone (gel.near_factor): it steps every step, the rest every n-th
+            r = wp.max(gel_active[0][0], a.factor * ext)
+            rn = wp.max(gel_active[0][1], a.near_factor * ext)
+            gel_active[0] = vec(r, rn, real(0.0))
+            s = wp.min(int(r / a.shell_width), nshell - 1)
+            halo = a.halo_end[s]
+            if rebuild.shape[0] > 0 and halo != a.counts[5]:
+                rebuild[0] = 1
+            a.counts[2] = s
+            a.counts[4] = a.shell_start[s + 1]
+            a.counts[5] = halo
+            sn = wp.min(int(rn / a.shell_width), nshell - 1)
+            a.counts[6] = a.shell_start[sn + 1]
+            if gel_step:
+                a.counts[0] = a.counts[4]
+                a.counts[1] = halo
+            else:
+                a.counts[0] = a.counts[6]
+                a.counts[1] = a.halo_end[sn]
+            return
+        if not gel_step:
             a.counts[0] = 0
             a.counts[1] = 0
             return
         r = wp.max(gel_active[0][0], a.factor * ext)
         gel_active[0] = vec(r, real(0.0), real(0.0))
-        nshell = a.halo_end.shape[0]
         s = wp.min(int(r / a.shell_width), nshell - 1)
         halo = a.halo_end[s]
         if rebuild.shape[0] > 0 and halo != a.counts[5]:

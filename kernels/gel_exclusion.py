@@ -47,7 +47,7 @@ def gel_exclusion_kernels(real):
         ``order`` the particles by cell; ``worlds`` B: the cells are B grids of ``dims``, a
         particle's key offset by its world's first (``geometry.cl_world_offset``); ``active`` the
         active region's device counts (``GelNetwork.active``): only active particles move (are
-        checked), the list is built over the halo (i < ``active[1]``). A graded network
+        checked), the list is built over the region's halo (i < ``active[5]``). A graded network
         (``GelNetwork.hscale`` not empty) under ``lateral_compression`` has the excluded volume at
         every scale: a pair's reach and skin scale with the mean (sᵢ + sⱼ)/2 of its two scales, a
         particle's own check with sᵢ, and ``query`` (m,) [µm] is each particle's search radius
@@ -215,7 +215,7 @@ def gel_exclusion_kernels(real):
     def pairs_count(pl: GelPairList, x: wp.array(dtype=vec)):
         """Gated: each particle's cell (``key``, in its world's grid) and the per-cell counts."""
         i = wp.tid()
-        if pl.rebuild[0] == 0 or i >= pl.active[1]:
+        if pl.rebuild[0] == 0 or i >= pl.active[5]:
             return
         wld = particle_world(i, x.shape[0], pl.worlds)
         c = g.cl_world_offset(wld, pl.dims) + g.cl_point(x[i], pl.inv_width, pl.dims)
@@ -226,7 +226,7 @@ def gel_exclusion_kernels(real):
     def pairs_fill(pl: GelPairList):
         """Gated: the particles by cell (``order``; within a cell in any order)."""
         i = wp.tid()
-        if pl.rebuild[0] == 0 or i >= pl.active[1]:
+        if pl.rebuild[0] == 0 or i >= pl.active[5]:
             return
         c = pl.key[i]
         pl.order[pl.start[c] + wp.atomic_add(pl.fill, c, 1)] = i
@@ -294,10 +294,10 @@ def gel_exclusion_kernels(real):
         network without it: fine particles only),
         sorted by index, and x_build[i] = x[i]. More than the row holds: the run halts on the
         guard ``ERR_GEL_PAIR_OVERFLOW`` (error[2] the particle). A retired world keeps its list.
-        With an active region the list holds the halo's particles (i < ``net.active[1]``), the
-        pairs among them."""
+        With an active region the list holds the region's halo (i < ``net.active[5]``: a near zone's
+        step between gel steps rebuilds the rows of the whole region), the pairs among them."""
         i = wp.tid()
-        if pl.rebuild[0] == 0 or live[net_world(net, i)] == 0 or i >= net.active[1]:
+        if pl.rebuild[0] == 0 or live[net_world(net, i)] == 0 or i >= net.active[5]:
             return
         xi = x[i]
         cap = pl.pair_j.shape[1]

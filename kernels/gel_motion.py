@@ -137,7 +137,8 @@ def gel_motion_kernels(real):
         cleared in the halo (i < ``active[1]``). Multi-rate (``gel.step_every`` = n > 1, ``active[3]``):
         the gel steps only at every n-th step, one sweep of nΔt with mass × n², drag and own
         stiffness × n (the n = 1 iteration in the displacement per sweep); between, the region's
-        particles (i < ``active[4]``) are carried over."""
+        particles (i < ``active[4]``) are carried over; the near zone (i < ``active[6]``,
+        ``gel.near_factor``) steps every step as n = 1."""
         i = wp.tid()
         if i >= active[0]:
             if i < active[4]:  # between the gel steps of gel.step_every > 1: carried over
@@ -166,6 +167,8 @@ def gel_motion_kernels(real):
         # a sweep of n = active[3] steps (gel.step_every): mass n², drag n, own stiffness n, step nΔt
         # — the same iteration in the displacement per sweep; n = 1 is the plain step, bit for bit
         kn = real(active[3])
+        if i < active[6]:  # the near zone (gel.near_factor) steps every step: one time step
+            kn = real(1.0)
         vn = wp.inverse(a) * (v[i] * (mass_w / dt) + fi / kn)
         xn = x[i] + vn * (dt * kn)
         fl = anchor[i]

@@ -313,3 +313,95 @@ def test_sweeps_relax_the_gel_further_against_the_cells():
     assert resid[4] < 0.8 * resid[1], resid
     with pytest.raises(ParameterError, match="gel.sweeps = 2 is not allowed with gel.step_every = 2"):
         wf.GelParams(grading="on", active_region="on", step_every=2, sweeps=2)
+
+
+def _pushed(sim, steps, dx=1.5):
+    """Push the seed cell into the void's wall and step: the gel near it moves every step."""
+    x = sim.state.x.numpy()
+    x[0, 0] += dx
+    for s in sim.states:
+        s.x.assign(x)
+    sim.step(steps)
+    sim.check()
+
+
+def test_a_near_zone_steps_every_step_and_the_rest_every_nth():
+    """gel.near_factor: the shells within R_near = near_factor × extent step every step as n = 1;
+    the rest of the active region only at steps ≡ 0 mod n, one sweep of nΔt, carried over between.
+    R_near sits in component 1 of the checkpointed radius and never exceeds R_act."""
+    model, sim = build([_scene(ACTIVE + ["gel.active_factor=3", "gel.step_every=4", "gel.near_factor=1.2"])],
+                       device="cpu")
+    g = sim.gel
+    _pushed(sim, 4)  # steps 0-3: one gel step
+    x0 = sim.state.gel_x.numpy().copy()
+    sim.step(1)  # step 4: a gel step
+    x1 = sim.state.gel_x.numpy().copy()
+    r_act, r_near = g.active_radius.numpy()[0][:2]
+    c = g.active.numpy()
+    n_near, n_region = int(c[6]), int(c[4])
+    assert 0 < n_near < n_region <= g.count and 0 < r_near < r_act
+    assert r_near == pytest.approx(r_act * 1.2 / 3.0)
+    moved = np.abs(x1 - x0).max(axis=1) > 0
+    assert moved[:n_near].any() and moved[n_near:n_region].any()  # both zones on a gel step
+    sim.step(1)  # step 5: the near zone only
+    x2 = sim.state.gel_x.numpy()
+    assert np.abs(x2[:n_near] - x1[:n_near]).max() > 0
+    assert np.array_equal(x2[n_near:], x1[n_near:])
+    assert int(g.active.numpy()[0]) == n_near
+
+
+def test_a_near_zone_as_wide_as_the_region_is_every_step_bit_for_bit():
+    """near_factor = active_factor: every active particle is near, so step_every = 4 with it is the
+    plain step (n = 1) bit for bit — the near zone's paths change nothing but which particles wait."""
+    runs = {}
+    for tag, sets in (("plain", ["gel.active_factor=3"]),
+                      ("near", ["gel.active_factor=3", "gel.step_every=4", "gel.near_factor=3"])):
+        _, sim = build([_scene(ACTIVE + sets)], device="cpu")
+        _pushed(sim, 41)
+        runs[tag] = sim
+    for name in ("gel_x", "gel_v", "x", "n", "length"):
+        assert np.array_equal(getattr(runs["near"].state, name).numpy(), getattr(runs["plain"].state, name).numpy()), name
+    assert np.abs(runs["plain"].state.gel_x.numpy() - runs["plain"].gel.x_ref.numpy()).max() > 1e-4
+
+
+def test_resume_with_a_near_zone_is_bit_identical(tmp_path):
+    import h5py
+
+    from warpfilm.runner import resume, start
+
+    sc = _scene(ACTIVE + ["gel.step_every=3", "gel.near_factor=1.5", "run.duration=360", "run.frame_interval=120",
+                          "run.gel_every=1"])
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    start(sc, a, device="cpu", progress=False)
+    start(sc, b, device="cpu", progress=False, wall_limit=0.0)
+    resume(b, device="cpu", progress=False)
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        for grp in ("cells", "gel", "frames"):
+            for name, ds in fa[grp].items():
+                if isinstance(ds, h5py.Dataset):
+                    assert np.array_equal(ds[()], fb[grp][name][()], equal_nan=True), (grp, name)
+        ck = fa["checkpoint"]
+        s = int(np.argmax(ck["step"][()]))
+        assert 0 < ck[f"slot{s}"]["gel_active_radius"][0, 1] < ck[f"slot{s}"]["gel_active_radius"][0, 0]
+
+
+@pytest.mark.parametrize("sets, match", [
+    (["gel.near_factor=1.5"], "gel.step_every"),
+    (["gel.step_every=4", "gel.near_factor=0.5"], "out of range"),
+    (["gel.step_every=4", "gel.near_factor=3"], "out of range"),  # beyond gel.active_factor = 2
+])
+def test_near_zone_knobs_are_refused_where_they_mean_nothing(sets, match):
+    with pytest.raises(ParameterError, match=match):
+        _scene(ACTIVE + sets)
+
+
+def test_the_estimate_counts_the_near_zone_every_step():
+    from warpfilm.gel import active_particles_along
+
+    out = {}
+    for tag, sets in (("every", []), ("n4", ["gel.step_every=4"]), ("near", ["gel.step_every=4", "gel.near_factor=1.5"])):
+        sc = _scene(ACTIVE + sets)
+        model = wf.Model(sc.params, sc.effects, sc.box, device="cpu")
+        out[tag] = active_particles_along(model, scene_region(sc), 0.0, np.array([1.0, 8.0, 64.0]), 1e9)
+    assert np.all(out["n4"] < out["near"]) and np.all(out["near"] < out["every"])
+    np.testing.assert_allclose(out["n4"], out["every"] / 4)

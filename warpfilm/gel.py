@@ -96,14 +96,22 @@ def active_particles_along(model, region: FineRegion, seed_radius: float, n, m: 
     has ``n`` cells (an array along the run): R_act = factor × max(void, the colony's radius
     (``grading.colony_radius``) + ``seed_radius`` (the seeds' ball) + the cell–gel reach and two
     spacings), rounded out to a whole shell and never shrinking; the particles within it
-    (``estimate_particles_within``, at most ``m``), over ``gel.step_every`` (one sweep every n-th step)."""
+    (``estimate_particles_within``, at most ``m``), over ``gel.step_every`` (one sweep every n-th step);
+    with a near zone (``gel.near_factor``) its particles every step and the rest over n."""
     p, gp = model.params, model.params.gel
     effects = [e for e in ("substrate",) if model.has(e)]
     reach = p.cell.radius + gp.particle_radius + 2.0 * gp.spacing
     ext = np.array([max(gp.void_radius, colony_radius(p, effects, v) + seed_radius + reach) for v in n])
     width = ACTIVE_SHELL * gp.spacing
     r_act = (np.floor(np.maximum.accumulate(gp.active_factor * ext) / width) + 1.0) * width
-    return np.minimum(estimate_particles_within(model, region, r_act), m) / max(1, int(gp.step_every))
+    region_n = np.minimum(estimate_particles_within(model, region, r_act), m)
+    every = max(1, int(gp.step_every))
+    if gp.near_factor <= 0:
+        return region_n / every
+    # a near zone steps every step, the rest of the region every n-th
+    r_near = (np.floor(np.maximum.accumulate(gp.near_factor * ext) / width) + 1.0) * width
+    near = np.minimum(estimate_particles_within(model, region, r_near), region_n)
+    return near + (region_n - near) / every
 
 
 class Gel:
@@ -497,6 +505,7 @@ class Gel:
         a = k.ActiveRegion()
         a.centre = model.vec(*self.region.centre)
         a.factor = gp.active_factor
+        a.near_factor = gp.near_factor
         a.reach = cp.radius + gp.particle_radius + 2.0 * gp.spacing
         a.floor = gp.void_radius
         a.shell_width = width

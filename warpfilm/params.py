@@ -205,6 +205,11 @@ class GelParams(_Validated):
                          doc="active_region: the gel takes one relaxation sweep every n-th step, of n time steps "
                              "(the same sweep as n = 1, the cells meeting the held gel in between; docs/model.md §5 "
                              "Decision); 1 = every step")
+    near_factor: float = _p(0.0, "", 0.0, 100.0,
+                            doc="step_every > 1: a near zone of R_near = near_factor x the biofilm's extent (as "
+                                "gel.active_factor's; never shrinking) steps every step and only the rest of the active "
+                                "region every n-th (docs/model.md §5 Decision); 0 = no near zone (the whole region "
+                                "every n-th step)")
     sweeps: int = _p(1, "", 1, 64,
                      doc="relaxation sweeps of the gel per time step, the cells held at the step's start between "
                          "them (each the step's own sweep again: the gel relaxes n times as far per step; "
@@ -230,6 +235,16 @@ class GelParams(_Validated):
             raise ParameterError(
                 f"gel.fine_height = {self.fine_height!r} um is out of range: expected at most gel.fine_radius = "
                 f"{self.fine_radius!r} um (the lens is oblate; equal is the ball)"
+            )
+        if self.near_factor > 0 and self.step_every <= 1:
+            raise ParameterError(
+                f"gel.near_factor = {self.near_factor!r} is not allowed with gel.step_every = {self.step_every!r}: "
+                f"expected 0, or gel.step_every > 1 (with every particle stepping every step there is no near zone)"
+            )
+        if self.near_factor > 0 and not 1.0 <= self.near_factor <= self.active_factor:
+            raise ParameterError(
+                f"gel.near_factor = {self.near_factor!r} is out of range: expected 0, or 1 to gel.active_factor = "
+                f"{self.active_factor!r} (the near zone holds the cells' gel and lies inside the active region)"
             )
         if self.step_every > 1 and self.active_region != "on":
             raise ParameterError(

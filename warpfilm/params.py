@@ -20,10 +20,14 @@ class ParameterError(ValueError):
     """A parameter value is not allowed; the message names field, value and range."""
 
 
-def _p(default, unit: str, lo=None, hi=None, *, lo_open=False, choices=None, doc=""):
+def _p(default, unit: str, lo=None, hi=None, *, lo_open=False, choices=None, doc="", added=None):
+    """A parameter field. ``added``: the date a field was added whose default keeps the behaviour
+    from before it existed — at that default it is left out of a point's identity
+    (``identity_parameters``), so the points that ran before it keep their ids."""
     return field(
         default=default,
-        metadata={"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc},
+        metadata={"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc,
+                  "added": added},
     )
 
 
@@ -183,11 +187,13 @@ class GelParams(_Validated):
     fine_shape: str = _p("ball", "", choices=("ball", "lens"),
                          doc="grading: the fine region's shape: a ball of gel.fine_radius (a hemisphere on glass), or "
                              "on glass a lens, the half of an oblate spheroid gel.fine_radius wide and gel.fine_height "
-                             "high (a biofilm on glass spreads flat; docs/model.md §5 Decision)")
+                             "high (a biofilm on glass spreads flat; docs/model.md §5 Decision)",
+                         added="2026-12-25")
     fine_height: float = _p(0.0, LENGTH, 0.0, 1e4,
                             doc="fine_shape = 'lens': the fine region's height above its centre (at most "
                                 "gel.fine_radius); 0 = sized from the scene (0.8 x the radius of the hemisphere of the "
-                                "expected biofilm's volume, plus gel.fine_radius's margin)")
+                                "expected biofilm's volume, plus gel.fine_radius's margin)",
+                            added="2026-12-25")
     grading_ratio: float = _p(1.2, "", 1.0, 2.0, lo_open=True,
                               doc="grading: spacing ratio of neighbouring particle layers outside the fine region "
                                   "(dh/dr = ratio - 1)")
@@ -209,11 +215,13 @@ class GelParams(_Validated):
                             doc="step_every > 1: a near zone of R_near = near_factor x the biofilm's extent (as "
                                 "gel.active_factor's; never shrinking) steps every step and only the rest of the active "
                                 "region every n-th (docs/model.md §5 Decision); 0 = no near zone (the whole region "
-                                "every n-th step)")
+                                "every n-th step)",
+                            added="2026-12-25")
     sweeps: int = _p(1, "", 1, 64,
                      doc="relaxation sweeps of the gel per time step, the cells held at the step's start between "
                          "them (each the step's own sweep again: the gel relaxes n times as far per step; "
-                         "docs/model.md §5 Decision); 1 = one sweep, as the gel has always stepped")
+                         "docs/model.md §5 Decision); 1 = one sweep, as the gel has always stepped",
+                     added="2026-12-25")
 
     def _check(self):
         if self.active_region == "on" and self.grading != "on":
@@ -498,3 +506,18 @@ class Parameters:
 
 #: parameter sections in scene files and run files, in order
 SECTIONS = ("cell", "substrate", "gel", "compression", "dynamics", "numerics")
+
+
+def identity_parameters(d: dict) -> dict:
+    """``Parameters.to_dict``-shaped ``d`` without the fields that were added with a default
+    keeping the old behaviour (``_p(added=...)``) while they hold that default: what names a
+    point (``study.spec.resolved_scene``). A new field at its default leaves every point's id
+    as it was; set to anything else, it makes a new point."""
+    sections = {"cell": CellParams, "substrate": SubstrateParams, "gel": GelParams,
+                "compression": CompressionParams, "dynamics": DynamicsParams, "numerics": NumericsParams}
+    out = {}
+    for key, val in d.items():
+        fields = {f.name: f for f in dataclasses.fields(sections[key])} if key in sections else {}
+        out[key] = {k: v for k, v in val.items()
+                    if not (k in fields and fields[k].metadata.get("added") and v == fields[k].default)}
+    return out

@@ -206,13 +206,15 @@ def resolved_scene(data: dict) -> dict:
     parameters (``Parameters.to_dict``: every field of every section), the effects (sorted),
     the box, the seed cells (positions, directors, lengths, …) and the run's cadence
     (``Scene.settings``: duration, frame_interval, stop_count, checkpoint_every, gel_every).
-    Left out: the scene's name and description and ``run.capacity`` (a first allocation,
-    grown as needed). Raises ``ParameterError`` for an invalid scene."""
+    Left out: the scene's name and description, ``run.capacity`` (a first allocation,
+    grown as needed) and the parameters added later that hold their old-behaviour default
+    (``params.identity_parameters``). Raises ``ParameterError`` for an invalid scene."""
+    from ..params import identity_parameters
     from ..scene import scene_from_dict
 
     sc = scene_from_dict(copy.deepcopy(data))
     return json.loads(canonical_json({
-        "parameters": sc.params.to_dict(), "effects": sorted(sc.effects),
+        "parameters": identity_parameters(sc.params.to_dict()), "effects": sorted(sc.effects),
         "box": {"lo": list(sc.box.lo), "hi": list(sc.box.hi)},
         "seeds": {k: np.asarray(v).tolist() for k, v in sorted(sc.seeds.items())},
         "run": sc.settings()}))

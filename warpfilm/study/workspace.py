@@ -79,7 +79,7 @@ def resolved_from_run(path) -> dict | None:
     effects and run settings, with the box and seed cells of its stored scene; None when the
     file cannot be read or its scene is no longer valid."""
     from ..io import open_run
-    from ..params import ParameterError
+    from ..params import ParameterError, identity_parameters
 
     try:
         with open_run(path) as run:
@@ -90,7 +90,7 @@ def resolved_from_run(path) -> dict | None:
         res = resolved_scene(data)
     except (OSError, ValueError, KeyError, ParameterError):
         return None
-    res.update(parameters=params, effects=sorted(effects), run=settings)
+    res.update(parameters=identity_parameters(params), effects=sorted(effects), run=settings)
     return json.loads(canonical_json(res))
 
 

@@ -61,7 +61,7 @@ log() { echo "=== $(date +%T) $*"; }
 keep() { cp -f benchmarks/results/*.json /tmp/res/ 2>/dev/null; tar czf "$OUT/res.tgz" -C /tmp res; }
 py=${PY:-python3}
 case $py in */*) py="$(cd "$(dirname "$py")" && pwd)/$(basename "$py")" ;; esac  # the speed modes run some commands from /tmp
-BOX8=(--set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]" --set 'gel.grading="off"')  # uniform G-II at 1/8 of its volume
+BOX8=(--set "box.lo=[-50.0,-50.0,0.0]" --set "box.hi=[50.0,50.0,60.0]" --set 'gel.grading="off"' --set 'gel.active_region="off"' --set 'gel.fine_shape="ball"')  # uniform G-II at 1/8 of its volume
 
 graphs() {
   log "captured graphs on gel scenes (cells and gel neighbour searches in one captured step)"

@@ -290,7 +290,8 @@ def cmd_steptime(a):
     1/8 box, 100 × 100 × 60 µm, whose per-particle cost is the full box's: the uniform full box
     is 6.3·10⁶ particles, a ~20 min build here): each built once, then stepped in turn
     ``--repeat`` times (alternated in one process; wall and this process's CPU time)."""
-    box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]", 'gel.grading="off"', 'gel.active_region="off"']
+    box8 = ["box.lo=[-50.0,-50.0,0.0]", "box.hi=[50.0,50.0,60.0]", 'gel.grading="off"', 'gel.active_region="off"',
+            'gel.fine_shape="ball"']
     built = [_built(['gel.grading="on"'], "graded, paper size"), _built(box8, "uniform, 1/8 of the paper-size box")]
     rows = []
     for k in range(a.repeat):

@@ -118,12 +118,13 @@ def test_paper_size_gel_scene_on_a_cpu_needs_device_cpu(tmp_path):
     line = _one_line_error(run_cli("run", "g2", "--out", str(tmp_path / "g2.h5")), "pass --device cpu", " h on")
     assert "benchmarks/RESULTS.md" in line and not (tmp_path / "g2.h5").exists()
     line = _one_line_error(run_cli("run", "g2", "--set", 'gel.grading="off"', "--set", 'gel.active_region="off"',
-                                   "--out", str(tmp_path / "g2.h5")),
+                                   "--set", 'gel.fine_shape="ball"', "--out", str(tmp_path / "g2.h5")),
                            "pass --device cpu", "days")  # the uniform network
 
 
 def test_check_prints_wall_time_per_device_from_the_benchmarks():
-    r = run_cli("run", "g2", "--check", "--set", 'gel.grading="off"', "--set", 'gel.active_region="off"')
+    r = run_cli("run", "g2", "--check", "--set", 'gel.grading="off"', "--set", 'gel.active_region="off"',
+                "--set", 'gel.fine_shape="ball"')
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     cpu = next(ln for ln in lines if ln.strip().startswith("cpu "))
@@ -138,7 +139,7 @@ def test_estimates_agree_with_the_measured_runs():
     from warpfilm.runner import estimate_wall
     from warpfilm.scene import load_scene
 
-    g2 = estimate_wall(load_scene("g2", ['gel.grading="off"', 'gel.active_region="off"']))
+    g2 = estimate_wall(load_scene("g2", ['gel.grading="off"', 'gel.active_region="off"', 'gel.fine_shape="ball"']))
     assert g2["steps"] == 120000 and 5.5e6 < g2["particles"] < 7e6
     assert 20 * 60 < g2["cuda"]["total_s"] < 30 * 60
     assert 2.5 < g2["cpu"]["step_s"] < 3.5 and 15 * 60 < g2["cpu"]["build_s"] < 25 * 60
@@ -161,8 +162,9 @@ def test_estimate_counts_the_active_region():
     from warpfilm.scene import load_scene
 
     ref = {"cpu": None, "cuda": None}
-    on = estimate_wall(load_scene("g2"), rates=ref)
-    off = estimate_wall(load_scene("g2", ['gel.active_region="off"']), rates=ref)
+    ball = ['gel.fine_shape="ball"']  # the measured runs' fine region
+    on = estimate_wall(load_scene("g2", ball), rates=ref)
+    off = estimate_wall(load_scene("g2", [*ball, 'gel.active_region="off"']), rates=ref)
     assert on["particles"] == off["particles"] == pytest.approx(off["particles_stepped_mean"])
     assert 0.3 * on["particles"] < on["particles_stepped_mean"] < 0.9 * on["particles"]
     assert on["cpu"]["total_s"] < off["cpu"]["total_s"] and on["cuda"]["total_s"] < off["cuda"]["total_s"]

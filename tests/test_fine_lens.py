@@ -83,7 +83,7 @@ def test_height_is_sized_from_the_scene_below_the_radius():
     margin = c.division_length + 2.0 * (c.radius + gp.particle_radius) + 3.0 * gp.spacing
     assert h == pytest.approx(HEIGHT_ON_GLASS * r_h + margin)
     assert 0.5 * r < h < r
-    ball = load_scene("g2")
+    ball = load_scene("g2", ['gel.fine_shape="ball"'])
     assert fine_height(ball.params, ball.effects, 1, st) == 0.0
     set_h = load_scene("g2", ['gel.fine_shape="lens"', "gel.fine_height=12"])
     assert fine_height(set_h.params, set_h.effects, 1, st) == 12.0

@@ -36,9 +36,15 @@ def test_added_fields_at_their_default_leave_the_id_alone_and_set_make_a_new_poi
     same["gel"]["near_factor"] = 0.0
     assert point_id(data) == point_id(same)
     other = json.loads(json.dumps(data))
-    other.setdefault("gel", {})["fine_shape"] = "lens"
+    other.setdefault("gel", {})["near_factor"] = 1.5
+    other["gel"]["step_every"] = 5
     assert point_id(other) != point_id(data)
-    assert resolved_scene(other)["parameters"]["gel"]["fine_shape"] == "lens"
+    assert resolved_scene(other)["parameters"]["gel"]["near_factor"] == 1.5
+    # g2 declares the lens (not the default), so its id holds it; the ball, its default, is left out
+    assert resolved_scene(data)["parameters"]["gel"]["fine_shape"] == "lens"
+    ball = json.loads(json.dumps(data))
+    ball["gel"]["fine_shape"] = "ball"
+    assert "fine_shape" not in resolved_scene(ball)["parameters"]["gel"] and point_id(ball) != point_id(data)
 
 
 def _scene(name):

@@ -224,16 +224,16 @@ class GelParams(_Validated):
                      added="2026-12-25")
 
     def _check(self):
-        if self.active_region == "on" and self.grading != "on":
-            raise ParameterError(
-                f"gel.active_region = {self.active_region!r} is not allowed with gel.grading = {self.grading!r}: "
-                f"expected gel.grading = 'on' (the active region grows about the graded network's fine region centre)"
-            )
-        if self.fine_shape != "ball" and self.grading != "on":
-            raise ParameterError(
-                f"gel.fine_shape = {self.fine_shape!r} is not allowed with gel.grading = {self.grading!r}: "
-                f"expected 'ball', or gel.grading = 'on' (the shape is the graded network's fine region's)"
-            )
+        if self.grading != "on":  # the uniform network: every field of the graded one's, named at once
+            need = [f"gel.{k} = {v!r} (now {getattr(self, k)!r})"
+                    for k, v in (("active_region", "off"), ("fine_shape", "ball")) if getattr(self, k) != v]
+            if need:
+                raise ParameterError(
+                    f"gel.grading = {self.grading!r} (the uniform network) also needs {' and '.join(need)}: the "
+                    f"active region grows about the graded network's fine region, and the shape is that region's "
+                    f"(e.g. --set gel.grading='\"off\"' --set gel.active_region='\"off\"' "
+                    f"--set gel.fine_shape='\"ball\"')"
+                )
         if self.fine_height > 0 and self.fine_shape != "lens":
             raise ParameterError(
                 f"gel.fine_height = {self.fine_height!r} is not allowed with gel.fine_shape = {self.fine_shape!r}: "

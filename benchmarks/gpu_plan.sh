@@ -7,7 +7,7 @@
 #   B  (carry the other parts, .dev/repro_in.tgz, .dev/cuda_cache.txz)  unpack; the slot-storage A/B
 #      (rows against columns); the paper-size G-II 12 h with the lens and with the ball
 # Rehearsal on the CPU: SPEED_DEVICE=cpu LAYOUT_SIZES=2e4 SPEED_STEPS=5 SPEED_REPEAT=2 LAYOUT_SCENE=g2-small
-#   LENS_SCENE=g2-small LENS_SETS='gel.grading="on"' OUT=/tmp/plan_out bash benchmarks/gpu_plan.sh B
+#   LENS_SCENE=g2-small LENS_SETS='gel.grading="on"' SITE= OUT=/tmp/plan_out bash benchmarks/gpu_plan.sh B  (SITE=: this machine's packages; the carried h5py is for the device's Python 3.12)
 #   C  [S] (carry .dev/repro_in.tgz, .dev/cuda_cache.txz: the skeleton, or the done points run again)
 #      claims 3, 4, 6, then 5, for S s (default 540); again for the next call
 set -u
@@ -16,7 +16,7 @@ case "${1:-}" in
   A) cp .dev/part_0* /tmp/parts/ && ls -la /tmp/parts; nvidia-smi --query-gpu=name,memory.total --format=csv ;;
   B) cp .dev/part_0* /tmp/parts/ 2>/dev/null; ls -la /tmp/parts
      cat /tmp/parts/part_* | xz -d | tar x -C /tmp || exit 1
-     export PYTHONPATH=/tmp/site SPEED_DEVICE=${SPEED_DEVICE:-cuda:0}
+     export PYTHONPATH=${SITE-/tmp/site} SPEED_DEVICE=${SPEED_DEVICE:-cuda:0}
      (LAYOUT_SIZES=${LAYOUT_SIZES:-1e6} SPEED_STEPS=${SPEED_STEPS:-200} SPEED_REPEAT=${SPEED_REPEAT:-10} OUT=$OUT timeout 210 bash benchmarks/gpu_session.sh layout
       pkill -f gel_throughput; pkill -f step_profile; true)
      cp "$OUT/log.txt" "$OUT/log_layout.txt" 2>/dev/null

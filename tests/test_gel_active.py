@@ -170,12 +170,14 @@ def test_a_restored_checkpoint_continues_with_its_active_radius_bit_for_bit():
     assert runs["without"].gel.active_counts()[2] < r_act  # the test can fail: R_act is history
 
 
-def test_resume_of_an_active_run_is_bit_identical(tmp_path):
+def _resumed_equals_uninterrupted(tmp_path, sets):
+    """Run the scene through, and again stopped at once and resumed: every dataset of cells, gel and
+    frames equal; returns the last checkpoint's row of radii (R_act, R_near, ...)."""
     import h5py
 
     from warpfilm.runner import resume, start
 
-    sc = _scene(ACTIVE + ["run.duration=360", "run.frame_interval=120", "run.gel_every=1"])
+    sc = _scene(ACTIVE + sets + ["run.duration=360", "run.frame_interval=120", "run.gel_every=1"])
     a, b = tmp_path / "a.h5", tmp_path / "b.h5"
     start(sc, a, device="cpu", progress=False)
     start(sc, b, device="cpu", progress=False, wall_limit=0.0)
@@ -187,7 +189,11 @@ def test_resume_of_an_active_run_is_bit_identical(tmp_path):
                     assert np.array_equal(ds[()], fb[grp][name][()], equal_nan=True), (grp, name)
         ck = fa["checkpoint"]
         s = int(np.argmax(ck["step"][()]))
-        assert ck[f"slot{s}"]["gel_active_radius"][0, 0] > 0
+        return ck[f"slot{s}"]["gel_active_radius"][0][()]
+
+
+def test_resume_of_an_active_run_is_bit_identical(tmp_path):
+    assert _resumed_equals_uninterrupted(tmp_path, [])[0] > 0
 
 
 def test_a_cell_beyond_the_active_region_trips_the_guard():
@@ -365,24 +371,8 @@ def test_a_near_zone_as_wide_as_the_region_is_every_step_bit_for_bit():
 
 
 def test_resume_with_a_near_zone_is_bit_identical(tmp_path):
-    import h5py
-
-    from warpfilm.runner import resume, start
-
-    sc = _scene(ACTIVE + ["gel.step_every=3", "gel.near_factor=1.5", "run.duration=360", "run.frame_interval=120",
-                          "run.gel_every=1"])
-    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
-    start(sc, a, device="cpu", progress=False)
-    start(sc, b, device="cpu", progress=False, wall_limit=0.0)
-    resume(b, device="cpu", progress=False)
-    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
-        for grp in ("cells", "gel", "frames"):
-            for name, ds in fa[grp].items():
-                if isinstance(ds, h5py.Dataset):
-                    assert np.array_equal(ds[()], fb[grp][name][()], equal_nan=True), (grp, name)
-        ck = fa["checkpoint"]
-        s = int(np.argmax(ck["step"][()]))
-        assert 0 < ck[f"slot{s}"]["gel_active_radius"][0, 1] < ck[f"slot{s}"]["gel_active_radius"][0, 0]
+    radii = _resumed_equals_uninterrupted(tmp_path, ["gel.step_every=3", "gel.near_factor=1.5"])
+    assert 0 < radii[1] < radii[0]
 
 
 @pytest.mark.parametrize("sets, match", [

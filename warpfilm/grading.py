@@ -35,9 +35,10 @@ __all__ = ["FineRegion", "expected_cells", "fine_height", "fine_radius", "seed_b
 #: packing fraction of a grown biofilm (cells per volume), for sizing the fine region
 PACKING_FRACTION = 0.65
 #: a biofilm on glass rises at most this many times the radius of the hemisphere of its volume
-#: (the lens-shaped fine region's height, ``gel.fine_shape = "lens"``): the 21 paper-size G-II 12 h
-#: colonies of 10 Pa – 10 kPa (3 seeds each; docs/model.md §5) reach 0.59 × (the domes of soft
-#: gel; 0.20 in 10 kPa), so 0.8 leaves 35 % above the tallest measured
+#: (the lens-shaped fine region's height, ``gel.fine_shape = "lens"``): the 18 paper-size G-II 12 h
+#: colonies of claim 2, 10 Pa – 10 kPa (3 seeds each, every frame of
+#: benchmarks/results/study_repro-claim2-paper.csv; docs/model.md §5) reach 0.62 × (the domes of
+#: soft gel), so 0.8 leaves 29 % above the tallest measured
 HEIGHT_ON_GLASS = 0.8
 #: a biofilm on glass spreads as a lens: its base radius over a hemisphere's of the same volume
 #: (a spherical cap of contact angle ~50°), and embedded it grows as an ellipsoid
